@@ -1,0 +1,203 @@
+"""Discrete-time actuator models for fixed-step plant simulation (pure numpy).
+
+Every actuator offers the same small stepping API so that a plant node can
+drive any of them at its fixed sample time::
+
+    act = FirstOrderActuator()          # the paper's F-16 elevator actuator
+    act.reset(trim_elevator_rad)
+    for k in range(n):
+        deflection = act.step(command_rad, dt)
+
+``step(cmd, dt)`` holds ``cmd`` constant over ``[t, t + dt)`` (zero-order
+hold) and returns the deflection at ``t + dt``. Angles are in rad, rates in
+rad/s, times in s.
+
+The building blocks are small, separately testable classes:
+:class:`Saturation` (magnitude limit), :class:`RateLimit` and
+:class:`SampleDelay` (transport delay as a whole number of samples). An
+actuator composes them; a second-order actuator with a Padé delay (HL-20)
+is meant to be added here as another class with the same ``reset``/``step``
+/``position`` interface (see :class:`Actuator`).
+"""
+
+from __future__ import annotations
+
+import math
+from collections import deque
+
+import control
+import numpy as np
+
+DEG = math.pi / 180.0
+
+
+class Saturation:
+    """Symmetric or asymmetric magnitude limit ``lower <= y <= upper``.
+
+    Parameters
+    ----------
+    lower, upper : float
+        Limits (same units as the signal), ``lower < upper``.
+    """
+
+    def __init__(self, lower, upper):
+        if not (math.isfinite(lower) and math.isfinite(upper) and lower < upper):
+            raise ValueError(f"Saturation needs finite lower < upper, got lower={lower!r}, upper={upper!r}")
+        self.lower = float(lower)
+        self.upper = float(upper)
+
+    def __call__(self, value):
+        return min(max(value, self.lower), self.upper)
+
+
+class RateLimit:
+    """Limit the change of a signal over one step to ``±rate * dt``.
+
+    Parameters
+    ----------
+    rate : float
+        Maximum rate (units/s), positive; ``math.inf`` disables the limit.
+    """
+
+    def __init__(self, rate):
+        if not (rate > 0):
+            raise ValueError(f"RateLimit needs rate > 0, got rate={rate!r}")
+        self.rate = float(rate)
+
+    def __call__(self, previous, target, dt):
+        dmax = self.rate * dt
+        return previous + min(max(target - previous, -dmax), dmax)
+
+
+class SampleDelay:
+    """Pure transport delay of ``delay`` seconds implemented as a sample buffer.
+
+    The delay must be a whole number of steps of the (fixed) ``dt`` used in
+    :meth:`__call__`; the first call fixes ``dt``.
+
+    Parameters
+    ----------
+    delay : float
+        Delay in s, ``>= 0``.
+    initial : float
+        Output until the buffer has filled.
+    """
+
+    def __init__(self, delay, initial=0.0):
+        if not (math.isfinite(delay) and delay >= 0):
+            raise ValueError(f"SampleDelay needs a finite delay >= 0 s, got delay={delay!r}")
+        self.delay = float(delay)
+        self._dt = None
+        self._buf = deque()
+        self._initial = float(initial)
+
+    def reset(self, value=0.0):
+        """Fill the buffer with ``value`` (the output until new samples arrive)."""
+        self._initial = float(value)
+        self._buf.clear()
+        if self._dt is not None:
+            self._buf.extend([self._initial] * self._n)
+
+    def __call__(self, value, dt):
+        if self._dt is None:
+            n = self.delay / dt
+            self._n = int(round(n))
+            if abs(n - self._n) > 1e-6:
+                raise ValueError(f"SampleDelay: delay={self.delay} s is not a whole number of "
+                                 f"steps of dt={dt} s ({n:.6g} steps)")
+            self._dt = dt
+            self._buf.extend([self._initial] * self._n)
+        elif abs(dt - self._dt) > 1e-12 * max(1.0, self._dt):
+            raise ValueError(f"SampleDelay: dt changed from {self._dt} s to {dt} s")
+        if self._n == 0:
+            return value
+        self._buf.append(value)
+        return self._buf.popleft()
+
+
+class Actuator:
+    """Interface of the discrete actuator models (documentation base class).
+
+    Subclasses implement ``reset(value)``, ``step(cmd, dt) -> float`` and the
+    ``position`` property, and ``linear_model()`` returning the unlimited,
+    undelayed dynamics as a :class:`control.TransferFunction`.
+    """
+
+    position: float
+
+    def reset(self, value=0.0):  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def step(self, cmd, dt):  # pragma: no cover - interface
+        raise NotImplementedError
+
+    def linear_model(self):  # pragma: no cover - interface
+        raise NotImplementedError
+
+
+class FirstOrderActuator(Actuator):
+    """First-order actuator ``bandwidth / (s + bandwidth)`` with limits and delay.
+
+    Signal path: command → transport delay → magnitude limit → first-order
+    lag whose rate is limited to ``±rate_limit`` → output (kept within the
+    magnitude limit). Over one step the lag is integrated exactly under a
+    zero-order-held command, then the change is rate-limited.
+
+    Parameters
+    ----------
+    bandwidth : float
+        Pole in rad/s (default 20.2, the paper's elevator actuator).
+    position_limit : float
+        Magnitude limit in rad (default 25 deg).
+    rate_limit : float
+        Rate limit in rad/s (default 60 deg/s).
+    delay : float
+        Transport delay in s (default 0; must be a whole number of steps).
+    initial : float
+        Initial deflection, rad.
+    """
+
+    def __init__(self, bandwidth=20.2, position_limit=25.0 * DEG, rate_limit=60.0 * DEG,
+                 delay=0.0, initial=0.0):
+        if not (math.isfinite(bandwidth) and bandwidth > 0):
+            raise ValueError(f"bandwidth={bandwidth!r} rad/s must be positive")
+        self.bandwidth = float(bandwidth)
+        self.saturation = Saturation(-position_limit, position_limit)
+        self.rate = RateLimit(rate_limit)
+        self.delay = SampleDelay(delay, initial)
+        self.position = float(initial)
+        self._decay = None   # (dt, exp(-bandwidth dt))
+
+    @property
+    def position_limit(self):
+        """Magnitude limit, rad."""
+        return self.saturation.upper
+
+    @property
+    def rate_limit(self):
+        """Rate limit, rad/s."""
+        return self.rate.rate
+
+    def reset(self, value=0.0):
+        """Set the deflection (and the delay buffer) to ``value`` [rad]."""
+        self.position = self.saturation(float(value))
+        self.delay.reset(self.position)
+
+    def step(self, cmd, dt):
+        """Advance one step of ``dt`` s under command ``cmd`` [rad]; return the deflection [rad]."""
+        if not dt > 0:
+            raise ValueError(f"dt={dt!r} s must be positive")
+        c = self.saturation(self.delay(float(cmd), dt))
+        if self._decay is None or self._decay[0] != dt:
+            self._decay = (dt, math.exp(-self.bandwidth * dt))
+        target = c + (self.position - c) * self._decay[1]
+        self.position = self.saturation(self.rate(self.position, target, dt))
+        return self.position
+
+    def linear_model(self):
+        """``bandwidth / (s + bandwidth)`` as a :class:`control.TransferFunction`."""
+        return control.tf([self.bandwidth], [1.0, self.bandwidth], inputs="cmd", outputs="deflection")
+
+    def simulate(self, commands, dt):
+        """Step through a command sequence; returns the deflections, shape (n,)."""
+        return np.array([self.step(c, dt) for c in np.asarray(commands, dtype=float)])

@@ -1,0 +1,156 @@
+"""Fixed-step nonlinear simulation of the F-16 longitudinal plant (pure Python/numpy).
+
+The airframe is integrated with classical RK4 at a fixed step (default
+0.01 s = 100 Hz); the elevator actuator and the optional pitch-rate sensor
+are stepped once per sample with the command held over the step (the way
+``plant_node`` runs them). The integration runs on Python floats in book
+units internally; inputs and outputs are SI.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from sim_nodes.models.actuators import FirstOrderActuator
+from sim_nodes.models.atmosphere import FT
+from sim_nodes.models.f16 import RTOD, STATE_NAMES
+
+
+@dataclass(frozen=True)
+class SimResult:
+    """Time histories of a simulation (SI units).
+
+    Attributes
+    ----------
+    t : ndarray (n+1,), s
+    x : ndarray (n+1, 7), states ``vt m/s, alpha rad, theta rad, q rad/s, h m, x m, pow %``
+    elevator : ndarray (n+1,), actuator deflection, rad
+    elevator_cmd : ndarray (n+1,), command, rad (last entry repeats the previous)
+    q_meas : ndarray (n+1,) or None, sensor output, rad/s
+    mach : ndarray (n+1,)
+    cpu_time : float, s of process CPU time spent in the integration loop
+    """
+
+    t: np.ndarray
+    x: np.ndarray
+    elevator: np.ndarray
+    elevator_cmd: np.ndarray
+    q_meas: np.ndarray | None
+    mach: np.ndarray
+    cpu_time: float
+
+    def state(self, name):
+        """Column of ``x`` by state name."""
+        return self.x[:, STATE_NAMES.index(name)]
+
+    @property
+    def real_time_factor(self):
+        """Simulated seconds per CPU second."""
+        return float(self.t[-1] - self.t[0]) / max(self.cpu_time, 1e-12)
+
+
+def rk4_step_book(model, s, thtl, el_deg, dt):
+    """One RK4 step of the longitudinal equations in book units.
+
+    Parameters
+    ----------
+    model : F16Model
+    s : sequence of 7 floats, ``[vt ft/s, alpha, theta rad, q rad/s, h ft, x ft, pow %]``
+    thtl : throttle ; el_deg : elevator deg (both held over the step) ; dt : s
+
+    Returns
+    -------
+    list of 7 floats
+    """
+    f = model.derivatives_book
+    k1 = f(s[0], s[1], s[2], s[3], s[4], s[6], thtl, el_deg)
+    h2 = 0.5 * dt
+    s2 = [a + h2 * b for a, b in zip(s, k1)]
+    k2 = f(s2[0], s2[1], s2[2], s2[3], s2[4], s2[6], thtl, el_deg)
+    s3 = [a + h2 * b for a, b in zip(s, k2)]
+    k3 = f(s3[0], s3[1], s3[2], s3[3], s3[4], s3[6], thtl, el_deg)
+    s4 = [a + dt * b for a, b in zip(s, k3)]
+    k4 = f(s4[0], s4[1], s4[2], s4[3], s4[4], s4[6], thtl, el_deg)
+    d6 = dt / 6.0
+    return [a + d6 * (b + 2.0 * c + 2.0 * e + g) for a, b, c, e, g in zip(s, k1, k2, k3, k4)]
+
+
+def simulate(model, x0, throttle, elevator_cmd, duration, *, dt=0.01, actuator=None,
+             sensor=None, elevator0=None):
+    """Simulate the longitudinal F-16 with actuator (and optional sensor).
+
+    Parameters
+    ----------
+    model : F16Model
+    x0 : array_like (7,)
+        Initial SI state (e.g. ``TrimPoint.x``).
+    throttle : float or callable ``t -> throttle``
+        Throttle 0..1 held over each step.
+    elevator_cmd : float, callable ``t -> rad`` or array_like (n,)
+        Total elevator command (rad, positive trailing edge down) at each
+        sample ``t_k = k dt``.
+    duration : float
+        s; ``n = round(duration / dt)`` steps.
+    dt : float
+        Fixed step, s (default 0.01 = 100 Hz).
+    actuator : object with ``reset(value)`` and ``step(cmd, dt)``, optional
+        Default :class:`FirstOrderActuator` (20.2 rad/s, ±25 deg, 60 deg/s).
+    sensor : object with ``reset(value)`` and ``step(true, dt)``, optional
+        Pitch-rate sensor; when given, ``q_meas`` is filled.
+    elevator0 : float, optional
+        Initial deflection, rad (default: the first command).
+
+    Returns
+    -------
+    SimResult
+    """
+    if not (dt > 0 and duration > 0):
+        raise ValueError(f"need dt > 0 and duration > 0, got dt={dt!r}, duration={duration!r}")
+    n = int(round(duration / dt))
+    t = np.arange(n + 1) * dt
+    if callable(elevator_cmd):
+        cmd = np.array([float(elevator_cmd(tk)) for tk in t[:-1]])
+    else:
+        cmd = np.broadcast_to(np.asarray(elevator_cmd, dtype=float), (n,)).copy() \
+            if np.ndim(elevator_cmd) == 0 else np.asarray(elevator_cmd, dtype=float)
+        if cmd.shape != (n,):
+            raise ValueError(f"elevator_cmd has shape {cmd.shape}, expected ({n},) for "
+                             f"duration={duration} s at dt={dt} s")
+    thr = (np.array([float(throttle(tk)) for tk in t[:-1]]) if callable(throttle)
+           else np.full(n, float(throttle)))
+    act = actuator if actuator is not None else FirstOrderActuator()
+    act.reset(cmd[0] if elevator0 is None else elevator0)
+    x0 = np.asarray(x0, dtype=float)
+    if x0.shape != (7,):
+        raise ValueError(f"x0 has shape {x0.shape}, expected (7,)")
+    s = [x0[0] / FT, x0[1], x0[2], x0[3], x0[4] / FT, x0[5] / FT, x0[6]]
+    traj = np.empty((n + 1, 7))
+    el = np.empty(n + 1)
+    qm = np.empty(n + 1) if sensor is not None else None
+    if sensor is not None:
+        sensor.reset(x0[3])
+        qm[0] = x0[3]
+    traj[0] = s
+    el[0] = act.position
+    cmd_l = cmd.tolist()
+    thr_l = thr.tolist()
+    c0 = time.process_time()
+    for k in range(n):
+        # deflection held over the step: the actuator output at the start of it
+        el_deg = el[k] * RTOD
+        s = rk4_step_book(model, s, thr_l[k], el_deg, dt)
+        traj[k + 1] = s
+        el[k + 1] = act.step(cmd_l[k], dt)
+        if sensor is not None:
+            qm[k + 1] = sensor.step(s[3], dt)
+    cpu = time.process_time() - c0
+    traj[:, 0] *= FT
+    traj[:, 4] *= FT
+    traj[:, 5] *= FT
+    mach = np.array([model.air_data(v, h)[0] for v, h in zip(traj[:, 0], traj[:, 4])])
+    cmd_full = np.append(cmd, cmd[-1])
+    return SimResult(t=t, x=traj, elevator=el, elevator_cmd=cmd_full, q_meas=qm, mach=mach,
+                     cpu_time=cpu)
