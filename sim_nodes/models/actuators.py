@@ -201,3 +201,133 @@ class FirstOrderActuator(Actuator):
     def simulate(self, commands, dt):
         """Step through a command sequence; returns the deflections, shape (n,)."""
         return np.array([self.step(c, dt) for c in np.asarray(commands, dtype=float)])
+
+
+# --------------------------------------------------------------------------
+# HL-20 (paper 2): 2nd-order dynamics -> magnitude limit -> rate limit -> Padé delay
+# --------------------------------------------------------------------------
+class PadeDelay:
+    """First-order Padé approximation of a transport delay ``T``: ``(1 - s T/2) / (1 + s T/2)``.
+
+    Realisation ``x' = -(2/T) x + u``, ``y = (4/T) x - u``; stepped exactly
+    under a zero-order-held input. Unit DC gain, phase ``-2 atan(w T / 2)``.
+
+    Parameters
+    ----------
+    delay : float
+        ``T`` in s, > 0.
+    initial : float
+        Steady-state input/output value at start.
+    """
+
+    def __init__(self, delay=0.005, initial=0.0):
+        if not (math.isfinite(delay) and delay > 0):
+            raise ValueError(f"PadeDelay needs a finite delay > 0 s, got delay={delay!r}")
+        self.delay = float(delay)
+        self._a = 2.0 / self.delay
+        self._disc = None   # (dt, exp(-a dt))
+        self.reset(initial)
+
+    def reset(self, value=0.0):
+        """Steady state at ``value`` (output = input = value)."""
+        self.state = float(value) / self._a
+        self.output = float(value)
+
+    def step(self, value, dt):
+        """Advance ``dt`` s with input ``value`` held; return the output at ``t + dt``."""
+        if not dt > 0:
+            raise ValueError(f"dt={dt!r} s must be positive")
+        if self._disc is None or self._disc[0] != dt:
+            self._disc = (dt, math.exp(-self._a * dt))
+        e = self._disc[1]
+        self.state = e * self.state + (1.0 - e) / self._a * float(value)
+        self.output = 2.0 * self._a * self.state - float(value)
+        return self.output
+
+    def linear_model(self):
+        """``(1 - s T/2) / (1 + s T/2)`` as a :class:`control.TransferFunction`."""
+        T = self.delay
+        return control.tf([-T / 2.0, 1.0], [T / 2.0, 1.0], inputs="u", outputs="y")
+
+    def phase(self, omega):
+        """Analytic phase ``-2 atan(omega T / 2)`` [rad] at ``omega`` [rad/s]."""
+        return -2.0 * np.arctan(np.asarray(omega, dtype=float) * self.delay / 2.0)
+
+
+class SecondOrderActuator(Actuator):
+    """HL-20 surface actuator: ``wn^2 / (s^2 + 2 zeta wn s + wn^2)`` -> magnitude limit -> rate limit -> Padé delay.
+
+    The second-order dynamics are stepped exactly (zero-order-held command,
+    matrix exponential); their output is clipped to ``±position_limit``, then
+    rate limited to ``±rate_limit`` per second, then passed through the
+    first-order Padé delay (:class:`PadeDelay`).
+
+    Parameters
+    ----------
+    wn : float
+        Natural frequency, rad/s (default 30).
+    zeta : float
+        Damping ratio (default 0.7).
+    position_limit : float
+        rad (default 30 deg).
+    rate_limit : float
+        rad/s (default 60 deg/s).
+    delay : float
+        s (default 0.005, the paper's value).
+    initial : float
+        Initial deflection, rad.
+    """
+
+    def __init__(self, wn=30.0, zeta=0.7, position_limit=30.0 * DEG, rate_limit=60.0 * DEG,
+                 delay=0.005, initial=0.0):
+        if not (math.isfinite(wn) and wn > 0):
+            raise ValueError(f"wn={wn!r} rad/s must be positive")
+        if not (math.isfinite(zeta) and zeta > 0):
+            raise ValueError(f"zeta={zeta!r} must be positive")
+        self.wn = float(wn)
+        self.zeta = float(zeta)
+        self.saturation = Saturation(-position_limit, position_limit)
+        self.rate = RateLimit(rate_limit)
+        self.pade = PadeDelay(delay)
+        self._disc = None
+        self.reset(initial)
+
+    def reset(self, value=0.0):
+        """Steady state at deflection ``value`` [rad] (clipped to the limit)."""
+        v = self.saturation(float(value))
+        self._x = np.array([v, 0.0])
+        self._limited = v
+        self.pade.reset(v)
+        self.position = v
+
+    def _matrices(self, dt):
+        if self._disc is None or self._disc[0] != dt:
+            from scipy.linalg import expm
+
+            w, z = self.wn, self.zeta
+            M = np.zeros((3, 3))
+            M[:2, :2] = [[0.0, 1.0], [-w * w, -2.0 * z * w]]
+            M[1, 2] = w * w
+            E = expm(M * dt)
+            self._disc = (dt, E[:2, :2], E[:2, 2])
+        return self._disc[1], self._disc[2]
+
+    def step(self, cmd, dt):
+        """Advance one step of ``dt`` s under command ``cmd`` [rad]; return the deflection [rad]."""
+        if not dt > 0:
+            raise ValueError(f"dt={dt!r} s must be positive")
+        Ad, Bd = self._matrices(dt)
+        self._x = Ad @ self._x + Bd * float(cmd)
+        self._limited = self.rate(self._limited, self.saturation(float(self._x[0])), dt)
+        self.position = self.pade.step(self._limited, dt)
+        return self.position
+
+    def linear_model(self):
+        """Second-order dynamics times the Padé delay (no limits), :class:`control.TransferFunction`."""
+        w, z = self.wn, self.zeta
+        g = control.tf([w * w], [1.0, 2.0 * z * w, w * w]) * self.pade.linear_model()
+        return control.tf(g.num, g.den, inputs="cmd", outputs="deflection")
+
+    def simulate(self, commands, dt):
+        """Step through a command sequence; returns the deflections, shape (n,)."""
+        return np.array([self.step(c, dt) for c in np.asarray(commands, dtype=float)])

@@ -99,3 +99,75 @@ def pitch_rate_sensor(corner=100.0, bias=0.0, noise_std=0.0, seed=0):
     """
     return FirstOrderSensor(corner=corner, bias=bias, noise_std=noise_std, seed=seed,
                             name="pitch_rate", units="rad/s")
+
+
+class ColouredNoiseSensor:
+    """HL-20 sensor (paper 2): first-order coloured filter, bias, band-limited white noise.
+
+    ``y = K / (s + K) [x + nu] + b`` where ``nu`` is Gaussian white noise
+    sampled every ``noise_sample_time`` s (default 0.01) and held in between,
+    with variance ``noise_power / noise_sample_time`` (the band-limited
+    white-noise convention of the paper's Simulink block), drawn from
+    ``np.random.default_rng(seed)``. The filter is stepped exactly under the
+    held input, so the noise reaching ``y`` is coloured by the corner ``K``.
+
+    Parameters
+    ----------
+    corner : float
+        ``K`` in rad/s, > 0.
+    bias : float
+        ``b`` (signal units).
+    noise_power : float
+        Power spectral density height (signal units^2 s); 0 disables noise.
+    noise_sample_time : float
+        s, > 0.
+    seed : int or None
+    """
+
+    def __init__(self, corner=50.0, bias=0.0, noise_power=0.0, noise_sample_time=0.01, seed=0,
+                 name="sensor", units=""):
+        if not (math.isfinite(corner) and corner > 0):
+            raise ValueError(f"corner={corner!r} rad/s must be finite and positive")
+        if not (math.isfinite(noise_power) and noise_power >= 0):
+            raise ValueError(f"noise_power={noise_power!r} must be finite and >= 0")
+        if not (math.isfinite(noise_sample_time) and noise_sample_time > 0):
+            raise ValueError(f"noise_sample_time={noise_sample_time!r} s must be positive")
+        if not math.isfinite(bias):
+            raise ValueError(f"bias={bias!r} must be finite")
+        self.corner = float(corner)
+        self.bias = float(bias)
+        self.noise_power = float(noise_power)
+        self.noise_sample_time = float(noise_sample_time)
+        self.noise_std = math.sqrt(self.noise_power / self.noise_sample_time)
+        self.seed = seed
+        self.name = name
+        self.units = units
+        self.reset(0.0)
+
+    def reset(self, value=0.0):
+        """Filter state to ``value``, time to 0, re-seed the generator (same noise sequence again)."""
+        self.state = float(value)
+        self.time = 0.0
+        self._rng = np.random.default_rng(self.seed)
+        self._sample_index = -1
+        self.noise = 0.0
+
+    def _noise_now(self):
+        k = int(math.floor(self.time / self.noise_sample_time + 1e-9))
+        while self._sample_index < k:
+            self.noise = self.noise_std * float(self._rng.standard_normal()) if self.noise_std > 0 else 0.0
+            self._sample_index += 1
+        return self.noise
+
+    def step(self, true_value, dt):
+        """Advance ``dt`` s (true value and the current noise sample held); return the measurement."""
+        if not dt > 0:
+            raise ValueError(f"dt={dt!r} s must be positive")
+        u = float(true_value) + self._noise_now()
+        self.state += -math.expm1(-self.corner * dt) * (u - self.state)
+        self.time += dt
+        return self.state + self.bias
+
+    def measure(self, true_values, dt):
+        """Step through a sequence of true values; returns the measurements, shape (n,)."""
+        return np.array([self.step(v, dt) for v in np.asarray(true_values, dtype=float)])
