@@ -309,3 +309,239 @@ def match_eigenvalues(ref, other):
     rel = np.abs(oth - ref_s) / np.maximum(np.abs(ref_s), floor)
     order = np.argsort(-np.abs(ref_s))
     return ref_s[order], oth[order], rel[order]
+
+
+# ---------------------------------------------------------------------------
+# LFT-LPV model: family -> polynomial fit in Mach -> LFT -> reduction
+# ---------------------------------------------------------------------------
+def mach_block(mach_grid: Sequence[float] = MACH_GRID):
+    """Scheduling block for Mach, normalised over the span of ``mach_grid``."""
+    from lpv_design.lft import Block
+
+    lo, hi = float(min(mach_grid)), float(max(mach_grid))
+    return Block.scheduling("mach", center=0.5 * (lo + hi), half_range=0.5 * (hi - lo), units="1")
+
+
+def build_family(mach_grid: Sequence[float] = MACH_GRID, trajectory: ReferenceTrajectory = DEFAULT_TRAJECTORY,
+                 config: H.HL20Config | None = None):
+    """Nominal trims and LFT-LTI plants along the trajectory.
+
+    Returns
+    -------
+    (trims, systems) : list of TrimPoint, list of LFTSystem (one per Mach)
+    """
+    trims = [trim(m, trajectory, None, config) for m in mach_grid]
+    return trims, [lft_lti(t, config) for t in trims]
+
+
+@dataclass(frozen=True, eq=False)
+class HL20LPVModel:
+    """Fitted LFT-LPV model and its provenance.
+
+    Attributes
+    ----------
+    lft : LFTSystem
+        Reduced model: blocks ``mach`` (scheduling) then the uncertainty blocks.
+    fit : lpv_design.modeling.fit.PolynomialFit
+    order : int, polynomial order in Mach
+    mach_grid : tuple of float
+    trims : tuple of TrimPoint
+    naive_mach_order : int
+        Mach repetitions of the monomial-by-monomial realisation
+        (``sum_k k * rank(C_k)``), before any factoring or reduction.
+    unreduced : dict
+        Block sizes of the LFT assembled from the fitted polynomial before
+        the n-D Kalman reduction (``states``, ``mach`` naive, uncertainty blocks).
+    reduced : dict
+        Block sizes after reduction.
+    """
+
+    lft: object
+    fit: object
+    order: int
+    mach_grid: tuple
+    trims: tuple
+    naive_mach_order: int
+    unreduced: dict
+    reduced: dict
+
+
+def fit_lpv(order: int, mach_grid: Sequence[float] = MACH_GRID,
+            trajectory: ReferenceTrajectory = DEFAULT_TRAJECTORY, config: H.HL20Config | None = None,
+            family=None) -> HL20LPVModel:
+    """Coefficient-by-coefficient least-squares fit in Mach and LFT construction.
+
+    Parameters
+    ----------
+    order : int
+        Polynomial order in normalised Mach (2 or 3 in the paper).
+    mach_grid : sequence of float
+        At least ``order + 1`` Mach numbers on the trajectory.
+    family : (trims, systems), optional
+        Output of :func:`build_family` to reuse.
+
+    Returns
+    -------
+    HL20LPVModel
+    """
+    from lpv_design.modeling.fit import fit_polynomial_lpv
+    from lpv_design.modeling.polynomial import naive_order
+
+    if int(order) != order or order < 1:
+        raise ValueError(f"order={order!r}: must be an integer >= 1")
+    if len(mach_grid) < order + 1:
+        raise ValueError(f"mach_grid has {len(mach_grid)} points; order {order} needs >= {order + 1}")
+    trims, systems = build_family(mach_grid, trajectory, config) if family is None else family
+    blk = mach_block(mach_grid)
+    monomials = [(k,) for k in range(order + 1)]
+    fit = fit_polynomial_lpv(np.asarray(mach_grid, float)[:, None], systems, [blk], monomials)
+    ref = systems[0]
+    unreduced = {"states": ref.nstates, "mach": naive_order(fit.coefficients),
+                 **{b.name: b.size for b in ref.blocks}}
+    reduced = {"states": fit.lft.nstates, **{b.name: 0 for b in ref.blocks}}
+    reduced.update({b.name: b.size for b in fit.lft.blocks})
+    reduced.setdefault("mach", 0)
+    return HL20LPVModel(fit.lft, fit, int(order), tuple(float(m) for m in mach_grid), tuple(trims),
+                        naive_order(fit.coefficients), unreduced, reduced)
+
+
+def evaluate_lpv(model_lft, mach, delta: Mapping[str, float] | None = None):
+    """State-space matrices (A, B, C, D) of the LFT-LPV model at ``mach`` and normalised ``delta``."""
+    vals = {"mach": float(mach)}
+    names = {b.name for b in model_lft.blocks}
+    for k, v in (delta or {}).items():
+        if k not in H.UNCERTAIN_PARAMETERS:
+            raise KeyError(f"delta: unknown uncertainty {k!r}; expected one of {H.UNCERTAIN_PARAMETERS}")
+        if k in names:          # blocks removed by the reduction have no effect
+            vals[k] = float(v)
+    cl = model_lft.close(vals)
+    if cl.blocks:
+        cl = cl.close({b.name: 0.0 for b in cl.blocks})
+    return cl.A, cl.B, cl.C, cl.D
+
+
+def direct_model(mach, delta: Mapping[str, float] | None = None, retrim=False,
+                 trajectory: ReferenceTrajectory = DEFAULT_TRAJECTORY, config: H.HL20Config | None = None):
+    """Direct linearisation of the perturbed nonlinear model at ``mach``.
+
+    ``retrim=False``: at the nominal trim (the operating point the LFT-LTI
+    plants are built at, so only the fit error is measured);
+    ``retrim=True``: trimmed again with the perturbation (the paper's LTI_Delta,
+    which also contains the trim shift).
+    """
+    tp = trim(mach, trajectory, delta if retrim else None, config)
+    return linearize_direct(tp.x, tp.u, delta, config)
+
+
+def eigen_errors(model_lft, machs, deltas, retrim=False, trajectory=DEFAULT_TRAJECTORY, config=None):
+    """Largest relative eigenvalue error of the LFT-LPV model vs direct linearisations.
+
+    Returns
+    -------
+    list of dict(mach, delta, max_rel_error, eig_direct, eig_lpv)
+    """
+    rows = []
+    for m in machs:
+        for d in deltas:
+            A_ref = direct_model(m, d, retrim, trajectory, config)[0]
+            A_lpv = evaluate_lpv(model_lft, m, d)[0]
+            r, o, rel = match_eigenvalues(np.linalg.eigvals(A_ref), np.linalg.eigvals(A_lpv))
+            rows.append({"mach": float(m), "delta": dict(d), "max_rel_error": float(rel.max()),
+                         "eig_direct": r, "eig_lpv": o})
+    return rows
+
+
+def closure_check(mach, values=(0.2, -0.2, 0.4, -0.4), trajectory=DEFAULT_TRAJECTORY, config=None,
+                  random_directions=0, seed=0):
+    """Paper Fig. IV-4 check: LFT-LTI closed at Delta vs direct perturbed linearisation.
+
+    Both at the nominal trim of ``mach``. Uniform perturbations ``values``
+    (all eight parameters equal) plus ``random_directions`` random vectors of
+    norm ``max|values|`` (seeded).
+
+    Returns
+    -------
+    list of dict(delta, max_rel_error, eig_nominal, eig_closed, eig_direct)
+    """
+    tp = trim(mach, trajectory, None, config)
+    sys = lft_lti(tp, config)
+    eig_nom = np.linalg.eigvals(sys.A)
+    deltas = [uniform_delta(v) for v in values]
+    rng = np.random.default_rng(seed)
+    amp = max(abs(v) for v in values)
+    for _ in range(random_directions):
+        deltas.append({p: float(v) for p, v in zip(H.UNCERTAIN_PARAMETERS, rng.uniform(-amp, amp, 8))})
+    out = []
+    for d in deltas:
+        A_cl = close_delta(sys, d)[0]
+        A_dir = linearize_direct(tp.x, tp.u, d, config)[0]
+        r, o, rel = match_eigenvalues(np.linalg.eigvals(A_dir), np.linalg.eigvals(A_cl))
+        out.append({"delta": d, "max_rel_error": float(rel.max()), "eig_nominal": eig_nom,
+                    "eig_closed": o, "eig_direct": r})
+    return out
+
+
+# ---------------------------------------------------------------------------
+# modal data and frequency responses (computation only; plots in hl20_figures)
+# ---------------------------------------------------------------------------
+def sorted_poles(A):
+    """Eigenvalues sorted by decreasing modulus, positive imaginary part first within a pair."""
+    ev = np.linalg.eigvals(A)
+    return ev[np.lexsort((-ev.imag, -np.round(np.abs(ev), 12)))]
+
+
+def modal_table(machs, lpv_models: Mapping[str, object], delta=None, trajectory=DEFAULT_TRAJECTORY,
+                config=None):
+    """Poles, natural frequencies and damping vs Mach for the direct LTI and each LPV model.
+
+    Returns
+    -------
+    dict: ``{"mach": (n,), label: {"poles": (n, 5) complex, "wn": (n, 5), "zeta": (n, 5)}}``
+    with label ``"LTI"`` for the direct linearisation (nominal trim).
+    """
+    out = {"mach": np.asarray(machs, float)}
+    srcs = {"LTI": lambda m: direct_model(m, delta, False, trajectory, config)[0]}
+    for name, lft in lpv_models.items():
+        srcs[name] = (lambda lf: (lambda m: evaluate_lpv(lf, m, delta)[0]))(lft)
+    ref_poles = None
+    for name, fun in srcs.items():
+        poles = []
+        for i, m in enumerate(machs):
+            ev = sorted_poles(fun(m))
+            if ref_poles is not None:       # same ordering as the LTI reference
+                r, c = linear_sum_assignment(np.abs(ref_poles[i][:, None] - ev[None, :]))
+                ev = ev[c[np.argsort(r)]]
+            poles.append(ev)
+        poles = np.array(poles)
+        if ref_poles is None:
+            ref_poles = poles
+        wn = np.abs(poles)
+        out[name] = {"poles": poles, "wn": wn, "zeta": -poles.real / np.where(wn > 0, wn, 1.0)}
+    return out
+
+
+def frequency_responses(machs, lpv_models: Mapping[str, object], outputs=("q", "nz", "alpha"), delta=None,
+                        omega=None, trajectory=DEFAULT_TRAJECTORY, config=None):
+    """|G(j w)| from delta_ele to ``outputs`` for the direct LTI and each LPV model.
+
+    Returns
+    -------
+    dict: ``{"omega": (k,), "outputs": tuple, mach: {label: (len(outputs), k) magnitudes}}``
+    """
+    omega = np.logspace(-3, 2, 300) if omega is None else np.asarray(omega, float)
+    idx = [H.OUTPUTS.index(o) for o in outputs]
+    res = {"omega": omega, "outputs": tuple(outputs)}
+
+    def mag(A, B, C, D):
+        n = A.shape[0]
+        out = np.empty((len(idx), len(omega)))
+        for k, w in enumerate(omega):
+            g = C[idx] @ np.linalg.solve(1j * w * np.eye(n) - A, B[:, [-1]]) + D[idx][:, [-1]]
+            out[:, k] = np.abs(g[:, 0])
+        return out
+
+    for m in machs:
+        res[float(m)] = {"LTI": mag(*direct_model(m, delta, False, trajectory, config))}
+        for name, lft in lpv_models.items():
+            res[float(m)][name] = mag(*evaluate_lpv(lft, m, delta))
+    return res
