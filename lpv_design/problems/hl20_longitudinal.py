@@ -396,13 +396,56 @@ def fit_lpv(order: int, mach_grid: Sequence[float] = MACH_GRID,
     monomials = [(k,) for k in range(order + 1)]
     fit = fit_polynomial_lpv(np.asarray(mach_grid, float)[:, None], systems, [blk], monomials)
     ref = systems[0]
+    lft = restore_state_basis(fit.lft, fit.coefficients[(0,)], ref)
     unreduced = {"states": ref.nstates, "mach": naive_order(fit.coefficients),
                  **{b.name: b.size for b in ref.blocks}}
-    reduced = {"states": fit.lft.nstates, **{b.name: 0 for b in ref.blocks}}
-    reduced.update({b.name: b.size for b in fit.lft.blocks})
+    reduced = {"states": lft.nstates, **{b.name: 0 for b in ref.blocks}}
+    reduced.update({b.name: b.size for b in lft.blocks})
     reduced.setdefault("mach", 0)
-    return HL20LPVModel(fit.lft, fit, int(order), tuple(float(m) for m in mach_grid), tuple(trims),
+    return HL20LPVModel(lft, fit, int(order), tuple(float(m) for m in mach_grid), tuple(trims),
                         naive_order(fit.coefficients), unreduced, reduced)
+
+
+def restore_state_basis(lft, constant_term, like, tol=1e-9):
+    """Undo a state similarity applied by the order reduction (keeps physical state names true).
+
+    The reduced model ``lft`` has ``M' = diag(T^-1, S) M diag(T, S^-1)`` for a
+    state similarity ``T`` (block channels transformed by ``S``). Its
+    parameter-free part satisfies ``C'_y = C_y0 T`` with ``C_y0`` the physical
+    output rows of ``constant_term`` (the fitted polynomial at theta = 0), so
+    ``T`` follows by least squares; the result is checked on the whole
+    parameter-free part ``[[A, B_u], [C_y, D_yu]]``.
+
+    Raises
+    ------
+    ValueError
+        If ``lft`` has fewer states than ``like`` or the recovered ``T`` does not
+        reproduce the parameter-free part to ``tol`` (relative).
+    """
+    from lpv_design.lft import LFTSystem
+
+    n = like.nstates
+    if lft.nstates != n:
+        raise ValueError(f"reduced model has {lft.nstates} states, expected {n}: cannot restore names")
+    P0 = np.asarray(constant_term, float)
+    rows_y = slice(n + like.n_block_out, P0.shape[0])
+    cols_u = slice(n + like.n_block_in, P0.shape[1])
+    A0, Bu0 = P0[:n, :n], P0[:n, cols_u]
+    Cy0, Dyu0 = P0[rows_y, :n], P0[rows_y, cols_u]
+    nbo, nbi = lft.n_block_out, lft.n_block_in
+    Cy1 = lft.C[nbo:]
+    T = np.linalg.lstsq(Cy0, Cy1, rcond=None)[0]
+    Ti = np.linalg.inv(T)
+    A = T @ lft.A @ Ti
+    B = T @ lft.B
+    C = lft.C @ Ti
+    ref = np.block([[A0, Bu0], [Cy0, Dyu0]])
+    got = np.block([[A, B[:, nbi:]], [C[nbo:], lft.D[nbo:, nbi:]]])
+    err = np.max(np.abs(got - ref)) / max(1.0, np.max(np.abs(ref)))
+    if err > tol:
+        raise ValueError(f"restore_state_basis: the reduction was not a pure state similarity "
+                         f"(relative mismatch {err:.3e} > {tol:g})")
+    return LFTSystem(A, B, C, lft.D, lft.blocks, lft.inputs, lft.outputs, like.states, lft.dt)
 
 
 def evaluate_lpv(model_lft, mach, delta: Mapping[str, float] | None = None):
@@ -545,3 +588,78 @@ def frequency_responses(machs, lpv_models: Mapping[str, object], outputs=("q", "
         for name, lft in lpv_models.items():
             res[float(m)][name] = mag(*evaluate_lpv(lft, m, delta))
     return res
+
+
+# ---------------------------------------------------------------------------
+# CLI builder (lpv-design model hl20)
+# ---------------------------------------------------------------------------
+VALIDATION_DELTAS = ({}, {p: 0.2 for p in H.UNCERTAIN_PARAMETERS}, {p: -0.2 for p in H.UNCERTAIN_PARAMETERS})
+
+
+def model_report(mdl: HL20LPVModel, trajectory=DEFAULT_TRAJECTORY, config=None):
+    """Measured numbers of a fitted model (JSON-friendly).
+
+    Eigenvalue errors of the extracted LFT-LTI models against direct
+    linearisations at grid and off-grid Mach, Delta in {0, +0.2, -0.2}
+    (all eight parameters), both at the nominal trim (fit error) and
+    re-trimmed with the perturbation (fit + trim effect, the paper's LTI_Delta);
+    the LFT closure check at +-0.2 / +-0.4; block sizes before/after reduction.
+    """
+    def worst(machs, retrim):
+        return float(max(r["max_rel_error"] for r in eigen_errors(mdl.lft, machs, VALIDATION_DELTAS, retrim,
+                                                                  trajectory, config)))
+
+    off = tuple(m for m in MACH_OFF_GRID if min(mdl.mach_grid) < m < max(mdl.mach_grid))
+    closure = max(r["max_rel_error"] for m in (mdl.mach_grid[1], mdl.mach_grid[-2])
+                  for r in closure_check(m, trajectory=trajectory, config=config))
+    ref_blocks = [b for b in mdl.fit.lft.blocks if not b.is_scheduling]
+    return {
+        "fit_order": mdl.order,
+        "mach_grid": list(mdl.mach_grid),
+        "mach_off_grid": list(off),
+        "eig_max_rel_error": {"grid": worst(mdl.mach_grid, False), "off_grid": worst(off, False)},
+        "eig_max_rel_error_retrimmed": {"grid": worst(mdl.mach_grid, True), "off_grid": worst(off, True)},
+        "closure_max_rel_error": float(closure),
+        "mach_repetitions": int(mdl.reduced.get("mach", 0)),
+        "mach_repetitions_unreduced": int(mdl.unreduced["mach"]),
+        "delta_channels": int(sum(b.size for b in ref_blocks)),
+        "delta_channels_unreduced": int(H.N_CHANNELS),
+        "unreduced": dict(mdl.unreduced),
+        "reduced": dict(mdl.reduced),
+        "fit_max_abs_residual": float(np.max(mdl.fit.max_abs)),
+        "trim": [t.as_dict() for t in mdl.trims],
+    }
+
+
+def build_model(args):
+    """Builder for ``lpv-design model hl20`` (:data:`lpv_design.commands.model.BUILDERS`).
+
+    Parameters
+    ----------
+    args : argparse.Namespace
+        Uses ``args.fit_order`` (2 or 3).
+
+    Returns
+    -------
+    (LFTSystem, extra, meta) : the reduced LFT-LPV model, the summary numbers
+    of :func:`model_report` (printed with ``--json``), and file metadata
+    (trajectory, uncertainty ranges, trim table).
+    """
+    order = int(getattr(args, "fit_order", 3))
+    mdl = fit_lpv(order)
+    extra = model_report(mdl)
+    cfg = H.HL20Config()
+    tr = DEFAULT_TRAJECTORY
+    meta = {
+        "source": "NASA TM-4302 subsonic HL-20 aerodynamics; paper 2 (SPEC.md section 5) method",
+        "trajectory": {"kind": "equilibrium glide h(M) = h_low + slope (M - mach_low)",
+                       "mach_low": tr.mach_low, "mach_high": tr.mach_high, "h_low_m": tr.h_low,
+                       "slope_m": tr.slope},
+        "speed_brake_rad": float(cfg.speed_brake),
+        "uncertainty_ranges": {k: float(getattr(cfg.ranges, k)) for k in H.UNCERTAIN_PARAMETERS},
+        "uncertainty_units": {"xcg": "m", "ycg": "m", "zcg": "m", "iyy": "relative", "mass": "relative",
+                              "cl": "relative", "cd": "relative", "cm": "relative"},
+        "fit_order": order,
+        "trim_table": extra["trim"],
+    }
+    return mdl.lft, extra, meta
