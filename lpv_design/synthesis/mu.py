@@ -212,6 +212,12 @@ class _Structure:
     def identity_pad(self) -> bool:
         return self.p == self.n and self.m == self.n
 
+    @functools.cached_property
+    def info(self):
+        """Per block (code, slice, start, stop); code 0 full, 1 real scalar, 2 complex scalar."""
+        codes = {"complex_full": 0, "real_scalar": 1, "complex_scalar": 2}
+        return tuple((codes[b.kind], sl, sl.start, sl.stop) for b, sl in zip(self.blocks, self.slices()))
+
     def pad(self, M: np.ndarray) -> np.ndarray:
         if self.identity_pad:
             return np.array(M, dtype=complex)
@@ -684,19 +690,20 @@ def _align(a, w, st, real_sign: bool):
     """Structured Delta (padded, n x n) aligning a (M-output side) with w (M-input side)."""
     n = st.n
     Delta = np.zeros((n, n), dtype=complex)
-    for b, sl in zip(st.blocks, st.slices()):
+    for code, sl, i0, i1 in st.info:
         ai, wi = a[sl], w[sl]
-        if b.kind == "complex_full":
-            na, nw = np.sqrt(np.vdot(ai, ai).real), np.sqrt(np.vdot(wi, wi).real)
-            if na > _TINY and nw > _TINY:
-                Delta[sl, sl] = np.outer(wi, ai.conj()) / (na * nw)
+        if code == 0:  # complex full
+            na2, nw2 = np.vdot(ai, ai).real, np.vdot(wi, wi).real
+            if na2 > _TINY and nw2 > _TINY:
+                Delta[sl, sl] = np.outer(wi, ai.conj()) / np.sqrt(na2 * nw2)
         else:
             s = np.vdot(ai, wi)  # a^H w
-            if b.kind == "real_scalar" and real_sign:
+            if code == 1 and real_sign:
                 q = 1.0 if s.real >= 0 else -1.0
             else:
                 q = s / abs(s) if abs(s) > _TINY else 1.0
-            Delta[sl, sl] = q * np.eye(sl.stop - sl.start)
+            idx = np.arange(i0, i1)
+            Delta[idx, idx] = q
     return Delta
 
 
@@ -707,9 +714,11 @@ def _power(Mp, st, a, w, real_sign, maxit, target):
         Delta = _align(a, w, st, real_sign)
         if not real_sign:
             ev = np.linalg.eigvals(Mp @ Delta)
-            r = float(np.max(np.abs(ev))) if ev.size else 0.0
+            aev = np.abs(ev)
+            j = int(np.argmax(aev))
+            r = float(aev[j])
             if r > best:
-                best, bestD = r, Delta * np.exp(-1j * np.angle(ev[np.argmax(np.abs(ev))]))
+                best, bestD = r, Delta * (np.conj(ev[j]) / r)
             if best >= target * (1 - 1e-9):
                 break
         b = Delta @ a
@@ -916,7 +925,7 @@ def mu_bounds(M: Any, blocks: Iterable[Any], *, method: str = "auto", tol: float
         if lower:
             lo, Dp = _lower(Mp, st, None, up, maxit, dvec=eng[1], svd=eng[2])
     if lo > up:
-        if lo > up * (1 + 1e-7) + 1e-12:
+        if lo > up * (1 + 1e-7) + 1e-12 * max(1.0, up):
             raise SynthesisError(f"mu bounds inconsistent: lower {lo:.10g} > upper {up:.10g} "
                                  f"(method {meth}); numerical trouble in M (norm {np.linalg.norm(M):.3e})")
         lo = up
@@ -962,6 +971,8 @@ def mu_sweep(freq_response: Any, omegas: Any, blocks: Iterable[Any], *, method: 
         bad = np.argwhere(~np.isfinite(F))[0]
         raise LPVError(f"freq_response has a non-finite entry at index {tuple(int(i) for i in bad)}")
     F = F.astype(complex, copy=False)
+    if st.ab13md_ok and method in ("auto", "ab13md") and st.n > 1:
+        return _sweep_ab13md(F, w, st, warm_start, lower, reference_block, maxit)
     x = None
     pts, times = [], []
     for k in range(w.size):
@@ -975,6 +986,117 @@ def mu_sweep(freq_response: Any, omegas: Any, blocks: Iterable[Any], *, method: 
     return MuResult(omega=w, upper=np.array([p.upper for p in pts]), lower=np.array([p.lower for p in pts]),
                     d=tuple(p.d for p in pts), g=tuple(p.g for p in pts), times=np.array(times),
                     methods=tuple(p.method for p in pts), blocks=bl, points=tuple(pts))
+
+
+def _sweep_ab13md(F, w, st, warm_start, lower, reference_block, maxit) -> MuResult:
+    """Vectorised sweep for ab13md structures.
+
+    ab13md is called per frequency (warm started); certification (batched SVD or
+    Hermitian eigenvalues) and the first lower-bound candidate (batched alignment
+    from the scaled singular vectors + batched eigenvalues) are done for all
+    frequencies at once; frequencies whose candidate does not reach the upper
+    bound (or structures with real blocks) get the full per-point power iteration.
+    """
+    import slycot
+
+    nw, n = F.shape[0], st.n
+    bl = st.blocks
+    t_start = time.perf_counter()
+    Fp = np.zeros((nw, n, n), dtype=complex)
+    if st.identity_pad:
+        Fp[:] = F
+    else:
+        Fp[:, st.row_map[:, None], st.col_map[None, :]] = F
+    Dv = np.empty((nw, n))
+    Gv = np.empty((nw, n))
+    eng = np.empty(nw)
+    t_call = np.empty(nw)
+    x = None
+    for k in range(nw):
+        t0 = time.perf_counter()
+        try:
+            if warm_start and x is not None:
+                eng[k], Dv[k], Gv[k], xo = slycot.ab13md(Fp[k], st.nblock, st.itype, x)
+            else:
+                eng[k], Dv[k], Gv[k], xo = slycot.ab13md(Fp[k], st.nblock, st.itype)
+        except Exception as exc:
+            raise SynthesisError(f"ab13md failed at omega={w[k]:.6g} rad/s (nblock={st.nblock.tolist()}, "
+                                 f"itype={st.itype.tolist()}): {exc}") from exc
+        if xo.size and np.all(np.isfinite(xo)):
+            x = xo
+        t_call[k] = time.perf_counter() - t0
+    t_post0 = time.perf_counter()
+    if not np.all(np.isfinite(Dv)) or np.any(Dv <= 0):
+        k = int(np.argmax(~np.isfinite(Dv).all(axis=1) | (Dv <= 0).any(axis=1)))
+        raise SynthesisError(f"ab13md returned a non-positive D scaling at omega={w[k]:.6g} rad/s: {Dv[k]}")
+    has_real = bool(np.any(st.itype == 1))
+    if not has_real:
+        Gv[:] = 0.0
+        S = (Dv[:, :, None] * Fp) / Dv[:, None, :]
+        U, sv, Vh = np.linalg.svd(S)
+        upper = sv[:, 0].copy()
+    else:
+        FH = np.conj(np.swapaxes(Fp, 1, 2))
+        A = FH @ (Dv[:, :, None] ** 2 * Fp) + 1j * (Gv[:, :, None] * Fp - FH * Gv[:, None, :])
+        A = A / (Dv[:, :, None] * Dv[:, None, :])
+        A = 0.5 * (A + np.conj(np.swapaxes(A, 1, 2)))
+        upper = np.sqrt(np.maximum(np.linalg.eigvalsh(A)[:, -1], 0.0))
+    lo = np.zeros(nw)
+    Dl = np.zeros((nw, n, n), dtype=complex)
+    if lower:
+        todo = np.arange(nw)
+        if not has_real:
+            a = U[:, :, 0] / Dv
+            ww = np.conj(Vh[:, 0, :]) * Dv
+            Delta = np.zeros((nw, n, n), dtype=complex)
+            for code, sl, i0, i1 in st.info:
+                ai, wi = a[:, sl], ww[:, sl]
+                if code == 0:
+                    na = np.sqrt(np.sum(np.abs(ai) ** 2, axis=1))
+                    nn = np.sqrt(np.sum(np.abs(wi) ** 2, axis=1))
+                    den = np.where((na > _TINY) & (nn > _TINY), na * nn, np.inf)
+                    Delta[:, sl, sl] = wi[:, :, None] * np.conj(ai)[:, None, :] / den[:, None, None]
+                else:
+                    sc = np.sum(np.conj(ai) * wi, axis=1)
+                    q = np.where(np.abs(sc) > _TINY, sc / np.where(np.abs(sc) > _TINY, np.abs(sc), 1.0), 1.0)
+                    idx = np.arange(i0, i1)
+                    Delta[:, idx, idx] = q[:, None]
+            ev = np.linalg.eigvals(Fp @ Delta)
+            j = np.argmax(np.abs(ev), axis=1)
+            lam = ev[np.arange(nw), j]
+            r = np.abs(lam)
+            ok = r > _TINY
+            lo[ok] = r[ok]
+            Dl[ok] = Delta[ok] * (np.conj(lam[ok]) / r[ok] ** 2)[:, None, None]
+            todo = np.nonzero(r < upper * (1 - 1e-9))[0]
+        for k in todo:
+            P = np.diag(Dv[k] ** 2).astype(complex)
+            svdk = None if has_real else (U[k], sv[k], Vh[k])
+            lk, Dk = _lower(Fp[k], st, P, upper[k], maxit, dvec=Dv[k], svd=svdk)
+            if lk > lo[k]:
+                lo[k], Dl[k] = lk, Dk
+        bad = lo > upper * (1 + 1e-7) + 1e-12 * np.maximum(1.0, upper)
+        if np.any(bad):
+            k = int(np.argmax(bad))
+            raise SynthesisError(f"mu bounds inconsistent at omega={w[k]:.6g} rad/s: lower {lo[k]:.10g} > "
+                                 f"upper {upper[k]:.10g}")
+        lo = np.minimum(lo, upper)
+    starts = np.array(st.starts)
+    Db = Dv[:, starts]
+    Gb = Gv[:, starts]
+    if reference_block is not None:
+        c = Db[:, reference_block] ** 2
+        Db = Db / np.sqrt(c)[:, None]
+        Gb = Gb / c[:, None]
+    d_all = tuple(tuple(Db[k, i].reshape(1, 1) for i in range(len(bl))) for k in range(nw))
+    g_all = tuple(tuple(Gb[k, i].reshape(1, 1) for i in range(len(bl))) for k in range(nw))
+    dix = st.delta_ix
+    pts = tuple(MuPoint(upper=float(upper[k]), lower=float(lo[k]), d=d_all[k], g=g_all[k], delta=Dl[k][dix],
+                        method="ab13md", engine_value=float(eng[k])) for k in range(nw))
+    t_post = time.perf_counter() - t_post0
+    overhead = (t_post0 - t_start - t_call.sum() + t_post) / nw
+    return MuResult(omega=w, upper=upper, lower=lo, d=d_all, g=g_all, times=t_call + overhead,
+                    methods=("ab13md",) * nw, blocks=bl, points=pts)
 
 
 def frequency_response(sys: Any, omegas: Any) -> np.ndarray:
