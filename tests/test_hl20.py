@@ -252,3 +252,16 @@ def test_model_cli_json(tmp_path, capsys):
     assert [b.name for b in f.lft.blocks] == [b["name"] for b in d["blocks"]]
     A = P.evaluate_lpv(f.lft, 0.45)[0]
     np.testing.assert_allclose(A, P.evaluate_lpv(P.fit_lpv(2).lft, 0.45)[0], rtol=1e-12, atol=1e-14)
+
+
+def test_figures_written(tmp_path, models):
+    from lpv_design.problems import hl20_figures as F
+
+    data = F.compute_all({"LPV-2": models[2], "LPV-3": models[3]})
+    # the figure data are the validated numbers: closure exact, LPV poles close to LTI
+    assert max(r["max_rel_error"] for r in data["closure"].values()) < 1e-6
+    assert data["modes"]["LTI"]["poles"].shape == (25, 5)
+    paths = F.write_figures(tmp_path, data)
+    assert len(paths) == 5
+    for p in paths.values():
+        assert p.stat().st_size > 10_000 and p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
