@@ -183,6 +183,7 @@ class GammaResult:
     solve_time_s: float
     n_solves: int
     history: tuple = ()
+    status: str = "optimal"
 
 
 @dataclass(frozen=True)
@@ -351,10 +352,35 @@ def _solve(prob, what, tol=None, **extra):
         raise SynthesisError(f"{what}: solver CLARABEL failed ({exc})") from exc
     status = prob.status
     if status == "optimal_inaccurate" and tol is not None:
-        worst = max((float(np.max(c.violation())) for c in prob.constraints), default=0.0)
-        if worst <= tol:
+        if _worst_violation(prob) <= tol:
             return "optimal"
     return status
+
+
+def _worst_violation(prob, relative=False):
+    """Largest constraint violation (absolute, or relative to the constraint's magnitude)."""
+    worst = 0.0
+    for c in prob.constraints:
+        v = float(np.max(c.violation()))
+        if relative:
+            mag = max(1.0, float(np.max(np.abs(c.args[0].value))))
+            v /= mag
+        worst = max(worst, v)
+    return worst
+
+
+def _accept_scale_only(prob, status, what, rel=1e-6):
+    """Accept 'optimal_inaccurate' for solves whose *value* is used only as a scale/bound.
+
+    The relative constraint violation must still be below ``rel``; the solution
+    matrices of such solves are never used as certificates.
+    """
+    if status in _OK:
+        return "optimal"
+    if status == "optimal_inaccurate" and _worst_violation(prob, relative=True) <= rel:
+        return "optimal_inaccurate"
+    raise SynthesisError(f"{what}: solver CLARABEL returned status {status!r} (relative "
+                         f"violation {_worst_violation(prob, relative=True) if prob.value is not None else float('nan'):.3g})")
 
 
 def _scale(pd):
@@ -440,7 +466,6 @@ class _LMIs:
         for Li, Ji in zip(self.L3, self.J3):
             r = Li.shape[0]
             cons.append(_sym(cp.bmat([[Li, np.eye(r)], [np.eye(r), Ji - ce * np.eye(r)]])) >> 0)
-            cons.append(Li >> eps * np.eye(r))
         return cons
 
     def values(self):
@@ -504,13 +529,12 @@ def minimize_gamma(pd: PlantData, method="sdp", normalization="envelope", margin
         if status in ("infeasible", "infeasible_inaccurate"):
             raise InfeasibleError(f"gain-scheduled H∞ LMIs infeasible for all gamma <= {gamma_max:g} "
                                   f"(solver CLARABEL status {status!r}, margin {eps:.3g})")
-        if status not in _OK:
-            raise SynthesisError(f"gamma minimisation: solver CLARABEL returned status {status!r}")
+        status = _accept_scale_only(prob, status, "gamma minimisation")
         gamma = float(g.value)
         R, S, L3, J3 = lm.values()
-        say(f"gamma_opt = {gamma:.6g} (one SDP)")
+        say(f"gamma_opt = {gamma:.6g} (one SDP, status {status})")
         return GammaResult(gamma, R, S, L3, J3, "sdp", normalization,
-                           time.perf_counter() - t0, 1, ((gamma, True),))
+                           time.perf_counter() - t0, 1, ((gamma, True),), status)
     # bisection on feasibility
     gpar = cp.Parameter(nonneg=True, name="gamma")
     prob = cp.Problem(cp.Minimize(0), lm.constraints(gpar) + extra_cons)
@@ -563,10 +587,11 @@ def minimize_gamma(pd: PlantData, method="sdp", normalization="envelope", margin
 def _complete(top_primal, top_dual):
     """Return X (2k x 2k) with X[:k,:k] = top_primal and inv(X)[:k,:k] = top_dual.
 
-    SPEC §2 step 2 with the factorisation M N' = I - R S chosen as
-    N = W, M = -R W, W = (S - R^-1)^{1/2} (R = top_dual, S = top_primal), which
-    gives the balanced completion X = [[S, W], [W, I]] (its Schur complement
-    S - W^2 = R^-1). Returns (X, cond(I - R S)).
+    SPEC §2 step 2, X = [[I, S], [0, N']] [[R, I], [M', 0]]^-1 with
+    M N' = I - R S, for the particular factorisation N = G^{1/2} S^{1/2},
+    M = -R G N'^-1, G = S - R^-1 (R = top_dual, S = top_primal). It gives
+    X = [[S, N], [N', S]]: both diagonal blocks have the scale of S, which
+    keeps cond(X) near the intrinsic ~ ‖R‖ ‖S‖. Returns (X, cond(I - R S)).
     """
     S, R = top_primal, top_dual
     k = S.shape[0]
@@ -575,8 +600,16 @@ def _complete(top_primal, top_dual):
     if w.min() <= 0:
         raise SynthesisError(f"reconstruction: S - R^-1 not positive definite (min eig {w.min():.3g}); "
                              "the coupling [R I; I S] > 0 is not strict")
-    W = _sym((V * np.sqrt(w)) @ V.T)
-    X = np.block([[S, W], [W, np.eye(k)]])
+    Gh = _sym((V * np.sqrt(w)) @ V.T)
+    ws, Vs = np.linalg.eigh(_sym(S))
+    Sh = _sym((Vs * np.sqrt(ws)) @ Vs.T)
+    N = Gh @ Sh
+    X = np.block([[S, N], [N.T, _sym(S)]])
+    # check the defining property inv(X)[:k,:k] == R
+    err = np.abs(np.linalg.inv(X)[:k, :k] - R).max() / max(1.0, np.abs(R).max())
+    if err > 1e-6:
+        raise SynthesisError(f"reconstruction: completion of (S, R) inaccurate (relative error "
+                             f"{err:.3g}, cond(S - R^-1) = {w.max() / w.min():.3g})")
     return _sym(X), float(np.linalg.cond(np.eye(k) - R @ S))
 
 
@@ -673,6 +706,19 @@ def reconstruct_controller(pd: PlantData, R, S, L3, J3, gamma, normalization="en
     t0 = time.perf_counter()
     n, rt = pd.n, pd.rt
     Pa = augmented_plant(pd)
+    Tb = np.eye(n)
+    if n:
+        # balance the plant state coordinates so that R and S become equal and diagonal
+        # (contragredient transform T R T' = T^-T S T^-1 = Σ); X_cl is then far better
+        # conditioned. The controller does not depend on the plant's state coordinates.
+        Ls = np.linalg.cholesky(_sym(S))
+        Lr = np.linalg.cholesky(_sym(R))
+        U, sig, _ = np.linalg.svd(Ls.T @ Lr)
+        Tb = (U / np.sqrt(sig)).T @ Ls.T
+        Tbi = np.linalg.inv(Tb)
+        Pa = dict(Pa, A=Tb @ Pa["A"] @ Tbi, B1=Tb @ Pa["B1"], B2=Tb @ Pa["B2"],
+                  C1=Pa["C1"] @ Tbi, C2=Pa["C2"] @ Tbi)
+        S, R = _sym(Tbi.T @ S @ Tbi), _sym(Tb @ R @ Tb.T)
     X, condM = _complete(S, R) if n else (np.zeros((0, 0)), 1.0)
     Lblocks = []
     for Li, Ji in zip(L3, J3):
@@ -698,20 +744,46 @@ def reconstruct_controller(pd: PlantData, R, S, L3, J3, gamma, normalization="en
     else:
         P = gamma * sla.block_diag(Lcl, np.eye(nd))
         Qi = gamma * sla.block_diag(Jcl, np.eye(ne))
-    # scale-invariant margin: relative to the size of the fixed data
-    eps = (1e-7 * max(1.0, np.abs(X).max(initial=0))) if margin is None else margin
     nw, nz = P.shape[0], Qi.shape[0]
+    # scale-invariant margin: BRL <= -mu * blockdiag(X_cl, P, Q^-1), imposed after the
+    # congruence T = blockdiag(X, P, Q^-1)^{-1/2} (numerically balanced LMI)
+    W = sla.block_diag(X, P, Qi)
+    wv, wV = np.linalg.eigh(W)
+    T = (wV / np.sqrt(wv)) @ wV.T
     BRL = cp.bmat([[Acl.T @ X + X @ Acl, X @ Bcl, Ccl.T],
                    [Bcl.T @ X, -P, Dcl.T],
-                   [Ccl, Dcl, -Qi]]) if (nk + n) else None
+                   [Ccl, Dcl, -Qi]])
+    BRL = _sym(T @ BRL @ T)
     ntot = 2 * n + nw + nz
+    I_tot = np.eye(ntot)
+    lam_min = 1.0
+    norm_cons = []
     t = cp.Variable(name="omega_norm")
-    cons = [_sym(BRL) << -eps * np.eye(ntot),
-            _sym(cp.bmat([[t * np.eye(nk + nua), Om], [Om.T, t * np.eye(nk + nya)]])) >> 0]
+    # ‖Ω‖_F <= t (a second-order cone; it also bounds ‖Ω‖₂ and hence every |pole| of A_K)
+    norm_cons = [cp.norm(cp.vec(Om, order="F"), 2) <= t]
     if omega_bound is not None:
-        cons.append(t <= omega_bound)
-    prob = cp.Problem(cp.Minimize(t), cons)
-    status = _solve(prob, "controller LMI", tol=0.5 * eps)
+        norm_cons.append(t <= omega_bound)
+    if margin is None:
+        # (a) the largest strictness margin the closed-loop LMI admits (capped) ...
+        mu = cp.Variable(name="margin")
+        cap = 1e-2
+        prob = cp.Problem(cp.Maximize(mu), [BRL << -mu * I_tot, mu <= cap] + norm_cons)
+        status = _solve(prob, "controller LMI margin")
+        if status == "optimal_inaccurate" and mu.value is not None and mu.value > 0:
+            # the margin is only used as a target; the final solve below is verified
+            status = _accept_scale_only(prob, status, "controller LMI margin", rel=1e-4)
+        if status not in ("optimal", "optimal_inaccurate") or mu.value is None or mu.value <= 0:
+            raise SynthesisError(
+                f"controller LMI infeasible at gamma={gamma:.6g} (solver CLARABEL status "
+                f"{status!r}, best margin {None if mu.value is None else float(mu.value):.3g}, "
+                f"cond X_cl={np.linalg.cond(X) if n else 1:.3g}"
+                + (f", omega_bound={omega_bound:g}" if omega_bound else "") + "); increase delta")
+        eps = 0.5 * float(mu.value)
+    else:
+        eps = float(margin)
+    # (b) ... then the smallest ||Omega|| keeping half of it
+    prob = cp.Problem(cp.Minimize(t), [BRL << -eps * I_tot] + norm_cons)
+    status = _solve(prob, "controller LMI", tol=0.5 * eps * lam_min)
     if status in ("infeasible", "infeasible_inaccurate"):
         raise SynthesisError(f"controller LMI infeasible at gamma={gamma:.6g} "
                              f"(cond X_cl={np.linalg.cond(X) if n else 1:.3g}, margin {eps:.3g}"
@@ -719,7 +791,7 @@ def reconstruct_controller(pd: PlantData, R, S, L3, J3, gamma, normalization="en
                              + "); increase delta")
     if status not in _OK:
         raise SynthesisError(f"controller LMI: solver CLARABEL returned status {status!r} at "
-                             f"gamma={gamma:.6g}")
+                             f"gamma={gamma:.6g} (margin {eps:.3g})")
     O = np.asarray(Om.value)
     nu, ny = pd.n_u, pd.n_y
     AK, BKa, CKa, DKa = O[:nk, :nk], O[:nk, nk:], O[nk:, :nk], O[nk:, nk:]
@@ -728,36 +800,79 @@ def reconstruct_controller(pd: PlantData, R, S, L3, J3, gamma, normalization="en
     out_perm = np.r_[np.arange(nu, nu + rt), np.arange(nu)]
     ctrl = ControllerData(AK, BKa[:, in_perm], CKa[out_perm], DKa[np.ix_(out_perm, in_perm)],
                           pd.theta_sizes, ny, nu)
-    info = {"X_cl": X, "L_cl": Lcl, "cond_xcl": float(np.linalg.cond(X)) if n else 1.0,
+    Tfull = sla.block_diag(Tb, np.eye(nk))
+    info = {"X_cl": _sym(Tfull.T @ X @ Tfull), "L_cl": Lcl,
+            "cond_xcl": float(np.linalg.cond(X)) if n else 1.0,
             "cond_lcl": float(np.linalg.cond(Lcl)) if Lblocks else 1.0, "cond_M": float(condM),
             "omega_norm": float(np.linalg.norm(O, 2)), "time_s": time.perf_counter() - t0,
             "Omega": O}
     return ctrl, info
 
 
-def _conditioned_solution(pd, gamma, normalization, margin, bound_relax=2.0):
-    """Step 2: well-conditioned (R, S, L3, J3) at fixed γ (two SDPs)."""
+def tightened_plant(pd: PlantData, alpha, beta):
+    """Plant with A + αI and the scheduling range enlarged by (1 + β) (dθ columns scaled).
+
+    Any (R, S, L3, J3) feasible for the tightened plant at γ_c satisfies the
+    original LMIs at γ > γ_c with genuine slack: a decay-rate margin α in the
+    state block and (1 - (1+β)^-2) L in the scheduling block (docs/synthesis.md).
+    """
+    B = pd.B.copy()
+    D = pd.D.copy()
+    rt = pd.rt
+    B[:, :rt] *= 1.0 + beta
+    D[:, :rt] *= 1.0 + beta
+    return PlantData(pd.A + alpha * np.eye(pd.n), B, pd.C, D, pd.theta_sizes, pd.n_d, pd.n_u,
+                     pd.n_e, pd.n_y, pd.theta_names)
+
+
+def _conditioned_solution(pd, gamma_rec, gamma_opt, normalization, margin, bound_relax=2.0,
+                          progress=None):
+    """Step 2: well-conditioned (R, S, L3, J3) with slack for the reconstruction at γ_rec.
+
+    Solves the LMIs of a *tightened* plant (:func:`tightened_plant`, α and β
+    shrunk tenfold up to three times if infeasible) at γ_c = (γ_opt + γ_rec)/2:
+    (1) smallest common bound t on R, S, L3, J3; (2) with the bounds relaxed to
+    ``bound_relax * t``, the largest ε with S - R^-1 >= ε I, J3 - L3^-1 >= ε I.
+    """
+    say = progress or (lambda m: None)
     eps = (1e-7 * _scale(pd)) if margin is None else float(margin)
-    lm = _LMIs(pd, normalization, eps)
-    mats = ([lm.R, lm.S] if pd.n else []) + lm.L3 + lm.J3
-    t = cp.Variable(name="t")
-    cons = lm.constraints(gamma) + [X << t * np.eye(X.shape[0]) for X in mats]
-    prob = cp.Problem(cp.Minimize(t), cons)
-    status = _solve(prob, f"bounded solution at gamma={gamma:.6g}", tol=0.5 * eps)
-    if status not in _OK:
-        raise SynthesisError(f"bounded solution at gamma={gamma:.6g}: solver CLARABEL returned "
-                             f"status {status!r}")
+    gamma_c = 0.5 * (gamma_opt + gamma_rec)
+    rel = (gamma_rec - gamma_opt) / max(gamma_opt, 1e-12)
+    alpha0 = 1e-3 * max(1.0, float(np.abs(np.linalg.eigvals(pd.A)).max(initial=0.0))) if pd.n else 0.0
+    beta0 = 0.25 * rel
+    last = None
+    for k in range(4):
+        alpha, beta = alpha0 / 10 ** k, beta0 / 10 ** k
+        pt = tightened_plant(pd, alpha, beta)
+        lm = _LMIs(pt, normalization, eps)
+        mats = ([lm.R, lm.S] if pd.n else []) + lm.L3 + lm.J3
+        t = cp.Variable(name="t")
+        cons = lm.constraints(gamma_c) + [X << t * np.eye(X.shape[0]) for X in mats]
+        prob = cp.Problem(cp.Minimize(t), cons)
+        status = _solve(prob, f"bounded solution at gamma={gamma_c:.6g}", tol=0.5 * eps)
+        if status in ("infeasible", "infeasible_inaccurate"):
+            last = status
+            say(f"tightened LMIs (alpha={alpha:.3g}, beta={beta:.3g}) infeasible at gamma "
+                f"{gamma_c:.6g}; shrinking the margins")
+            continue
+        _accept_scale_only(prob, status, f"bounded solution at gamma={gamma_c:.6g}")
+        break
+    else:
+        raise SynthesisError(f"conditioning: tightened LMIs infeasible at gamma_c={gamma_c:.6g} "
+                             f"even with alpha={alpha:.3g}, beta={beta:.3g} (status {last!r}); "
+                             "increase delta")
     tb = float(t.value) * bound_relax
-    lm2 = _LMIs(pd, normalization, eps)
+    lm2 = _LMIs(pt, normalization, eps)
     mats = ([lm2.R, lm2.S] if pd.n else []) + lm2.L3 + lm2.J3
     ce = cp.Variable(name="coupling_eps")
-    cons = lm2.constraints(gamma, coupling_eps=ce) + [X << tb * np.eye(X.shape[0]) for X in mats]
+    cons = lm2.constraints(gamma_c, coupling_eps=ce) + [X << tb * np.eye(X.shape[0]) for X in mats]
     prob = cp.Problem(cp.Maximize(ce), cons + [ce <= tb])
-    status = _solve(prob, f"coupling margin at gamma={gamma:.6g}", tol=0.5 * eps)
-    if status not in _OK:
-        raise SynthesisError(f"coupling margin at gamma={gamma:.6g}: solver CLARABEL returned "
-                             f"status {status!r}")
-    return lm2.values(), {"bound": tb, "coupling_eps": float(ce.value)}
+    status = _solve(prob, f"coupling margin at gamma={gamma_c:.6g}", tol=0.5 * eps)
+    # a small relative violation of the *tightened* LMIs is harmless: the tightening gives the
+    # original LMIs at gamma_rec real slack, and the controller LMI below is verified itself
+    _accept_scale_only(prob, status, f"coupling margin at gamma={gamma_c:.6g}")
+    return lm2.values(), {"bound": tb, "alpha": alpha, "beta": beta, "gamma_c": gamma_c,
+                          "coupling_eps": float(ce.value)}
 
 
 def lpv_hinf(pd: PlantData, delta=0.03, normalization="envelope", method="sdp", margin=None,
@@ -800,7 +915,8 @@ def lpv_hinf(pd: PlantData, delta=0.03, normalization="envelope", method="sdp", 
     grec = (1.0 + delta) * gr.gamma
     if delta > 0:
         say(f"conditioning at gamma = (1+{delta:g}) gamma_opt = {grec:.6g}")
-        (R, S, L3, J3), cinfo = _conditioned_solution(pd, grec, normalization, margin)
+        (R, S, L3, J3), cinfo = _conditioned_solution(pd, grec, gr.gamma, normalization, margin,
+                                                      progress=progress)
     else:
         R, S, L3, J3 = gr.R, gr.S, gr.L3, gr.J3
         cinfo = {}
