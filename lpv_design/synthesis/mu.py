@@ -157,13 +157,16 @@ def as_blocks(blocks: Iterable[Any]) -> tuple[MuBlock, ...]:
     blocks : iterable
         Each item is a :class:`MuBlock`, an object with ``kind``/``size``/``shape``
         attributes (e.g. :class:`lpv_design.lft.Block`), a dict with those keys,
-        or a tuple ``(kind, size)`` / ``(kind, (rows, cols))``.
+        or a tuple ``(kind, size)`` / ``(kind, (rows, cols))``. Scalar
+        :class:`lpv_design.lft.Block` objects with ``size == 0`` (no channels)
+        are dropped; ``scheduling`` blocks become ``real_scalar``.
 
     Returns
     -------
     tuple of MuBlock
     """
-    out = tuple(_one_block(b) for b in blocks)
+    out = tuple(_one_block(b) for b in blocks
+                if not (getattr(b, "kind", None) != "complex_full" and getattr(b, "size", 1) == 0))
     if not out:
         raise LPVError("blocks must contain at least one block, got an empty structure")
     return out
@@ -739,56 +742,82 @@ def _power(Mp, st, a, w, real_sign, maxit, target):
     return best, bestD
 
 
-def _real_eig_lower(Mp, Delta, st, nphi=48):
-    """Largest |lambda| over real eigenvalues of Mp Delta(phi), complex blocks rotated by e^{j phi}."""
+def _scan_real_crossings(Mp, family, grid, floor):
+    """Largest |lambda| over eigenvalues of Mp @ family(t) that cross the real axis for t in grid.
+
+    ``family(t)`` returns a structured Delta with block norms <= 1; a real eigenvalue
+    ``lambda`` of ``Mp Delta`` gives ``det(I - Mp Delta / lambda) = 0``, i.e. mu >= |lambda|.
+    Crossings are bracketed on the grid and refined by bisection along the tracked branch.
+    Returns (value, Delta / lambda) or (floor, None).
+    """
+    scale = max(float(np.linalg.norm(Mp, 2)), _TINY)
+    best, bestD = floor, None
+    E = [np.linalg.eigvals(Mp @ family(t)) for t in grid]
+    for k in range(len(grid)):
+        for lam in E[k]:  # (nearly) exactly real at a grid point
+            if abs(lam.imag) <= 1e-13 * scale and abs(lam) > best:
+                best, bestD = abs(lam.real) * (1 - 1e-12), family(grid[k]) / lam.real
+    for k in range(len(grid) - 1):
+        e1 = E[k + 1]
+        for lam in E[k]:
+            if abs(lam) <= max(best, 1e-12 * scale):
+                continue
+            j = int(np.argmin(np.abs(e1 - lam)))
+            other = e1[j]
+            if (lam.imag > 0) == (other.imag > 0):
+                continue
+            ta, tb, la, lb = grid[k], grid[k + 1], lam, other
+            for _ in range(60):
+                tm = 0.5 * (ta + tb)
+                em = np.linalg.eigvals(Mp @ family(tm))
+                lm = em[int(np.argmin(np.abs(em - la)))]
+                if (lm.imag > 0) == (la.imag > 0):
+                    ta, la = tm, lm
+                else:
+                    tb, lb = tm, lm
+                if min(abs(la.imag), abs(lb.imag)) <= 1e-14 * scale:
+                    break
+            if abs(la.imag) <= abs(lb.imag):
+                tr, lr = ta, la
+            else:
+                tr, lr = tb, lb
+            if abs(lr.imag) > 1e-9 * abs(lr):
+                continue  # bracket did not close onto a real eigenvalue (branch mix-up)
+            val = min(abs(la), abs(lb)) * (1 - 1e-10)
+            if val > best:
+                best, bestD = val, family(tr) / lr.real
+    return best, bestD
+
+
+def _real_eig_lower(Mp, Delta, st, nphi=48, nreal=24):
+    """Real-block heuristic: real eigenvalues of Mp Delta along 1-D families through Delta.
+
+    Families: (i) the complex blocks rotated by a common phase e^{j phi}; (ii) for each
+    real block, its value swept over [-1, 1] with the others fixed. Every Delta keeps
+    block norms <= 1, so each real eigenvalue found is a valid lower bound.
+    """
     cmask = np.zeros(st.n, dtype=bool)
     for b, sl in zip(st.blocks, st.slices()):
         if b.kind != "real_scalar":
             cmask[sl] = True
-    scale = max(np.linalg.norm(Mp, 2), _TINY)
-
-    def evals(phi):
-        D = Delta.copy()
-        D[cmask, :] *= np.exp(1j * phi)
-        return np.linalg.eigvals(Mp @ D), D
-
     best, bestD = 0.0, None
-    ev0, D0 = evals(0.0)
-    for lam in ev0:
-        if abs(lam.imag) <= 1e-12 * scale and abs(lam) > best:
-            best, bestD = abs(lam.real), D0 / lam.real
-    if not cmask.any():
-        return best, bestD
-    phis = np.linspace(0.0, 2 * np.pi, nphi + 1)
-    E = [ev0]
-    for ph in phis[1:]:
-        E.append(evals(ph)[0])
-    for k in range(nphi):
-        e0, e1 = E[k], E[k + 1]
-        for lam in e0:
-            if abs(lam) <= max(best, 1e-12 * scale):
-                continue
-            j = int(np.argmin(np.abs(e1 - lam)))
-            mu_ = e1[j]
-            if np.sign(lam.imag) == np.sign(mu_.imag):
-                continue
-            # bisection on phi tracking this eigenvalue branch
-            pa, pb, la, lb = phis[k], phis[k + 1], lam, mu_
-            for _ in range(50):
-                pm = 0.5 * (pa + pb)
-                em = evals(pm)[0]
-                lm = em[int(np.argmin(np.abs(em - la)))]
-                if np.sign(lm.imag) == np.sign(la.imag):
-                    pa, la = pm, lm
-                else:
-                    pb, lb = pm, lm
-                if abs(la.imag) <= 1e-13 * scale or pb - pa < 1e-14:
-                    break
-            lam_r = la if abs(la.imag) <= abs(lb.imag) else lb
-            val = min(abs(la), abs(lb)) * (1 - 1e-12)
-            if val > best:
-                _, Dm = evals(pa if lam_r is la else pb)
-                best, bestD = val, Dm / np.real(lam_r)
+    if cmask.any():
+        def fam_phase(phi):
+            D = Delta.copy()
+            D[cmask, :] *= np.exp(1j * phi)
+            return D
+        best, bestD = _scan_real_crossings(Mp, fam_phase, np.linspace(0.0, 2 * np.pi, nphi + 1), best)
+    for b, sl in zip(st.blocks, st.slices()):
+        if b.kind != "real_scalar":
+            continue
+
+        def fam_real(t, sl=sl):
+            D = Delta.copy()
+            D[sl, sl] = t * np.eye(sl.stop - sl.start)
+            return D
+        v, D = _scan_real_crossings(Mp, fam_real, np.linspace(-1.0, 1.0, nreal + 1), best)
+        if D is not None:
+            best, bestD = v, D
     return best, bestD
 
 
@@ -848,7 +877,19 @@ def _lower(Mp, st, P, upper, maxit, dvec=None, svd=None):
 
 
 # --------------------------------------------------------------------------- public API
+def _resolve_reference(blocks, reference_block):
+    if isinstance(reference_block, str):
+        if reference_block != "last":
+            raise LPVError(f"reference_block must be an int, None or 'last', got {reference_block!r}")
+        idx = [i for i, b in enumerate(blocks) if b.scalar_d]
+        return idx[-1] if idx else None
+    if reference_block is not None and not -len(blocks) <= reference_block < len(blocks):
+        raise LPVError(f"reference_block={reference_block} out of range for {len(blocks)} blocks")
+    return reference_block
+
+
 def _normalise(P_parts, G_parts, blocks, reference_block):
+    reference_block = _resolve_reference(blocks, reference_block)
     if reference_block is None:
         c = 1.0
     else:
@@ -874,7 +915,7 @@ def _normalise(P_parts, G_parts, blocks, reference_block):
 
 
 def mu_bounds(M: Any, blocks: Iterable[Any], *, method: str = "auto", tol: float = 1e-6,
-              lower: bool = True, reference_block: int | None = -1, maxit: int = 100,
+              lower: bool = True, reference_block: int | str | None = "last", maxit: int = 100,
               _x: Any = None, _return_x: bool = False, _trusted: bool = False):
     """Upper and lower bounds of μ for one matrix.
 
@@ -889,8 +930,10 @@ def mu_bounds(M: Any, blocks: Iterable[Any], *, method: str = "auto", tol: float
         Relative bisection tolerance of the LMI engine.
     lower : bool
         Compute the lower bound (power iteration); else ``lower = 0``.
-    reference_block : int or None
-        Block whose D scaling is normalised to 1 (must be scalar-D); None: as solved.
+    reference_block : int, None or "last"
+        Block whose D scaling is normalised to 1 (must be scalar-D); ``"last"``
+        (default): the last scalar-D block (typically the performance block), or
+        no normalisation if there is none; None: as solved.
     maxit : int
         Power-iteration limit per start.
 
@@ -936,7 +979,7 @@ def mu_bounds(M: Any, blocks: Iterable[Any], *, method: str = "auto", tol: float
 
 
 def mu_sweep(freq_response: Any, omegas: Any, blocks: Iterable[Any], *, method: str = "auto",
-             warm_start: bool = True, lower: bool = True, reference_block: int | None = -1,
+             warm_start: bool = True, lower: bool = True, reference_block: int | str | None = "last",
              tol: float = 1e-6, maxit: int = 100) -> MuResult:
     """μ bounds over a frequency grid.
 
@@ -1084,6 +1127,7 @@ def _sweep_ab13md(F, w, st, warm_start, lower, reference_block, maxit) -> MuResu
     starts = np.array(st.starts)
     Db = Dv[:, starts]
     Gb = Gv[:, starts]
+    reference_block = _resolve_reference(bl, reference_block)
     if reference_block is not None:
         c = Db[:, reference_block] ** 2
         Db = Db / np.sqrt(c)[:, None]
