@@ -265,3 +265,35 @@ def test_figures_written(tmp_path, models):
     assert len(paths) == 5
     for p in paths.values():
         assert p.stat().st_size > 10_000 and p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+
+
+# --------------------------------------------------------------------- nonlinear simulation
+def test_simulator_holds_trim_and_matches_linearisation_for_small_steps():
+    from sim_nodes.models.hl20_sim import HL20Simulator, simulate
+
+    tp = P.trim(0.45)
+    base = simulate(HL20Simulator.at_trim(tp), np.full(300, tp.u[0]))
+    np.testing.assert_allclose(base["surfaces"][:, 0], tp.u[0], atol=1e-12)   # wing flaps at rest
+    # body flaps follow the mixer's Mach gain as the glide slowly changes Mach
+    assert np.max(np.abs(base["surfaces"] - base["surfaces"][0])) < 0.01 * DEG
+    assert np.max(np.abs(base["x"][:, 0])) < 2e-3       # glide: only the slow density change acts
+    step = 0.05 * DEG
+    r = simulate(HL20Simulator.at_trim(tp), np.full(300, tp.u[0] + step))
+    A, B, _, _ = P.linearize_direct(tp.x, tp.u)
+    G = control.ss(A, B, np.eye(5), 0) * SecondOrderActuator().linear_model()
+    _, yl = control.step_response(G * step, T=r["t"])
+    dq = r["x"][:, 0] - base["x"][:, 0]
+    assert np.max(np.abs(dq - yl[0, 0])) < 0.06 * np.max(np.abs(yl[0, 0]))
+
+
+def test_simulator_sensor_noise_is_seeded():
+    from sim_nodes.models.hl20_sim import HL20Simulator, simulate
+
+    tp = P.trim(0.5)
+    runs = [simulate(HL20Simulator.at_trim(tp, noise_power={"q": 1e-8}, seed=s), np.full(50, tp.u[0]))["y"]
+            for s in (4, 4, 5)]
+    np.testing.assert_array_equal(runs[0], runs[1])
+    assert not np.allclose(runs[0][:, 0], runs[2][:, 0])
+    np.testing.assert_array_equal(runs[0][:, 1:], runs[2][:, 1:])   # only q is noisy
+    with pytest.raises(ValueError, match="unknown outputs \\['qq'\\]"):
+        HL20Simulator.at_trim(tp, noise_power={"qq": 1.0})

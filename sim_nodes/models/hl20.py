@@ -304,15 +304,14 @@ def _interp(xp, fp, x):
     return fp[i] + (fp[i + 1] - fp[i]) * (x - xp[i]) / (xp[i + 1] - xp[i])
 
 
-def aero_body_coefficients(alpha, delta_ele, mach, speed_brake=np.deg2rad(15.0), aero: AeroData | None = None):
-    """Static TM-4302 body-axis coefficients (CN, Cm_ref, CA) at the moment reference point.
+def aero_surface_coefficients(alpha, wing, upper, lower, aero: AeroData | None = None):
+    """Static TM-4302 body-axis coefficients (CN, Cm_ref, CA) for given surface deflections.
 
     Parameters
     ----------
     alpha : rad
-    delta_ele : rad
-    mach : 1 (mixer only)
-    speed_brake : rad
+    wing, upper, lower : rad, symmetric wing flaps (elevator), upper body
+        flaps (df-, <= 0) and lower body flaps (df+, >= 0)
 
     Returns
     -------
@@ -320,7 +319,6 @@ def aero_body_coefficients(alpha, delta_ele, mach, speed_brake=np.deg2rad(15.0),
     """
     ad = load_aero() if aero is None else aero
     a = alpha * (180.0 / np.pi)
-    wing, upper, lower = control_mixer(delta_ele, speed_brake, mach)
     de, dfm, dfp = wing * (180 / np.pi), upper * (180 / np.pi), lower * (180 / np.pi)
     b = _poly(ad.basic_powers, ad.basic_poly, a)
     e = _poly(ad.de_powers, ad.de_poly, a)
@@ -329,10 +327,30 @@ def aero_body_coefficients(alpha, delta_ele, mach, speed_brake=np.deg2rad(15.0),
     return tuple(b[k] + e[k] * de + fp[k] * dfp + fm[k] * dfm for k in range(3))
 
 
-def aero_wind_coefficients(alpha, q, V, delta_ele, mach, speed_brake=np.deg2rad(15.0), aero: AeroData | None = None):
-    """Nominal (CL, CD, Cm_ref) including the pitch damping ``Cmq q cbar / (2 V)``."""
+def aero_body_coefficients(alpha, delta_ele, mach, speed_brake=np.deg2rad(15.0), aero: AeroData | None = None):
+    """Static body-axis coefficients (CN, Cm_ref, CA) for an elevator command through :func:`control_mixer`.
+
+    Parameters
+    ----------
+    alpha : rad
+    delta_ele : rad
+    mach : 1 (mixer only)
+    speed_brake : rad
+    """
+    return aero_surface_coefficients(alpha, *control_mixer(delta_ele, speed_brake, mach), aero=aero)
+
+
+def aero_wind_coefficients(alpha, q, V, delta_ele, mach, speed_brake=np.deg2rad(15.0), aero: AeroData | None = None,
+                           surfaces=None):
+    """Nominal (CL, CD, Cm_ref) including the pitch damping ``Cmq q cbar / (2 V)``.
+
+    ``surfaces = (wing, upper, lower)`` [rad] overrides the mixer (``delta_ele`` then unused).
+    """
     ad = load_aero() if aero is None else aero
-    cn, cm, ca = aero_body_coefficients(alpha, delta_ele, mach, speed_brake, ad)
+    if surfaces is None:
+        cn, cm, ca = aero_body_coefficients(alpha, delta_ele, mach, speed_brake, ad)
+    else:
+        cn, cm, ca = aero_surface_coefficients(alpha, *surfaces, aero=ad)
     cmq = _interp(ad.cmq_alpha_deg, ad.cmq, alpha * (180.0 / np.pi))
     cm = cm + cmq * q * ad.cbar / (2.0 * V)
     ca_, sa_ = np.cos(alpha), np.sin(alpha)
@@ -350,12 +368,16 @@ def _air(R):
 
 def _common(x, u, cfg: HL20Config):
     q, alpha, V, gamma, R = x
-    de = u[0]
     ad = load_aero()
     rho, a_snd = _air(R)
     mach = V / a_snd
     qbar = 0.5 * rho * V * V
-    cl, cd, cm = aero_wind_coefficients(alpha, q, V, de, mach, cfg.speed_brake, ad)
+    if len(u) == 1:
+        cl, cd, cm = aero_wind_coefficients(alpha, q, V, u[0], mach, cfg.speed_brake, ad)
+    elif len(u) == 3:
+        cl, cd, cm = aero_wind_coefficients(alpha, q, V, None, mach, aero=ad, surfaces=tuple(u))
+    else:
+        raise ValueError(f"u: expected [delta_ele] or [wing, upper, lower] (rad), got {len(u)} values")
     g = MU_EARTH / (R * R)
     return q, alpha, V, gamma, R, ad, mach, qbar, cl, cd, cm, g
 
@@ -366,7 +388,8 @@ def dynamics(x, u, delta: Mapping[str, float] | None = None, config: HL20Config 
     Parameters
     ----------
     x : (5,) state [q rad/s, alpha rad, V m/s, gamma rad, R m] (may be complex for complex-step)
-    u : (1,) [delta_ele rad]
+    u : (1,) [delta_ele rad] through the control mixer, or (3,) surface deflections
+        [wing, upper body flap, lower body flap] in rad (after the actuators)
     delta : dict name -> normalised value in [-1, 1] for names in
         :data:`UNCERTAIN_PARAMETERS` (missing: 0)
     config : HL20Config
