@@ -319,7 +319,8 @@ def mach_block(mach_grid: Sequence[float] = MACH_GRID):
     from lpv_design.lft import Block
 
     lo, hi = float(min(mach_grid)), float(max(mach_grid))
-    return Block.scheduling("mach", center=0.5 * (lo + hi), half_range=0.5 * (hi - lo), units="1")
+    return Block.scheduling("mach", center=round(0.5 * (lo + hi), 12), half_range=round(0.5 * (hi - lo), 12),
+                            units="1")
 
 
 def build_family(mach_grid: Sequence[float] = MACH_GRID, trajectory: ReferenceTrajectory = DEFAULT_TRAJECTORY,
@@ -622,11 +623,15 @@ def model_report(mdl: HL20LPVModel, trajectory=DEFAULT_TRAJECTORY, config=None):
         "closure_max_rel_error": float(closure),
         "mach_repetitions": int(mdl.reduced.get("mach", 0)),
         "mach_repetitions_unreduced": int(mdl.unreduced["mach"]),
+        "mach_repetitions_entrywise": int(mdl.order * sum(
+            1 for v in np.any(np.stack([c for e, c in mdl.fit.coefficients.items() if e != (0,)]) != 0,
+                              axis=0).ravel() if v)),
         "delta_channels": int(sum(b.size for b in ref_blocks)),
         "delta_channels_unreduced": int(H.N_CHANNELS),
         "unreduced": dict(mdl.unreduced),
         "reduced": dict(mdl.reduced),
         "fit_max_abs_residual": float(np.max(mdl.fit.max_abs)),
+        "well_posed_max_cond_vertices": float(mdl.lft.check_well_posed(points=2)),
         "trim": [t.as_dict() for t in mdl.trims],
     }
 
