@@ -35,7 +35,7 @@ FT = 0.3048             # m per ft (exact)
 
 
 class Atmosphere(NamedTuple):
-    """ISA state at a geometric altitude (arrays broadcast like the input).
+    """ISA state at a geopotential altitude (arrays broadcast like the input).
 
     Attributes
     ----------
@@ -72,7 +72,7 @@ def isa(altitude_m):
     """
     h = np.asarray(altitude_m, dtype=float)
     if not np.all(np.isfinite(h)) or np.any(h < H_MIN) or np.any(h > H_MAX):
-        bad = h[~(np.isfinite(h) & (h >= H_MIN) & (h <= H_MAX))].ravel()[0]
+        bad = float(h[~(np.isfinite(h) & (h >= H_MIN) & (h <= H_MAX))].ravel()[0])
         raise ValueError(f"altitude_m={bad!r} outside the ISA model range [{H_MIN}, {H_MAX}] m")
     tropo = h <= H_TROPOPAUSE
     temp = np.where(tropo, T0 + LAPSE * h, T_TROPOPAUSE)
