@@ -1,0 +1,557 @@
+"""ROS-free scheduled-controller runtime (the exact code ``scheduler_node`` runs).
+
+A controller file (``lpv-lft/1``, ``kind: controller``) holds an LTI ``K`` and
+scheduling blocks (``mach``, ``altitude``); the scheduled controller is
+``Fl(K, Theta(theta))`` -- in this code base's storage convention (block
+channels first) that is ``K.close({...})`` / :func:`frozen_matrices` below.
+
+Per sample ``k`` (period ``dt``) :meth:`ControllerRuntime.step` does:
+
+1. ``theta_i = clip((p_i - center_i) / half_range_i, -1, 1)`` from the
+   measured Mach and altitude [m]; ``clamped`` tells whether a clip was active.
+2. Frozen controller at ``theta``: ``(A, B, C, D)(theta)`` (closed-form upper
+   LFT, checked against :meth:`LFTSystem.close` in the tests) and its
+   zero-order-hold discretisation ``Phi = e^{A dt}``, ``Gamma = int_0^dt e^{A s}
+   ds B`` from one matrix exponential of ``[[A, B], [0, 0]] dt``. This is exact
+   for frozen ``theta`` and inputs held over the sample. The discretisation is
+   cached: it is recomputed when ``max |theta - theta_cached| >
+   theta_tolerance`` (default 0: recompute whenever theta changes at all).
+   A discrete-time controller file must have ``dt`` equal to the runtime's.
+3. ``delta = C x + D u`` with ``u = [pitch_rate_cmd, pitch_rate]`` (rad/s,
+   ordered as in the file), the elevator deviation from trim [rad].
+4. ``trim`` = multilinear interpolation of the file's ``trim`` schedule
+   (``values.elevator_cmd`` over ``grid`` axes in the blocks' physical units,
+   evaluated at the clamped scheduling values, held constant beyond the grid);
+   0 when the file has no ``trim``.
+5. ``total = trim + delta`` limited to ``[-magnitude, +magnitude]`` and to a
+   rate of ``rate`` rad/s (``|total_k - total_{k-1}| <= rate dt``).
+6. State update with anti-windup by *conditioning on the limited output*
+   (observer form): ``x+ = Phi x + Gamma u + L (delta_applied - delta)``,
+   where ``delta_applied = total - trim``. ``L`` is the steady-state Kalman
+   gain of ``(Phi, C)`` with ``Q = I``, ``R = aw_r`` (discrete Riccati), so
+   ``Phi - L C`` is Schur: while the output is limited the controller state
+   is driven by the deflection actually applied and stays bounded. When no
+   limit is active the correction is exactly zero (the linear controller).
+
+Bumpless transfer (:meth:`ControllerRuntime.align`): the state is moved by the
+minimum-norm change that makes the controller output at the current inputs
+equal a target (the deviation currently applied). Used on resume after a
+fail-safe hold and on hot reload (:meth:`ControllerRuntime.reloaded`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+import scipy.linalg
+
+from lpv_design.errors import LPVError, ModelFileError, WellPosednessError
+from lpv_design.io import LFTFile, read_lft
+from lpv_design.lft import ILL_POSED_COND
+
+#: physical input names of a pitch-rate controller file, and its output
+INPUT_NAMES = ("pitch_rate_cmd", "pitch_rate")
+OUTPUT_NAME = "elevator_cmd"
+#: scheduling block names understood by the runtime -> flight variable
+SCHEDULE_VARIABLES = {"mach": "mach", "altitude": "altitude_m"}
+DEG = math.pi / 180.0
+
+
+class RuntimeControllerError(LPVError, RuntimeError):
+    """The runtime cannot use a controller at some operating point (names it)."""
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Output limits on the *total* elevator deflection.
+
+    Parameters
+    ----------
+    magnitude : float
+        ``|total| <= magnitude`` [rad] (``inf`` = none). Default 25 deg.
+    rate : float
+        ``|d total / dt| <= rate`` [rad/s] (``inf`` = none). Default 60 deg/s.
+    """
+
+    magnitude: float = 25.0 * DEG
+    rate: float = 60.0 * DEG
+
+    def __post_init__(self):
+        for name in ("magnitude", "rate"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and v > 0 and not math.isnan(v)):
+                raise ValueError(f"Limits.{name} must be > 0 (inf allowed), got {v!r}")
+
+
+@dataclass(frozen=True)
+class StepResult:
+    """What one controller sample produced (SI units)."""
+
+    elevator: float          #: total deflection command, rad (trim + applied deviation)
+    delta: float             #: applied deviation from trim, rad
+    delta_linear: float      #: unlimited controller output C x + D u, rad
+    trim: float              #: trim elevator at the (clamped) condition, rad
+    theta: tuple             #: normalised scheduling values used (clamped), per block
+    clamped: bool            #: a scheduling value was outside the envelope
+    limited: bool            #: a magnitude or rate limit was active
+    recomputed: bool         #: the frozen discretisation was recomputed this sample
+
+
+@dataclass(frozen=True)
+class TrimSchedule:
+    """Multilinear table of the trim elevator over scheduling variables.
+
+    Parameters
+    ----------
+    parameters : tuple of str
+        Block names of the axes.
+    axes : tuple of ndarray
+        Strictly increasing physical grid values per axis.
+    table : ndarray
+        Shape ``tuple(len(a) for a in axes)``, rad.
+    """
+
+    parameters: tuple
+    axes: tuple
+    table: np.ndarray
+
+    @classmethod
+    def from_file(cls, lf: LFTFile):
+        """The ``trim`` schedule of a controller file, or None when absent."""
+        if lf.trim is None:
+            return None
+        values = lf.trim["values"]
+        if OUTPUT_NAME not in values:
+            raise ModelFileError(f"{lf.path}: field 'trim.values': has no {OUTPUT_NAME!r} "
+                                 f"table (keys {sorted(values)}); the runtime needs the trim "
+                                 f"of the controller output")
+        axes = tuple(np.asarray(a, dtype=float) for a in lf.trim["grid"])
+        return cls(tuple(lf.trim["parameters"]), axes,
+                   np.asarray(values[OUTPUT_NAME], dtype=float))
+
+    def __call__(self, point):
+        """Interpolated value at ``point`` (mapping block name -> physical value), rad."""
+        table = self.table
+        for axis, name in zip(self.axes, self.parameters):
+            x = float(point[name])
+            n = axis.size
+            if n == 1:
+                table = table[0]
+                continue
+            if x <= axis[0]:
+                i, w = 0, 0.0
+            elif x >= axis[-1]:
+                i, w = n - 2, 1.0
+            else:
+                i = int(np.searchsorted(axis, x, side="right")) - 1
+                w = (x - axis[i]) / (axis[i + 1] - axis[i])
+            table = (1.0 - w) * table[i] + w * table[i + 1]
+        return float(table)
+
+
+@dataclass(frozen=True, eq=False)
+class LoadedController:
+    """A validated pitch-rate controller file, partitioned for fast frozen evaluation.
+
+    Attributes
+    ----------
+    path, name : str
+    blocks : tuple of Block
+        Scheduling blocks (``mach`` and/or ``altitude``).
+    sizes : tuple of int
+        Repetitions per block.
+    A, Bb, Bu, Cb, Dbb, Dbu, Cy, Dyb, Dyu : ndarray
+        Partition of ``M``: ``b`` = block channels, ``u`` = physical inputs
+        reordered to :data:`INPUT_NAMES`, ``y`` = the elevator output.
+    dt : float or None
+        None for continuous time.
+    trim : TrimSchedule or None
+    """
+
+    path: str
+    name: str
+    blocks: tuple
+    sizes: tuple
+    A: np.ndarray
+    Bb: np.ndarray
+    Bu: np.ndarray
+    Cb: np.ndarray
+    Dbb: np.ndarray
+    Dbu: np.ndarray
+    Cy: np.ndarray
+    Dyb: np.ndarray
+    Dyu: np.ndarray
+    dt: float | None
+    trim: TrimSchedule | None
+    lft_file: LFTFile = field(repr=False)
+
+    @property
+    def nstates(self):
+        return self.A.shape[0]
+
+    @property
+    def envelope(self):
+        """``{block name: (low, high)}`` physical scheduling envelope (|theta| <= 1)."""
+        return {b.name: (b.center - b.half_range, b.center + b.half_range) for b in self.blocks}
+
+
+def load_controller(source) -> LoadedController:
+    """Read and validate a controller file for the runtime.
+
+    Parameters
+    ----------
+    source : str, Path or LFTFile
+
+    Raises
+    ------
+    ModelFileError
+        Bad file (from :func:`lpv_design.io.read_lft`), wrong kind, inputs
+        other than ``pitch_rate_cmd``/``pitch_rate``, outputs other than
+        ``elevator_cmd``, uncertainty blocks, unknown scheduling blocks, a bad
+        trim schedule, or a controller that is not well posed at the envelope
+        centre.
+    """
+    lf = source if isinstance(source, LFTFile) else read_lft(source)
+    where = lf.path or "<controller>"
+    if lf.kind != "controller":
+        raise ModelFileError(f"{where}: field 'kind': expected 'controller', got {lf.kind!r}")
+    lft = lf.lft
+    in_names = [s.name for s in lft.inputs]
+    out_names = [s.name for s in lft.outputs]
+    if sorted(in_names) != sorted(INPUT_NAMES):
+        raise ModelFileError(f"{where}: field 'inputs': expected exactly {list(INPUT_NAMES)} "
+                             f"(rad/s), got {in_names}")
+    if out_names != [OUTPUT_NAME]:
+        raise ModelFileError(f"{where}: field 'outputs': expected [{OUTPUT_NAME!r}] (rad), "
+                             f"got {out_names}")
+    for b in lft.blocks:
+        if not b.is_scheduling:
+            raise ModelFileError(f"{where}: field 'blocks': block {b.name!r} is an uncertainty "
+                                 f"block ({b.kind}); a controller may only have scheduling "
+                                 f"blocks")
+        if b.name not in SCHEDULE_VARIABLES:
+            raise ModelFileError(f"{where}: field 'blocks': scheduling block {b.name!r} is not "
+                                 f"one of {sorted(SCHEDULE_VARIABLES)}")
+    nb_in, nb_out = lft.n_block_in, lft.n_block_out
+    perm = [lft.input_index(n) for n in INPUT_NAMES]
+    B, C, D = lft.B, lft.C, lft.D
+    Bu = B[:, nb_in:][:, perm]
+    Dbu = D[:nb_out, nb_in:][:, perm]
+    Dyu = D[nb_out:, nb_in:][:, perm]
+    if lft.dt is not None and lft.dt <= 0:
+        raise ModelFileError(f"{where}: field 'dt': must be > 0, got {lft.dt}")
+    trim = TrimSchedule.from_file(lf)
+    loaded = LoadedController(
+        path=str(lf.path), name=lf.name, blocks=tuple(lft.blocks),
+        sizes=tuple(b.size for b in lft.blocks), A=lft.A, Bb=B[:, :nb_in], Bu=Bu,
+        Cb=C[:nb_out], Dbb=D[:nb_out, :nb_in], Dbu=Dbu, Cy=C[nb_out:], Dyb=D[nb_out:, :nb_in],
+        Dyu=Dyu, dt=lft.dt, trim=trim, lft_file=lf)
+    try:
+        frozen_matrices(loaded, tuple(0.0 for _ in loaded.blocks))
+    except WellPosednessError as exc:
+        raise ModelFileError(f"{where}: controller is not well posed at the envelope centre: "
+                             f"{exc}") from None
+    return loaded
+
+
+def frozen_matrices(ctrl: LoadedController, theta):
+    """Frozen controller ``(A, B, C, D)`` at normalised ``theta`` (one value per block).
+
+    ``Theta = blockdiag(theta_i I_{r_i})``; with block channels ``w = Theta z``,
+    ``z = Cb x + Dbb w + Dbu u``: ``Q = Theta (I - Dbb Theta)^-1``,
+    ``A + Bb Q Cb``, ``Bu + Bb Q Dbu``, ``Cy + Dyb Q Cb``, ``Dyu + Dyb Q Dbu``.
+
+    Returns
+    -------
+    A : (n, n), B : (n, 2), C : (1, n), D : (1, 2)
+        Inputs ordered as :data:`INPUT_NAMES`.
+
+    Raises
+    ------
+    WellPosednessError
+        When ``I - Dbb Theta`` has condition number above ``ILL_POSED_COND``.
+    """
+    if not ctrl.blocks:
+        return ctrl.A, ctrl.Bu, ctrl.Cy, ctrl.Dyu
+    th = np.repeat(np.asarray(theta, dtype=float), ctrl.sizes)
+    nb = th.size
+    W = np.eye(nb) - ctrl.Dbb * th[None, :]
+    cond = np.linalg.cond(W)
+    if not cond < ILL_POSED_COND:
+        raise WellPosednessError(f"I - D_bb Theta has condition number {cond:.3e} at "
+                                 f"theta={list(np.round(theta, 6))}")
+    # Q = Theta W^-1 ; use solves on [Cb, Dbu]
+    rhs = np.linalg.solve(W, np.hstack([ctrl.Cb, ctrl.Dbu])) * th[:, None]
+    n = ctrl.nstates
+    QC, QD = rhs[:, :n], rhs[:, n:]
+    return (ctrl.A + ctrl.Bb @ QC, ctrl.Bu + ctrl.Bb @ QD,
+            ctrl.Cy + ctrl.Dyb @ QC, ctrl.Dyu + ctrl.Dyb @ QD)
+
+
+def zoh(A, B, dt):
+    """Zero-order-hold discretisation ``(Phi, Gamma)`` via one matrix exponential.
+
+    ``expm([[A, B], [0, 0]] dt) = [[Phi, Gamma], [0, I]]``.
+    """
+    n, m = B.shape
+    M = np.zeros((n + m, n + m))
+    M[:n, :n] = A * dt
+    M[:n, n:] = B * dt
+    E = scipy.linalg.expm(M)
+    return E[:n, :n], E[:n, n:]
+
+
+def antiwindup_gain(Phi, C, r=1.0):
+    """Observer gain ``L`` with ``Phi - L C`` Schur (discrete Riccati, ``Q = I``, ``R = r``).
+
+    Raises
+    ------
+    RuntimeControllerError
+        When ``(Phi, C)`` is not detectable (no stabilising solution) or the
+        result is not Schur; names the spectral radius.
+    """
+    n = Phi.shape[0]
+    try:
+        P = scipy.linalg.solve_discrete_are(Phi.T, C.T, np.eye(n), np.atleast_2d(r))
+    except (np.linalg.LinAlgError, ValueError) as exc:
+        raise RuntimeControllerError(f"anti-windup gain: discrete Riccati equation of "
+                                     f"(Phi, C) has no stabilising solution ({exc})") from None
+    S = C @ P @ C.T + r
+    L = Phi @ P @ C.T @ np.linalg.inv(S)
+    rho = float(np.max(np.abs(np.linalg.eigvals(Phi - L @ C)))) if n else 0.0
+    if not rho < 1.0:
+        raise RuntimeControllerError(f"anti-windup gain: Phi - L C has spectral radius "
+                                     f"{rho:.6f} >= 1")
+    return L
+
+
+class ControllerRuntime:
+    """Scheduled pitch-rate controller advanced at a fixed sample time.
+
+    Parameters
+    ----------
+    controller : str, Path, LFTFile or LoadedController
+    dt : float
+        Sample time, s.
+    limits : Limits, optional
+        Default 25 deg / 60 deg/s; ``Limits(inf, inf)`` disables them.
+    theta_tolerance : float
+        Reuse the cached discretisation while ``max |theta - theta_cached|``
+        stays at or below this (normalised units). 0 = exact every sample.
+    antiwindup : bool
+        Condition the state on the limited output (see module docstring).
+    aw_r : float
+        ``R`` weight of the anti-windup Riccati design (larger = slower
+        tracking of the applied output).
+
+    Notes
+    -----
+    Not thread-safe: the node serialises calls (one callback group).
+    """
+
+    def __init__(self, controller, dt, *, limits=None, theta_tolerance=0.0, antiwindup=True,
+                 aw_r=1.0):
+        if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
+        if not (math.isfinite(theta_tolerance) and theta_tolerance >= 0):
+            raise ValueError(f"theta_tolerance must be >= 0, got {theta_tolerance!r}")
+        if not (math.isfinite(aw_r) and aw_r > 0):
+            raise ValueError(f"aw_r must be > 0, got {aw_r!r}")
+        self.ctrl = controller if isinstance(controller, LoadedController) \
+            else load_controller(controller)
+        self.dt = float(dt)
+        if self.ctrl.dt is not None and abs(self.ctrl.dt - self.dt) > 1e-12 * self.dt:
+            raise ModelFileError(f"{self.ctrl.path}: field 'dt': discrete controller has "
+                                 f"dt={self.ctrl.dt} s but the runtime runs at dt={self.dt} s")
+        self.limits = limits if limits is not None else Limits()
+        self.theta_tolerance = float(theta_tolerance)
+        self.antiwindup = bool(antiwindup)
+        self.aw_r = float(aw_r)
+        self.x = np.zeros(self.ctrl.nstates)
+        self.last_elevator = None     # total deflection of the previous sample, rad
+        self.last_inputs = np.zeros(2)
+        self.last_theta = tuple(0.0 for _ in self.ctrl.blocks)
+        self._cache_theta = None
+        self._cache = None            # (Phi, Gamma, C, D)
+        self._aw_cache = None         # (theta, L)
+        self.recomputations = 0
+
+    # ------------------------------------------------------------ scheduling
+    def schedule(self, mach, altitude_m):
+        """Normalised, clamped ``theta`` per block and whether a clamp was active.
+
+        Parameters
+        ----------
+        mach : float
+        altitude_m : float, m
+
+        Returns
+        -------
+        theta : tuple of float
+        clamped : bool
+        point : dict block name -> clamped physical value
+        """
+        flight = {"mach": float(mach), "altitude_m": float(altitude_m)}
+        theta, point, clamped = [], {}, False
+        for b in self.ctrl.blocks:
+            value = flight[SCHEDULE_VARIABLES[b.name]]
+            if not math.isfinite(value):
+                raise ValueError(f"scheduling value {SCHEDULE_VARIABLES[b.name]}={value!r} "
+                                 f"is not finite")
+            t = (value - b.center) / b.half_range
+            if t > 1.0 or t < -1.0:
+                clamped = True
+                t = 1.0 if t > 1.0 else -1.0
+            theta.append(t)
+            point[b.name] = b.center + b.half_range * t
+        return tuple(theta), clamped, point
+
+    def trim_at(self, point):
+        """Trim elevator [rad] at clamped physical scheduling values (0 without a schedule)."""
+        return 0.0 if self.ctrl.trim is None else self.ctrl.trim(point)
+
+    def discretised(self, theta):
+        """``(Phi, Gamma, C, D)`` at ``theta`` (cached, see ``theta_tolerance``).
+
+        Returns the matrices and whether they were recomputed.
+        """
+        if self._cache is not None:
+            dev = max((abs(a - b) for a, b in zip(theta, self._cache_theta)), default=0.0)
+            if dev <= self.theta_tolerance:
+                return self._cache, False
+        A, B, C, D = frozen_matrices(self.ctrl, theta)
+        if self.ctrl.dt is None:
+            Phi, Gam = zoh(A, B, self.dt)
+        else:
+            Phi, Gam = A, B
+        self._cache = (Phi, Gam, C, D)
+        self._cache_theta = tuple(theta)
+        self.recomputations += 1
+        return self._cache, True
+
+    def _aw_gain(self, theta, Phi, C):
+        if self._aw_cache is None or self._aw_cache[0] != self._cache_theta:
+            self._aw_cache = (self._cache_theta, antiwindup_gain(Phi, C, self.aw_r))
+        return self._aw_cache[1]
+
+    # ------------------------------------------------------------ stepping
+    def _limit(self, total):
+        mag, rate = self.limits.magnitude, self.limits.rate
+        out = min(max(total, -mag), mag)
+        if self.last_elevator is not None and math.isfinite(rate):
+            step = rate * self.dt
+            out = min(max(out, self.last_elevator - step), self.last_elevator + step)
+        return out
+
+    def step(self, mach, altitude_m, pitch_rate_cmd, pitch_rate):
+        """One controller sample.
+
+        Parameters
+        ----------
+        mach : float
+        altitude_m : float, m
+        pitch_rate_cmd, pitch_rate : float, rad/s
+
+        Returns
+        -------
+        StepResult
+        """
+        u = np.array([float(pitch_rate_cmd), float(pitch_rate)])
+        if not np.all(np.isfinite(u)):
+            raise ValueError(f"controller inputs must be finite, got pitch_rate_cmd="
+                             f"{pitch_rate_cmd!r}, pitch_rate={pitch_rate!r}")
+        theta, clamped, point = self.schedule(mach, altitude_m)
+        (Phi, Gam, C, D), recomputed = self.discretised(theta)
+        delta_lin = float(C[0] @ self.x + D[0] @ u)
+        trim = self.trim_at(point)
+        total = self._limit(trim + delta_lin)
+        delta = total - trim
+        x_next = Phi @ self.x + Gam @ u
+        limited = delta != delta_lin
+        if limited and self.antiwindup and self.ctrl.nstates:
+            L = self._aw_gain(theta, Phi, C)
+            x_next = x_next + L[:, 0] * (delta - delta_lin)
+        self.x = x_next
+        self.last_elevator = total
+        self.last_inputs = u
+        self.last_theta = theta
+        return StepResult(elevator=total, delta=delta, delta_linear=delta_lin, trim=trim,
+                          theta=theta, clamped=clamped, limited=bool(limited),
+                          recomputed=recomputed)
+
+    def hold_trim(self, mach, altitude_m):
+        """Fail-safe sample: command the trim (through the rate limit), freeze the state.
+
+        ``mach``/``altitude_m`` are the last valid values (clamped to the envelope).
+
+        Returns
+        -------
+        StepResult
+        """
+        theta, clamped, point = self.schedule(mach, altitude_m)
+        trim = self.trim_at(point)
+        total = self._limit(trim)
+        self.last_elevator = total
+        return StepResult(elevator=total, delta=total - trim, delta_linear=0.0, trim=trim,
+                          theta=theta, clamped=clamped, limited=total != trim,
+                          recomputed=False)
+
+    # ------------------------------------------------------------ bumpless
+    def output_at(self, mach, altitude_m, pitch_rate_cmd, pitch_rate):
+        """Unlimited deviation ``C x + D u`` the controller would output now (no state change)."""
+        theta, _, _ = self.schedule(mach, altitude_m)
+        (_, _, C, D), _ = self.discretised(theta)
+        return float(C[0] @ self.x + D[0] @ np.array([pitch_rate_cmd, pitch_rate], float))
+
+    def align(self, mach, altitude_m, pitch_rate_cmd, pitch_rate, target_delta):
+        """Bumpless transfer: minimum-norm state change so ``C x + D u = target_delta``.
+
+        Returns the remaining mismatch [rad] (0 unless ``C(theta) = 0``, a
+        static controller, whose output cannot be steered).
+        """
+        theta, _, _ = self.schedule(mach, altitude_m)
+        (_, _, C, D), _ = self.discretised(theta)
+        u = np.array([pitch_rate_cmd, pitch_rate], dtype=float)
+        err = float(target_delta) - float(C[0] @ self.x + D[0] @ u)
+        cc = float(C[0] @ C[0])
+        if cc > 0.0:
+            self.x = self.x + C[0] * (err / cc)
+            err = float(target_delta) - float(C[0] @ self.x + D[0] @ u)
+        return err
+
+    def reloaded(self, controller, mach, altitude_m, pitch_rate_cmd, pitch_rate):
+        """A new runtime for ``controller`` that continues this one bumplessly.
+
+        Same ``dt``, limits and options; the new state is chosen (from the old
+        state when the sizes agree, else from zero) so the new controller's
+        output at the current inputs equals the deviation applied last; the
+        rate limiter continues from the last total deflection. Raises like
+        :func:`load_controller` without touching ``self``.
+        """
+        new = ControllerRuntime(controller, self.dt, limits=self.limits,
+                                theta_tolerance=self.theta_tolerance,
+                                antiwindup=self.antiwindup, aw_r=self.aw_r)
+        if new.ctrl.nstates == self.ctrl.nstates:
+            new.x = self.x.copy()
+        new.last_elevator = self.last_elevator
+        if self.last_elevator is not None:
+            _, _, point = new.schedule(mach, altitude_m)
+            new.align(mach, altitude_m, pitch_rate_cmd, pitch_rate,
+                      self.last_elevator - new.trim_at(point))
+        return new
+
+    def reset(self):
+        """Zero state, forget the last output (next sample is not rate limited)."""
+        self.x = np.zeros(self.ctrl.nstates)
+        self.last_elevator = None
+
+
+def controller_summary(ctrl: LoadedController):
+    """Plain dict describing a loaded controller (for diagnostics / JSON)."""
+    return {"path": str(Path(ctrl.path)), "name": ctrl.name, "states": ctrl.nstates,
+            "blocks": {b.name: b.size for b in ctrl.blocks},
+            "time": "continuous" if ctrl.dt is None else f"discrete dt={ctrl.dt}",
+            "trim": ctrl.trim is not None, "envelope": ctrl.envelope}

@@ -1,0 +1,65 @@
+"""Test helpers for the ROS runtime/nodes: small controller files built by hand.
+
+``pi_controller`` is a gain-scheduled PI pitch-rate controller written as an
+LFT with a ``mach`` and an ``altitude`` block (size 1 each):
+``elevator = -g(theta) (kp e + ki int e)``, ``e = pitch_rate_cmd - pitch_rate``,
+``g = 1 + a_m theta_M + a_h theta_h``. It is *not* the designed controller;
+it exists so runtime and node behaviour can be tested independently of the
+synthesis. ``random_controller`` is a random well-posed LFT with repeated
+blocks and non-zero D_bb (for the frozen-evaluation checks).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from lpv_design.io import write_lft
+from lpv_design.lft import Block, LFTSystem, Signal
+from lpv_design.problems.f16_pitch import scheduling_blocks
+
+INPUTS = (Signal("pitch_rate_cmd", "rad/s"), Signal("pitch_rate", "rad/s"))
+OUTPUTS = (Signal("elevator_cmd", "rad"),)
+
+
+def pi_lft(kp=0.6, ki=3.0, a_m=-0.45, a_h=0.3):
+    """LFT of the scheduled PI controller (block channels first)."""
+    mach, alt = scheduling_blocks()
+    # inputs [w_M, w_h, r, q]; outputs [z_M, z_h, y]; state xi = int (r - q)
+    A = np.zeros((1, 1))
+    B = np.array([[0.0, 0.0, 1.0, -1.0]])
+    # v = kp e + ki xi
+    C = np.array([[a_m * ki], [a_h * ki], [-ki]])
+    D = np.array([[0.0, 0.0, a_m * kp, -a_m * kp],
+                  [0.0, 0.0, a_h * kp, -a_h * kp],
+                  [-1.0, -1.0, -kp, kp]])
+    return LFTSystem(A, B, C, D, (mach, alt), INPUTS, OUTPUTS, ("xi",))
+
+
+def pi_gain(theta_m, theta_h, a_m=-0.45, a_h=0.3):
+    return 1.0 + a_m * theta_m + a_h * theta_h
+
+
+def write_pi_controller(path, trim=None, **kw):
+    return write_lft(path, pi_lft(**kw), kind="controller", name="test_pi", trim=trim,
+                     meta={"created_by": "tests/_ros_fixtures.py"})
+
+
+def random_lft(seed=0, n=4, sizes=(2, 1), dbb_scale=0.3):
+    rng = np.random.default_rng(seed)
+    mach, alt = scheduling_blocks()
+    blocks = (mach.with_size(sizes[0]), alt.with_size(sizes[1]))
+    nb = sum(sizes)
+    A = rng.standard_normal((n, n)) - 3.0 * np.eye(n)
+    B = rng.standard_normal((n, nb + 2))
+    C = rng.standard_normal((nb + 1, n))
+    D = rng.standard_normal((nb + 1, nb + 2))
+    D[:nb, :nb] *= dbb_scale / max(1.0, np.linalg.norm(D[:nb, :nb], 2))
+    return LFTSystem(A, B, C, D, blocks, INPUTS, OUTPUTS)
+
+
+def trim_table():
+    """A trim schedule over (mach, altitude): elevator = -0.02 - 0.03 (M - 0.6) + 1e-6 h."""
+    mg = [0.4, 0.6, 0.8]
+    hg = [1524.0, 4572.0, 7620.0]
+    vals = [[-0.02 - 0.03 * (m - 0.6) + 1e-6 * h for h in hg] for m in mg]
+    return {"parameters": ["mach", "altitude"], "grid": [mg, hg], "values": {"elevator_cmd": vals}}
