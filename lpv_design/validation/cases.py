@@ -1,0 +1,162 @@
+"""Uncertain F-16 short-period model and synthetic data for the validation test cases.
+
+The paper F-16 LPV model (:func:`lpv_design.problems.f16_pitch.paper_lpv_model`)
+with two normalised real uncertainty blocks added:
+
+``elevator_eff``
+    elevator effectiveness: ``Z_de, M_de -> (1 + delta) Z_de, M_de`` (input
+    multiplicative; ``delta = 0.2`` is a +20 % perturbation).
+``m_alpha``
+    pitch stiffness: ``q_dot += delta * |M_alpha(M0, h0)| * alpha`` (additive,
+    ``delta = 1`` is 100 % of the value at the design point).
+
+Output: pitch rate ``q`` [rad/s]; input: elevator [rad]. Data come from the
+same model closed at chosen ``delta`` (or altered), simulated exactly with a
+zero-order-hold input at ``dt``, plus seeded white measurement noise.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import scipy.linalg
+
+from lpv_design.lft import Block, LFTSystem, Signal
+from lpv_design.problems import f16_pitch
+
+#: design point of the test cases
+MACH0 = 0.6
+ALT0_M = 15000.0 * f16_pitch.FT
+
+
+def f16_uncertain_model(m_alpha_scale=None):
+    """Paper F-16 LPV model (output q) with ``elevator_eff`` and ``m_alpha`` blocks.
+
+    Returns
+    -------
+    LFTSystem
+        Blocks ``mach, altitude`` (scheduling), ``elevator_eff, m_alpha``
+        (real_scalar, normalised); input ``elevator`` [rad]; output ``q`` [rad/s].
+    """
+    base = f16_pitch.paper_lpv_model()
+    if m_alpha_scale is None:
+        m_alpha_scale = abs(f16_pitch.paper_coefficients(MACH0, 15000.0)["M_alpha"])
+    n = base.nstates
+    nbi, nbo = base.n_block_in, base.n_block_out
+    B, C, D = base.B, base.C, base.D
+    iq = list(base.states).index("q")
+    ia = list(base.states).index("alpha")
+    yq = [s.name for s in base.outputs].index("q")
+    Bb, Bu = B[:, :nbi], B[:, nbi:nbi + 1]
+    Cb, Cy = C[:nbo], C[nbo + yq:nbo + yq + 1]
+    Dbb, Dbu = D[:nbo, :nbi], D[:nbo, nbi:nbi + 1]
+    Dyb, Dyu = D[nbo + yq:nbo + yq + 1, :nbi], D[nbo + yq:nbo + yq + 1, nbi:nbi + 1]
+    ea = np.zeros((n, 1))
+    ea[iq, 0] = m_alpha_scale
+    nB = np.hstack([Bb, Bu, ea, Bu])
+    ca = np.zeros((1, n))
+    ca[0, ia] = 1.0
+    nC = np.vstack([Cb, np.zeros((1, n)), ca, Cy])
+    z = np.zeros
+    nD = np.block([
+        [Dbb, Dbu, z((nbo, 1)), Dbu],
+        [z((1, nbi)), z((1, 1)), z((1, 1)), np.ones((1, 1))],
+        [z((1, nbi)), z((1, 1)), z((1, 1)), z((1, 1))],
+        [Dyb, Dyu, z((1, 1)), Dyu],
+    ])
+    blocks = tuple(base.blocks) + (Block.uncertainty("elevator_eff", "real_scalar"),
+                                   Block.uncertainty("m_alpha", "real_scalar"))
+    return LFTSystem(base.A, nB, nC, nD, blocks, base.inputs, (Signal("q", "rad/s"),),
+                     base.states, base.dt)
+
+
+def zoh(A, B, dt):
+    """Zero-order-hold discretisation ``(Ad, Bd)`` of ``(A, B)`` at ``dt`` [s]."""
+    n, m = B.shape
+    big = np.zeros((n + m, n + m))
+    big[:n, :n] = A
+    big[:n, n:] = B
+    ex = scipy.linalg.expm(big * dt)
+    return ex[:n, :n], ex[:n, n:]
+
+
+def simulate_lti(A, B, C, D, u, dt, x0=None):
+    """Exact response of a continuous LTI system to a sample-and-hold input.
+
+    Parameters
+    ----------
+    A, B, C, D : ndarray
+    u : ndarray, shape (n,) or (n, nu)
+    dt : float
+        Sample time [s].
+
+    Returns
+    -------
+    ndarray, shape (n, ny)
+    """
+    u = np.asarray(u, float)
+    u = u[:, None] if u.ndim == 1 else u
+    Ad, Bd = zoh(np.asarray(A, float), np.asarray(B, float), dt)
+    x = np.zeros(A.shape[0]) if x0 is None else np.asarray(x0, float)
+    y = np.empty((u.shape[0], C.shape[0]))
+    for k in range(u.shape[0]):
+        y[k] = C @ x + D @ u[k]
+        x = Ad @ x + Bd @ u[k]
+    return y
+
+
+def true_plant(delta=None, schedule=None, model=None):
+    """``(A, B, C, D)`` of the model closed at ``delta`` (dict block -> value) and the schedule."""
+    model = f16_uncertain_model() if model is None else model
+    schedule = {"mach": MACH0, "altitude": ALT0_M} if schedule is None else schedule
+    values = dict(schedule)
+    for b in model.uncertainty_blocks:
+        values[b.name] = (delta or {}).get(b.name, 0.0)
+    sys = model.close(values)
+    return sys.A, sys.B, sys.C, sys.D
+
+
+def synthetic_record(delta=None, *, dt=0.01, period=1000, n_periods=6, bins=None,
+                     amplitude=np.deg2rad(1.0), noise_std=2e-4, seed=1, alter=None,
+                     model=None):
+    """Multisine experiment on the (perturbed / altered) model at the design point.
+
+    Parameters
+    ----------
+    delta : dict block -> normalised value
+        True perturbation (e.g. ``{"elevator_eff": 0.2}``).
+    dt : float
+        Sample time [s].
+    period, n_periods : int
+        Multisine period [samples] and number of periods.
+    bins : sequence of int
+        Excited bins; default 1..60 (0.63..38 rad/s at the defaults).
+    amplitude : float
+        Elevator multisine amplitude [rad].
+    noise_std : float
+        White measurement-noise std on q [rad/s].
+    alter : callable (A, B, C, D) -> (A, B, C, D), optional
+        Dynamics change not representable by the model ("wrong model" cases).
+
+    Returns
+    -------
+    dict
+        ``t [s], u [rad], y [rad/s], y_clean, dt, period, noise_std``.
+    """
+    bins = np.arange(1, 61) if bins is None else np.asarray(bins)
+    from lpv_design.validation.frequency import multisine
+
+    u = multisine(period, dt, bins, amplitude, seed=seed, n_periods=n_periods)
+    A, B, C, D = true_plant(delta, model=model)
+    if alter is not None:
+        A, B, C, D = alter(A, B, C, D)
+    y_clean = simulate_lti(A, B, C, D, u, dt)[:, 0]
+    rng = np.random.default_rng(seed + 1000)
+    y = y_clean + noise_std * rng.standard_normal(y_clean.size)
+    t = dt * np.arange(u.size)
+    return {"t": t, "u": u, "y": y, "y_clean": y_clean, "dt": dt, "period": period,
+            "noise_std": noise_std}
+
+
+def bin_noise_std(noise_std, period, n_periods):
+    """Std of one period-averaged DFT coefficient of white noise (1/N scaling)."""
+    return noise_std / np.sqrt(period * n_periods)
