@@ -849,8 +849,11 @@ def _conditioned_solution(pd, gamma_rec, gamma_opt, normalization, margin, bound
         t = cp.Variable(name="t")
         cons = lm.constraints(gamma_c) + [X << t * np.eye(X.shape[0]) for X in mats]
         prob = cp.Problem(cp.Minimize(t), cons)
-        status = _solve(prob, f"bounded solution at gamma={gamma_c:.6g}", tol=0.5 * eps)
-        if status in ("infeasible", "infeasible_inaccurate"):
+        try:
+            status = _solve(prob, f"bounded solution at gamma={gamma_c:.6g}", tol=0.5 * eps)
+        except SynthesisError as exc:   # numerical failure: treat like infeasible, shrink
+            status = f"solver failure ({exc})"
+        if status not in ("optimal", "optimal_inaccurate"):
             last = status
             say(f"tightened LMIs (alpha={alpha:.3g}, beta={beta:.3g}) infeasible at gamma "
                 f"{gamma_c:.6g}; shrinking the margins")
