@@ -254,14 +254,30 @@ def test_model_cli_json(tmp_path, capsys):
     np.testing.assert_allclose(A, P.evaluate_lpv(P.fit_lpv(2).lft, 0.45)[0], rtol=1e-12, atol=1e-14)
 
 
-def test_figures_written(tmp_path, models):
+@pytest.fixture(scope="module")
+def figure_data(models):
     from lpv_design.problems import hl20_figures as F
 
-    data = F.compute_all({"LPV-2": models[2], "LPV-3": models[3]})
+    return F.compute_all({"LPV-2": models[2], "LPV-3": models[3]})
+
+
+def test_figure_data(figure_data):
     # the figure data are the validated numbers: closure exact, LPV poles close to LTI
-    assert max(r["max_rel_error"] for r in data["closure"].values()) < 1e-6
-    assert data["modes"]["LTI"]["poles"].shape == (25, 5)
-    paths = F.write_figures(tmp_path, data)
+    assert max(r["max_rel_error"] for r in figure_data["closure"].values()) < 1e-6
+    modes = figure_data["modes"]
+    assert modes["LTI"]["poles"].shape == (25, 5)
+    rel = np.abs(modes["LPV-3"]["poles"] - modes["LTI"]["poles"]) / np.abs(modes["LTI"]["poles"])
+    assert rel.max() < 0.05
+    fr = figure_data["freq"]
+    q = fr[0.45]["LTI"][0]
+    assert np.max(np.abs(fr[0.45]["LPV-3"][0] - q) / q) < 0.05     # |q / delta_ele| within 5 %
+
+
+@pytest.mark.slow
+def test_figures_written(tmp_path, figure_data):
+    from lpv_design.problems import hl20_figures as F
+
+    paths = F.write_figures(tmp_path, figure_data)
     assert len(paths) == 5
     for p in paths.values():
         assert p.stat().st_size > 10_000 and p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
