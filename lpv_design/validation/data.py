@@ -55,16 +55,21 @@ class RawRecord:
     ----------
     signals : dict[str, tuple[ndarray, ndarray]]
         role -> (t [s] shape (n_i,), values shape (n_i,)), t from the bag's
-        recording time stamps (ns converted to s), in recorded order.
+        recording time stamps, relative to ``t_origin_ns`` (kept exact in
+        integer ns; float epoch seconds would lose 0.2 us), in recorded order.
     topics : dict[str, str]
         role -> topic name (or CSV column).
     source : str
         File or directory read.
+    t_origin_ns : int
+        Bag time [ns since epoch] of ``t = 0`` (first message of the
+        requested topics); 0 for CSV.
     """
 
     signals: dict
     topics: dict
     source: str = ""
+    t_origin_ns: int = 0
 
 
 @dataclass(frozen=True)
@@ -83,6 +88,8 @@ class FlightData:
         Where the data came from.
     notes : tuple[str, ...]
         Every explicit modification (resampling, trimming) applied.
+    t_origin_ns : int
+        Bag time [ns since epoch] of ``t = 0``.
     """
 
     t: np.ndarray
@@ -90,6 +97,7 @@ class FlightData:
     values: dict
     source: str = ""
     notes: tuple = field(default=())
+    t_origin_ns: int = 0
 
     def __getitem__(self, role):
         try:
@@ -169,11 +177,12 @@ def read_bag(path, topics=None):
     except ReaderError as exc:
         raise DataError(f"bag {path}: unreadable: {exc}") from exc
     signals = {}
+    origin = min((ts[0] for ts, _ in data.values() if ts), default=0)
     for role, (ts, vs) in data.items():
-        t = np.asarray(ts, dtype=np.int64)
+        t = np.asarray(ts, dtype=np.int64) - origin
         signals[role] = (_check_signal(path, topics[role], t.astype(float) * 1e-9,
                                        np.asarray(vs, dtype=float)))
-    return RawRecord(signals=signals, topics=topics, source=str(path))
+    return RawRecord(signals=signals, topics=topics, source=str(path), t_origin_ns=int(origin))
 
 
 def _check_signal(source, topic, t, v):
@@ -319,7 +328,7 @@ def align(raw, resample=None, jitter_tol=0.01, max_gap=3.0):
         values = {r: raw.signals[r][1].copy() for r in roles}
         n = t0.size
         t = t0[0] + dt * np.arange(n)
-        return FlightData(t=t, dt=dt, values=values, source=raw.source)
+        return FlightData(t=t, dt=dt, values=values, source=raw.source, t_origin_ns=raw.t_origin_ns)
 
     dt = float(resample)
     if not (dt > 0 and math.isfinite(dt)):
@@ -359,7 +368,8 @@ def align(raw, resample=None, jitter_tol=0.01, max_gap=3.0):
                      + f", {n - exact} grid points not on a recorded time stamp)")
     msg = f"{raw.source}: resampled explicitly: " + "; ".join(notes)
     warnings.warn(msg, DataWarning, stacklevel=2)
-    return FlightData(t=t, dt=dt, values=values, source=raw.source, notes=tuple(notes))
+    return FlightData(t=t, dt=dt, values=values, source=raw.source, notes=tuple(notes),
+                      t_origin_ns=raw.t_origin_ns)
 
 
 def load(path, topics=None, resample=None, **kwargs):
@@ -367,7 +377,7 @@ def load(path, topics=None, resample=None, **kwargs):
     return align(read_record(path, topics), resample=resample, **kwargs)
 
 
-def write_bag(path, signals, topics=None, storage="mcap"):
+def write_bag(path, signals, topics=None, storage="mcap", t_origin_ns=0):
     """Write Float64 topics to a new rosbag2 directory.
 
     Parameters
@@ -381,6 +391,8 @@ def write_bag(path, signals, topics=None, storage="mcap"):
         role -> topic name; default :data:`DEFAULT_TOPICS` for known roles,
         ``/<role>`` otherwise.
     storage : {"mcap", "sqlite3"}
+    t_origin_ns : int
+        Bag time [ns] of ``t = 0`` (stamps = origin + round(t * 1e9)).
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
 
@@ -397,7 +409,7 @@ def write_bag(path, signals, topics=None, storage="mcap"):
         if t.shape != v.shape or t.ndim != 1:
             raise DataError(f"write_bag: role {role!r}: t shape {t.shape} != values shape {v.shape}")
         topic = topics.get(role, f"/{role}")
-        stamps = np.round(t * 1e9).astype(np.int64)
+        stamps = int(t_origin_ns) + np.round(t * 1e9).astype(np.int64)
         events.extend((int(s), k, topic, float(x)) for s, x in zip(stamps, v))
     events.sort()
     path = Path(path)

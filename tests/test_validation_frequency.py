@@ -1,0 +1,170 @@
+"""Frequency-domain validation: each routine against an independent computation."""
+
+import numpy as np
+import pytest
+from scipy.optimize import minimize
+
+from lpv_design.errors import DataError
+from lpv_design.validation import cases
+from lpv_design.validation import frequency as F
+
+SCHED = {"mach": cases.MACH0, "altitude": cases.ALT0_M}
+
+
+@pytest.fixture(scope="module")
+def record():
+    return cases.synthetic_record({"elevator_eff": 0.2}, noise_std=2e-4, n_periods=6)
+
+
+@pytest.fixture(scope="module")
+def fdata(record):
+    return F.frequency_data(record["u"], record["y"], record["dt"], record["period"], n_transient=1)
+
+
+@pytest.fixture(scope="module")
+def model():
+    return cases.f16_uncertain_model()
+
+
+def _sigma():
+    return cases.bin_noise_std(2e-4, 1000, 5)
+
+
+def test_full_block_matches_closed_form_siso(model, fdata):
+    # input-multiplicative scalar block: eta = u, y = G (u + wd xi) + ww w
+    # => gamma = |Y - G U| / (|G| wd |U| + ww)  (triangle inequality, attained)
+    fm = F.frozen_model(model, SCHED, blocks=["elevator_eff"])
+    ww = 3.0 * _sigma()
+    res = F.gamma_full_block(F.build_forms(fm, fdata, 0.2, ww))
+    M = fm.discretize(fdata.dt).response(fdata.omega)
+    G, U, Y = M[:, 1, 1], fdata.U[:, 0], fdata.Y[:, 0]
+    closed = np.abs(Y - G * U) / (np.abs(G) * 0.2 * np.abs(U) + ww)
+    np.testing.assert_allclose(res.gamma, closed, rtol=1e-8)
+    assert np.max(res.gap) < 1e-4 * np.max(res.gamma)
+
+
+def _fu(M, delta, nxi, neta):
+    M11, M12 = M[:neta, :nxi], M[:neta, nxi:]
+    M21, M22 = M[neta:, :nxi], M[neta:, nxi:]
+    return M22 + M21 @ delta @ np.linalg.solve(np.eye(neta) - M11 @ delta, M12)
+
+
+def test_full_block_matches_brute_force_feedback_block(model, fdata):
+    # m_alpha block alone: M11 != 0 (dynamic loop). Brute force over complex delta:
+    # gamma = min_delta max(|delta| / wd, |Y - Fu(M, delta) U| / ww).
+    fm = F.frozen_model(model, SCHED, blocks=["m_alpha"])
+    wd, ww = 0.3, 3.0 * _sigma()
+    idx = np.array([0, 7, 19, 40, 59])
+    sub = F.FrequencyData(fdata.omega[idx], fdata.U[idx], fdata.Y[idx], fdata.sigma_Y[idx],
+                          fdata.dt, fdata.period, fdata.n_periods, 1, fdata.bins[idx])
+    res = F.gamma_full_block(F.build_forms(fm, sub, wd, ww))
+    M = fm.discretize(sub.dt).response(sub.omega)
+    for i in range(idx.size):
+        def level(p):
+            d = np.array([[p[0] + 1j * p[1]]])
+            r = sub.Y[i] - _fu(M[i], d, 1, 1) @ sub.U[i]
+            return max(abs(d[0, 0]) / wd, np.linalg.norm(r) / ww)
+        grid = np.linspace(-1.5 * wd, 1.5 * wd, 121)
+        vals = np.array([[level((a, b)) for b in grid] for a in grid])
+        k = np.unravel_index(np.argmin(vals), vals.shape)
+        best = minimize(level, [grid[k[0]], grid[k[1]]], method="Nelder-Mead",
+                        options={"xatol": 1e-12, "fatol": 1e-14, "maxiter": 4000})
+        brute = min(best.fun, vals.min())
+        assert res.gamma[i] <= brute * (1 + 1e-6), (i, res.gamma[i], brute)
+        assert res.gamma[i] >= brute * (1 - 1e-3), (i, res.gamma[i], brute)
+
+
+def test_witness_reproduces_data(model, fdata):
+    fm = F.frozen_model(model, SCHED)
+    ww = 3.0 * _sigma()
+    forms = F.build_forms(fm, fdata, 0.2, ww)
+    res = F.gamma_full_block(forms)
+    M = fm.discretize(fdata.dt).response(fdata.omega)
+    for i in range(0, fdata.omega.size, 7):
+        d = 0.2 * res.witness_delta[i]                      # physical Delta
+        assert np.linalg.norm(res.witness_delta[i], 2) <= res.gamma_upper[i] * (1 + 1e-9)
+        w = fdata.Y[i] - _fu(M[i], d, 2, 2) @ fdata.U[i]
+        assert np.linalg.norm(w) / ww <= res.gamma_upper[i] * (1 + 1e-6)
+    assert np.max(res.gap) <= 1e-4 * np.max(res.gamma)
+
+
+def test_full_block_sdp_agrees_with_eigen_path(model, fdata):
+    fm = F.frozen_model(model, SCHED)
+    idx = np.arange(0, 60, 12)
+    sub = F.FrequencyData(fdata.omega[idx], fdata.U[idx], fdata.Y[idx], fdata.sigma_Y[idx],
+                          fdata.dt, fdata.period, fdata.n_periods, 1, fdata.bins[idx])
+    forms = F.build_forms(fm, sub, 0.2, 3.0 * _sigma())
+    fast = F.gamma_full_block(forms)
+    sdp = F.gamma_sdp(forms, F.full_block(forms.structure), rtol=1e-5, witness=False,
+                      upper=fast.gamma_upper * 1.5)
+    np.testing.assert_allclose(sdp.gamma, fast.gamma, rtol=2e-4)
+
+
+def test_structured_bounds_are_ordered_and_witness_is_structured(model, fdata):
+    fm = F.frozen_model(model, SCHED)
+    idx = np.array([2, 30, 55])
+    sub = F.FrequencyData(fdata.omega[idx], fdata.U[idx], fdata.Y[idx], fdata.sigma_Y[idx],
+                          fdata.dt, fdata.period, fdata.n_periods, 1, fdata.bins[idx])
+    ww = 3.0 * _sigma()
+    forms = F.build_forms(fm, sub, 0.2, ww)
+    full = F.gamma_full_block(forms)
+    st = F.gamma_sdp(forms, lower=full.gamma)
+    assert np.all(st.gamma >= full.gamma * (1 - 1e-3))          # more structure, larger level
+    assert np.all(st.gamma <= st.gamma_upper * (1 + 1e-3))      # certificate below witness
+    M = fm.discretize(sub.dt).response(sub.omega)
+    for i, d in enumerate(st.witness_delta):
+        assert np.allclose(d, np.diag(np.diag(d)))              # diagonal
+        assert np.allclose(np.diag(d).imag, 0, atol=1e-12)      # real scalars
+        assert np.max(np.abs(np.diag(d))) <= st.gamma_upper[i] * (1 + 1e-6)
+        w = sub.Y[i] - _fu(M[i], 0.2 * d, 2, 2) @ sub.U[i]
+        assert np.linalg.norm(w) / ww <= st.gamma_upper[i] * (1 + 1e-6)
+
+
+def test_frequency_data_recovers_transfer_function():
+    # noise-free LTI system, multisine: Y/U equals the ZOH frequency response
+    A = np.array([[-1.0, 1.0], [-4.0, -1.2]])
+    B = np.array([[0.0], [2.0]])
+    C = np.array([[0.0, 1.0]])
+    D = np.zeros((1, 1))
+    dt, N = 0.01, 500
+    u = F.multisine(N, dt, np.arange(1, 40, 3), 0.1, seed=3, n_periods=6)
+    y = cases.simulate_lti(A, B, C, D, u, dt)
+    fd = F.frequency_data(u, y, dt, N, n_transient=3)   # transient bias ~ exp(-1.1 * 15 s)
+    assert fd.bins.tolist() == list(range(1, 40, 3))
+    Ad, Bd = cases.zoh(A, B, dt)
+    z = np.exp(1j * fd.omega * dt)
+    G = np.array([(C @ np.linalg.solve(zi * np.eye(2) - Ad, Bd))[0, 0] for zi in z])
+    np.testing.assert_allclose(fd.Y[:, 0] / fd.U[:, 0], G, rtol=1e-6)
+    # a cosine of amplitude a gives |U| = a/2
+    t = np.arange(N * 3)
+    x = 0.7 * np.cos(2 * np.pi * 5 * t / N + 0.3)
+    fd2 = F.frequency_data(x, x, dt, N, n_transient=1, bins=[5])
+    assert abs(fd2.U[0, 0] - 0.35 * np.exp(0.3j)) < 1e-12
+
+
+def test_noise_std_estimate_and_coverage():
+    rng = np.random.default_rng(5)
+    N, P, sig = 400, 8, 0.1
+    u = F.multisine(N, 0.01, np.arange(1, 101), 1.0, seed=1, n_periods=P)
+    y = sig * rng.standard_normal(u.size)
+    fd = F.frequency_data(u, y, 0.01, N, n_transient=0)
+    true = sig / np.sqrt(N * P)
+    ratio = np.sqrt(np.mean(fd.sigma_Y ** 2)) / true
+    assert 0.9 < ratio < 1.1
+    # coverage factor: fraction of records whose max over 100 bins exceeds c*sigma ~ alpha
+    c = F.noise_coverage(100, alpha=0.2)
+    n = (rng.standard_normal((3000, 100)) + 1j * rng.standard_normal((3000, 100))) / np.sqrt(2)
+    frac = np.mean(np.abs(n).max(axis=1) > c)
+    assert 0.12 < frac < 0.21          # union bound: <= alpha, close to it for small alpha
+
+
+def test_bad_inputs_raise(model, fdata):
+    fm = F.frozen_model(model, SCHED)
+    with pytest.raises(ValueError, match="W_noise must be > 0"):
+        F.build_forms(fm, fdata, 1.0, 0.0)
+    with pytest.raises(DataError, match="period"):
+        F.frequency_data(np.zeros(100), np.zeros(100), 0.01, 100, n_transient=1)
+    with pytest.raises(DataError, match="scheduling"):
+        F.frozen_model(model, {"mach": 0.6})
+    with pytest.raises(ValueError, match="W_delta"):
+        F.build_forms(fm, fdata, np.ones(3), 1.0)
