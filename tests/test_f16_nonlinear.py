@@ -134,3 +134,17 @@ def test_cli_model_f16_nonlinear(tmp_path, capsys):
     err = np.max(np.abs(np.sort_complex(np.linalg.eigvals(ss.A)) - direct.eigenvalues)) / np.max(
         np.abs(direct.eigenvalues))
     assert err <= d["eig_max_rel_error_offgrid"] + 1e-12
+
+
+def test_trim_table_is_a_valid_lpv_lft_trim_schedule(model, tmp_path):
+    from lpv_design.io import write_lft
+
+    table = N.trim_table(model.grid)
+    assert table["grid"][0] == list(N.GRID_MACH)
+    assert table["grid"][1] == pytest.approx([h * FT for h in N.GRID_ALT_FT])
+    path = tmp_path / "m.yaml"
+    write_lft(path, model.lft, kind="model", name="f16_nonlinear", trim=table)
+    back = read_lft(path)
+    p = model.grid[5]
+    i, j = N.GRID_MACH.index(p.mach), N.GRID_ALT_FT.index(p.altitude_ft)
+    assert back.trim["values"]["elevator_rad"][i][j] == pytest.approx(p.elevator_rad)
