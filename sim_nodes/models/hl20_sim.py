@@ -76,6 +76,17 @@ class HL20Simulator:
         self.time = 0.0
 
     @classmethod
+    def trimmed(cls, mach, **kwargs):
+        """Simulator started in the equilibrium glide at ``mach`` on the default reference trajectory.
+
+        Returns ``(simulator, TrimPoint)``; raises TrimError where no trim exists.
+        """
+        from lpv_design.problems.hl20_longitudinal import trim
+
+        tp = trim(mach, delta=kwargs.get("delta") or None, config=kwargs.get("config"))
+        return cls.at_trim(tp, **kwargs), tp
+
+    @classmethod
     def at_trim(cls, point, **kwargs):
         """Start in the trimmed glide ``point`` (a TrimPoint: ``x``, ``u``, ``mach``)."""
         cfg = kwargs.get("config") or H.HL20Config()
@@ -94,21 +105,41 @@ class HL20Simulator:
         return H.dynamics(x, s, self.delta, self.config)[0]
 
     def step(self, elevator_cmd, dt=0.01):
-        """Advance ``dt`` s with ``elevator_cmd`` [rad] held; return ``{output: measurement}`` (SI)."""
+        """Advance ``dt`` s; return ``{output: measurement}`` (SI) at the end of the step.
+
+        Same order as :class:`sim_nodes.models.f16_sim.F16Plant`: the airframe
+        is integrated (RK4) with the surface deflections of the start of the
+        step held, then the actuators are stepped with the mixed command
+        ``elevator_cmd`` [rad] (mixer at the start-of-step Mach) and the
+        sensors with the new true outputs.
+        """
         if not dt > 0:
             raise ValueError(f"dt={dt!r} s must be positive")
         mach = float(self.true_outputs()[H.OUTPUTS.index("mach")])
-        cmds = H.control_mixer(float(elevator_cmd), self.config.speed_brake, mach)
-        s = np.array([a.step(c, dt) for a, c in zip(self.actuators, cmds)])
+        s = self.surface_deflections()
         x = self.x
         k1 = self._f(x, s)
         k2 = self._f(x + 0.5 * dt * k1, s)
         k3 = self._f(x + 0.5 * dt * k2, s)
         k4 = self._f(x + dt * k3, s)
         self.x = x + dt / 6.0 * (k1 + 2 * k2 + 2 * k3 + k4)
+        cmds = H.control_mixer(float(elevator_cmd), self.config.speed_brake, mach)
+        for a, c in zip(self.actuators, cmds):
+            a.step(c, dt)
         self.time += dt
         y = self.true_outputs()
-        return {n: self.sensors[n].step(v, dt) for n, v in zip(H.OUTPUTS, y)}
+        self.measured = {n: self.sensors[n].step(v, dt) for n, v in zip(H.OUTPUTS, y)}
+        return self.measured
+
+    #: layout of :meth:`state_vector` (e.g. for ``/flight/state``)
+    STATE_LAYOUT = H.STATES + ("wing_flap", "upper_body_flap", "lower_body_flap") + \
+        tuple(f"{n}_meas" for n in H.OUTPUTS)
+
+    def state_vector(self):
+        """``x`` (5), surface deflections (3, rad), measured outputs (8), see :attr:`STATE_LAYOUT`."""
+        meas = getattr(self, "measured", None) or {n: self.sensors[n].state + self.sensors[n].bias
+                                                   for n in H.OUTPUTS}
+        return np.concatenate([self.x, self.surface_deflections(), [meas[n] for n in H.OUTPUTS]])
 
 
 def simulate(sim: HL20Simulator, elevator_cmd, dt=0.01):
