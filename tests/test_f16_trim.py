@@ -50,6 +50,8 @@ def test_trim_failure_names_condition_and_residual():
 def test_trim_argument_errors():
     with pytest.raises(TrimError, match="exactly one of mach"):
         trim_level(F16Model(), mach=0.5, vt_mps=150.0, altitude_m=0.0)
+    with pytest.raises(TrimError, match="altitude_m=50000.0 outside"):
+        trim_level(F16Model(), mach=0.5, altitude_m=50000.0)
     with pytest.raises(TrimError, match="mach=-0.5"):
         trim_level(F16Model(), mach=-0.5, altitude_m=0.0)
 

@@ -29,6 +29,8 @@ from sim_nodes.models.f16 import (INPUT_NAMES, INPUT_UNITS, RTOD, STATE_NAMES, S
 ALPHA_BOUNDS = (-10.0 / RTOD, 45.0 / RTOD)
 THROTTLE_BOUNDS = (0.0, 1.0)
 ELEVATOR_BOUNDS = (-25.0 / RTOD, 25.0 / RTOD)
+#: altitudes accepted by the trim [m] (thrust data end at 50000 ft = 15240 m; extrapolated above)
+ALTITUDE_RANGE_M = (-500.0, 20000.0)
 #: a trim is accepted when the 2-norm of (vt_dot [m/s^2], alpha_dot [rad/s], q_dot [rad/s^2]) is below this
 TRIM_TOL = 1e-9
 
@@ -128,8 +130,9 @@ def trim_level(model=None, *, mach=None, vt_mps=None, altitude_m, xcg=None, tol=
     if (mach is None) == (vt_mps is None):
         raise TrimError(f"give exactly one of mach ({mach!r}) and vt_mps ({vt_mps!r})")
     h = float(altitude_m)
-    if not math.isfinite(h):
-        raise TrimError(f"altitude_m={altitude_m!r} is not finite")
+    if not (math.isfinite(h) and ALTITUDE_RANGE_M[0] <= h <= ALTITUDE_RANGE_M[1]):
+        raise TrimError(f"altitude_m={altitude_m!r} outside the trim range {ALTITUDE_RANGE_M} m "
+                        "(book atmosphere/thrust data)")
     if mach is not None:
         if not (math.isfinite(mach) and mach > 0):
             raise TrimError(f"mach={mach!r} must be positive")
