@@ -146,3 +146,21 @@ def test_property_second_order(zeta, wn, amp):
     assert m.t1 == pytest.approx(t1, abs=1e-4 / wn + 1e-6)
     assert m.dt == pytest.approx(dt, rel=1e-4)
     assert m.dq2_dq1 == pytest.approx(ratio, rel=2e-3, abs=1e-6)
+
+
+def test_step_grid_figure(tmp_path):
+    from lpv_design.handling_plots import plot_step_grid
+
+    t = np.arange(0.0, 8.0, 5e-3)
+    cases = []
+    for mach in (0.4, 0.6):
+        for h in (1524.0, 4572.0):
+            q = second_order(t, 0.4 + 0.2 * mach, 4.0)
+            cases.append({"mach": mach, "altitude_m": h, "t": t, "q": q,
+                          "assessment": handling_qualities(t, q, mach, h)})
+    out = tmp_path / "steps.png"
+    fig = plot_step_grid(cases, path=str(out))
+    assert out.stat().st_size > 1000
+    assert sum(ax.get_visible() for ax in fig.axes) == 4
+    with pytest.raises(ValueError, match="empty"):
+        plot_step_grid([])

@@ -348,3 +348,18 @@ def test_property_bounds_ordered(seed, square):
     # complex-only: the D-G bound with >= 2 blocks is at least the largest block norm of M
     if all(b[0] != "real_scalar" for b in blocks):
         assert pt.lower > 0
+
+
+def test_mu_iterations_figure(tmp_path):
+    from lpv_design.synthesis.mu_plots import plot_mu_iterations
+
+    rng = np.random.default_rng(13)
+    A, B, C, D = random_stable(rng, 4, 3, 3)
+    w = np.logspace(-1, 2, 20)
+    blocks = [("complex_scalar", 1), ("complex_full", (2, 2))]
+    r1 = mu_sweep(frequency_response((A, B, C, D), w), w, blocks)
+    r2 = mu_sweep(frequency_response((A, B, 0.5 * C, D), w), w, blocks)
+    out = tmp_path / "mu.png"
+    fig = plot_mu_iterations([r1, r2], path=str(out))
+    assert out.stat().st_size > 1000
+    assert len(fig.axes[0].lines) == 5  # 2 x (upper, lower) + mu = 1 line
