@@ -6,7 +6,7 @@ import control
 import numpy as np
 import pytest
 
-from lpv_design.errors import TrimError
+from lpv_design.errors import LPVError, TrimError
 from sim_nodes.models.f16 import F16Model, load_data
 from sim_nodes.models.f16_sim import simulate
 from sim_nodes.models.f16_trim import (jacobians, linearize, short_period, short_period_at,
@@ -120,3 +120,32 @@ def test_short_period_extraction_matches_matrix(point):
     A = np.asarray(lin.A)
     assert sp.Z_alpha == A[1, 1] and sp.M_alpha == A[3, 1] and sp.M_q == A[3, 3]
     assert sp.Z_de == lin.B[1, 1] and sp.M_de == lin.B[3, 1] and sp.Z_q == A[1, 3]
+
+
+def _state_near_breakpoint(offset_rad):
+    """A (non-trim) state whose alpha sits ``offset_rad`` above the 5 deg table breakpoint."""
+    a = 5.0 / 57.29578 + offset_rad
+    return np.array([180.0, a, a, 0.0, 3000.0, 0.0, 20.0]), np.array([0.3, math.radians(-2.0)])
+
+
+def test_step_control_moves_off_a_nearby_breakpoint():
+    m = F16Model(0.30)
+    x, u = _state_near_breakpoint(7e-7)        # inside the first stencil (1e-6 rad)
+    jac = jacobians(m, x, u)
+    assert jac.steps[1] < 1e-6                 # halved
+    # one-sided slope (both points above the breakpoint)
+    xp = x.copy()
+    xp[1] += 2e-7
+    one_sided = (m.derivatives(xp, u) - m.derivatives(x, u)) / 2e-7
+    rows = [0, 1, 3]                           # vt_dot, alpha_dot, q_dot: the table-driven rows
+    np.testing.assert_allclose(jac.A[rows, 1], one_sided[rows], rtol=1e-4)
+    naive = (m.derivatives(x + [0, 1e-6, 0, 0, 0, 0, 0], u)
+             - m.derivatives(x - [0, 1e-6, 0, 0, 0, 0, 0], u)) / 2e-6
+    assert np.abs(naive[3] - one_sided[3]) > 1e-3 * abs(one_sided[3])   # what we avoided
+
+
+def test_linearisation_raises_when_no_step_settles():
+    m = F16Model(0.30)
+    x, u = _state_near_breakpoint(1e-9)        # closer than the smallest step
+    with pytest.raises(LPVError, match="with respect to alpha did not settle"):
+        jacobians(m, x, u)

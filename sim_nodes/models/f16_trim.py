@@ -20,7 +20,7 @@ import control
 import numpy as np
 from scipy.optimize import least_squares
 
-from lpv_design.errors import TrimError
+from lpv_design.errors import LPVError, TrimError
 from sim_nodes.models.atmosphere import FT, speed_of_sound_book_fps
 from sim_nodes.models.f16 import (INPUT_NAMES, INPUT_UNITS, RTOD, STATE_NAMES, STATE_UNITS,
                                   F16Model, tgear)
@@ -211,10 +211,10 @@ def jacobians(model, x0, u0, *, rel_step=1e-5, rtol=1e-6, max_halvings=8):
     The step is accepted when, entry by entry, the two estimates differ by at
     most ``rtol * |J| + 100 eps F_i / h`` (``F_i`` = :data:`DERIV_SCALES`, the
     round-off floor); otherwise it is halved (at most ``max_halvings``
-    times, which also moves the stencil off a nearby table breakpoint) and the
-    step with the smallest disagreement is kept. Across a breakpoint the
-    derivative does not exist and the estimate is the mean of the one-sided
-    slopes.
+    times, which also moves the stencil off a nearby table breakpoint); the
+    first step that settles is used. If no step settles, :class:`LPVError` is raised naming
+    the variable. Exactly at a breakpoint the derivative does not exist and the
+    (symmetric) estimate is the mean of the one-sided slopes.
 
     Parameters
     ----------
@@ -252,6 +252,12 @@ def jacobians(model, x0, u0, *, rel_step=1e-5, rtol=1e-6, max_halvings=8):
             if excess <= 1.0:
                 break
             h /= 2
+        if best[0] > 1.0:
+            name = (STATE_NAMES + INPUT_NAMES)[j]
+            raise LPVError(f"linearisation: the derivative with respect to {name} did not settle: "
+                           f"estimates with steps {best[3]:.3g} and {best[3] / 2:.3g} differ by "
+                           f"{best[0]:.3g} x the tolerance after {max_halvings} halvings (a table "
+                           f"breakpoint within one step of the point, or a non-smooth model)")
         _, J[:, j], E[:, j], steps[j] = best
     return Jacobian(J[:, :nx], J[:, nx:], E[:, :nx], E[:, nx:], steps)
 
