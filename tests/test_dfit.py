@@ -117,3 +117,32 @@ def test_bad_inputs():
         fit_magnitude([1.0, 2.0, 3.0], [1.0, 1.0, 1.0], -1)
     with pytest.raises(DataError, match="NaN|finite"):
         fit_magnitude([1.0, np.nan], [1.0, 1.0], 0)
+
+
+def test_block_scalings_form_scaled_system():
+    """D_L M D_R^-1 through python-control equals the pointwise scaled frequency response."""
+    from lpv_design.synthesis.dfit import block_scalings
+
+    rng = np.random.default_rng(4)
+    blocks = [("complex_scalar", 1), ("complex_full", (2, 3))]  # rows 1+3, cols 1+2
+    nx, p, m = 5, 4 + 1, 3 + 2  # plus one extra output and two extra inputs
+    A = rng.standard_normal((nx, nx))
+    A -= (max(np.linalg.eigvals(A).real) + 0.5) * np.eye(nx)
+    M = control.ss(A, rng.standard_normal((nx, m)), rng.standard_normal((p, nx)), rng.standard_normal((p, m)))
+    f0 = fit_magnitude(W, mag([2.0, 2.0], [1.0, 10.0]), 1)
+    f1 = fit_magnitude(W, mag([1.0, 0.4, 4.0], [1.0, 5.0, 3.0]), 2)
+    DL, DRi = block_scalings(blocks, {0: f0, 1: f1}, n_extra_out=1, n_extra_in=2)
+    assert DL.noutputs == p and DRi.ninputs == m
+    assert np.all(np.real(control.poles(DL)) < 0) and np.all(np.real(control.poles(DRi)) < 0)
+    S = DL * M * DRi
+    w = np.array([0.3, 2.0, 40.0])
+    got = np.moveaxis(S(1j * w), -1, 0)
+    Mf = np.moveaxis(M(1j * w), -1, 0)
+    for k, wk in enumerate(w):
+        h0 = np.polyval(f0.num, 1j * wk) / np.polyval(f0.den, 1j * wk)
+        h1 = np.polyval(f1.num, 1j * wk) / np.polyval(f1.den, 1j * wk)
+        dl = np.diag([h0, h1, h1, h1, 1.0])
+        dr = np.diag([h0, h1, h1, 1.0, 1.0])
+        assert np.allclose(got[k], dl @ Mf[k] @ np.linalg.inv(dr), rtol=1e-8, atol=1e-10)
+    with pytest.raises(DataError, match="matrix D"):
+        block_scalings([("real_scalar", 2)], {0: f0})

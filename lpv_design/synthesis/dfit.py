@@ -35,7 +35,7 @@ from scipy.optimize import least_squares
 
 from lpv_design.errors import DataError, SynthesisError
 
-__all__ = ["DFit", "fit_magnitude", "fit_scaling", "fit_mu_scalings"]
+__all__ = ["DFit", "fit_magnitude", "fit_scaling", "fit_mu_scalings", "block_scalings"]
 
 
 @dataclass(frozen=True)
@@ -395,3 +395,65 @@ def fit_mu_scalings(result: Any, blocks: Sequence[int] | None = None, **kwargs) 
         blocks = [i for i, b in enumerate(result.blocks)
                   if b.scalar_d and not np.allclose(result.d_magnitude(i), 1.0, rtol=1e-12)]
     return {i: fit_scaling(result.omega, result.d_magnitude(i), **kwargs) for i in blocks}
+
+
+def block_scalings(blocks: Sequence[Any], fits: dict, *, n_extra_out: int = 0, n_extra_in: int = 0):
+    """Block-diagonal scaling systems ``D_L(s)`` and ``D_R(s)^-1`` from fitted scalars.
+
+    For a system ``M`` whose first rows/columns are the block channels (block order,
+    rows by ``n_out``, columns by ``n_in``) followed by ``n_extra_out`` / ``n_extra_in``
+    other channels, the scaled system is ``D_L M D_R^-1`` with
+
+    * ``D_L  = blockdiag(h_i(s) I_{n_out_i}, ..., I_{n_extra_out})``,
+    * ``D_R^-1 = blockdiag(h_i(s)^-1 I_{n_in_i}, ..., I_{n_extra_in})``,
+
+    ``h_i`` the fit of block ``i`` (identity for blocks without a fit). Both are
+    stable (minimum-phase fits), so the scaling keeps stability.
+
+    Parameters
+    ----------
+    blocks : block specs (see :func:`lpv_design.synthesis.mu.as_blocks`)
+    fits : dict block index -> DFit
+    n_extra_out, n_extra_in : int
+
+    Returns
+    -------
+    (control.StateSpace, control.StateSpace)
+        ``D_L`` (square, rows of M) and ``D_R^-1`` (square, columns of M).
+    """
+    import control
+
+    from lpv_design.synthesis.mu import as_blocks
+
+    bl = as_blocks(blocks)
+    for i in fits:
+        if not -len(bl) <= i < len(bl):
+            raise DataError(f"fits has block index {i}, but there are {len(bl)} blocks")
+        if not bl[i].scalar_d:
+            raise DataError(f"block {i} ({bl[i].kind}, size {bl[i].size}) has a matrix D: scalar fits do not apply")
+    fits = {i % len(bl): f for i, f in fits.items()}
+
+    def diag(parts):
+        parts = [p for p in parts if p.ninputs > 0]
+        out = parts[0]
+        for p in parts[1:]:
+            out = control.append(out, p)
+        return out
+
+    def static(k):
+        return control.ss(np.zeros((0, 0)), np.zeros((0, k)), np.zeros((k, 0)), np.eye(k))
+
+    left, right = [], []
+    for i, b in enumerate(bl):
+        f = fits.get(i)
+        for n, side, inv in ((b.n_out, left, False), (b.n_in, right, True)):
+            if f is None or f.order == 0 and f.gain == 1.0:
+                side.append(static(n))
+            else:
+                h = f.inverse_ss() if inv else f.ss()
+                side.append(diag([h] * n))
+    if n_extra_out:
+        left.append(static(int(n_extra_out)))
+    if n_extra_in:
+        right.append(static(int(n_extra_in)))
+    return diag(left), diag(right)
