@@ -426,12 +426,14 @@ class LFTSystem:
                           outputs=[s.name for s in sys.outputs],
                           states=list(_unique(sys.states)))
 
-    def check_well_posed(self, points=5):
+    def check_well_posed(self, points=5, max_points=4096):
         """Check ``I - D_blk Delta`` is invertible over the envelope.
 
         Scheduling parameters are gridded over ``[-1, 1]`` (``points`` values
         each, vertices included) and scalar uncertainties likewise; full
-        complex blocks use ``+-I``-like extreme values. Raises
+        complex blocks use ``0, +-I``. When the full grid has more than
+        ``max_points`` points, the vertices plus seeded random grid points
+        (up to ``max_points`` in all) are checked instead. Raises
         WellPosednessError naming the worst point; returns the largest
         condition number found.
         """
@@ -440,10 +442,10 @@ class LFTSystem:
             if b.kind == "complex_full":
                 grids.append([np.zeros(b.shape), np.eye(*b.shape), -np.eye(*b.shape)])
             else:
-                grids.append(np.linspace(-1.0, 1.0, points))
+                grids.append(list(np.linspace(-1.0, 1.0, points)))
         Dbb = self.D[: self.n_block_out, : self.n_block_in]
         worst = 1.0
-        for combo in product(*grids) if grids else []:
+        for combo in _envelope_points(grids, max_points):
             delta = self.delta({b.name: v for b, v in zip(self.blocks, combo)}, normalised=True)
             cond = np.linalg.cond(np.eye(Dbb.shape[0]) - Dbb @ delta)
             if not np.isfinite(cond) or cond > ILL_POSED_COND:
@@ -479,6 +481,26 @@ class LFTSystem:
         return (f"LFTSystem(states={self.nstates}, inputs={[s.name for s in self.inputs]}, "
                 f"outputs={[s.name for s in self.outputs]}, blocks=[{blocks}], "
                 f"{'continuous' if self.dt is None else f'dt={self.dt}'})")
+
+
+def _envelope_points(grids, max_points):
+    """Grid points of the envelope, or vertices + a seeded random sample of them."""
+    if not grids:
+        return
+    total = int(np.prod([len(g) for g in grids], dtype=float))
+    if total <= max_points:
+        yield from product(*grids)
+        return
+    ends = [[g[0], g[-1]] if len(g) > 1 else g for g in grids]
+    count = 0
+    for combo in product(*ends):
+        if count >= max_points:
+            return
+        count += 1
+        yield combo
+    rng = np.random.default_rng(0)
+    for _ in range(max_points - count):
+        yield tuple(g[int(rng.integers(len(g)))] for g in grids)
 
 
 def _unique(names):

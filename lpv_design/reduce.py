@@ -157,6 +157,8 @@ def nd_kalman_reduce(lft: LFTSystem, tol: float | None = None):
             bases = _structured_reachable(A, B, dims, tol)
         if all(V.shape[1] == len(d) for V, d in zip(bases, dims)):
             continue
+        # a dimension that does not shrink keeps its coordinates (and names)
+        bases = [np.eye(len(d)) if V.shape[1] == len(d) else V for V, d in zip(bases, dims)]
         T = np.zeros((A.shape[0], sum(V.shape[1] for V in bases)))
         col = 0
         for V, d in zip(bases, dims):

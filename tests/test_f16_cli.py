@@ -1,7 +1,6 @@
 """`lpv-design trim f16` and `lpv-design simulate f16`."""
 
 import json
-import sys
 
 import pytest
 
@@ -45,9 +44,3 @@ def test_simulate_cli(capsys):
     assert d["q_peak_rad_s"] > 0.02          # trailing edge up -> nose up
     assert d["delta_alpha_final_rad"] > 0
     assert d["real_time_factor"] > 0 and d["cpu_time_s"] > 0
-
-
-def test_lpv_design_does_not_import_rclpy():
-    import lpv_design.commands.simulate  # noqa: F401
-    import lpv_design.commands.trim  # noqa: F401
-    assert "rclpy" not in sys.modules

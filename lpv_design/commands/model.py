@@ -55,6 +55,8 @@ def run(args):
     print(f"building model {args.name} ...", file=sys.stderr)
     lft, extra, meta = BUILDERS[args.name](args)
     meta = {"created_by": "lpv-design " + " ".join(sys.argv[1:]), **meta}
+    trim = meta.pop("trim", None)  # operating-point schedule, stored as the file's `trim`
     meta.update({k: v for k, v in extra.items() if np.isscalar(v)})
-    write_lft(args.out, lft, kind="model", name=args.name.replace("-", "_"), meta=meta)
+    write_lft(args.out, lft, kind="model", name=args.name.replace("-", "_"), trim=trim,
+              meta=meta)
     return {**lft_summary(lft, "model"), **extra, "file": str(args.out)}

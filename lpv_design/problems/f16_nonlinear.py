@@ -303,7 +303,7 @@ def build_model(args):
             "grid_mach": list(GRID_MACH), "grid_altitude_ft": list(GRID_ALT_FT),
             "forms": {k: [list(e) for e in f.monomials] for k, f in model.fits.items()},
             "fit_rms": extra["fit_rms"],
-            "trim_table": trim_table(model.grid)}
+            "trim": trim_table(model.grid)}
     return model.lft, extra, meta
 
 
