@@ -543,6 +543,12 @@ class ControllerRuntime:
                       self.last_elevator - new.trim_at(point))
         return new
 
+    def prime(self, mach, altitude_m):
+        """Start from the trim deflection at this condition (rate limiter reference)."""
+        _, _, point = self.schedule(mach, altitude_m)
+        self.last_elevator = self.trim_at(point)
+        return self.last_elevator
+
     def reset(self):
         """Zero state, forget the last output (next sample is not rate limited)."""
         self.x = np.zeros(self.ctrl.nstates)

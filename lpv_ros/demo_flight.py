@@ -1,0 +1,335 @@
+"""In-process closed loop over DDS: plant_node + pilot_node + scheduler_node + a recorder.
+
+:class:`LoopHarness` starts the three real nodes and a recorder in one
+process on a private ``rclpy`` context (its own ``ROS_DOMAIN_ID``), spins them
+with a ``MultiThreadedExecutor`` in a background thread and records every
+message of ``/flight/pitch_rate``, ``/pilot/pitch_rate_cmd``,
+``/control/elevator_cmd``, ``/flight/state`` and ``/diagnostics``.
+:func:`run_closed_loop` is the demo: a pitch-rate step in lockstep, handling
+qualities measured from the q that travelled over DDS, a figure and a JSON
+summary. Used by the integration tests, ``bench/ros_loop.py`` and
+``lpv-design demo`` (which imports this lazily: ``lpv_design`` itself never
+imports rclpy).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import threading
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+TOPICS = {"q": "/flight/pitch_rate", "q_cmd": "/pilot/pitch_rate_cmd",
+          "elevator": "/control/elevator_cmd", "mach": "/flight/mach",
+          "altitude": "/flight/altitude"}
+
+
+def default_domain_id(offset=0):
+    """A ROS domain id derived from the pid (1..200), so parallel runs do not collide."""
+    return 1 + (os.getpid() + offset) % 200
+
+
+@dataclass
+class Recording:
+    """Messages in arrival order per topic (lockstep: one per sample, index-aligned)."""
+
+    data: dict = field(default_factory=lambda: {k: [] for k in TOPICS})
+    state: list = field(default_factory=list)
+    diagnostics: list = field(default_factory=list)
+
+    def arrays(self, n=None):
+        """``{name: ndarray}`` truncated to the shortest (or ``n``) samples."""
+        m = min(len(v) for v in self.data.values())
+        m = m if n is None else min(m, n)
+        out = {k: np.array(v[:m]) for k, v in self.data.items()}
+        out["state"] = np.array(self.state[:m]) if self.state else np.zeros((0, 0))
+        return out
+
+
+class LoopHarness:
+    """Spin plant, pilot and scheduler in-process (context manager).
+
+    Parameters
+    ----------
+    plant, pilot, scheduler : dict
+        Parameter overrides per node (see docs/nodes.md). ``None`` = do not
+        start that node (a test can publish its inputs itself).
+    domain_id : int, optional
+        Default :func:`default_domain_id`.
+    threads : int
+        Executor threads.
+    """
+
+    def __init__(self, plant=None, pilot=None, scheduler=None, domain_id=None, threads=4,
+                 extra_nodes=()):
+        self.params = {"plant": plant, "pilot": pilot, "scheduler": scheduler}
+        self.domain_id = default_domain_id() if domain_id is None else int(domain_id)
+        self.threads = threads
+        self.extra_factories = extra_nodes
+        self.rec = Recording()
+        self.nodes = {}
+        self._lock = threading.Lock()
+        self._cond = threading.Condition(self._lock)
+
+    # ------------------------------------------------------------ lifecycle
+    def __enter__(self):
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.parameter import Parameter
+
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=self.domain_id)
+        try:
+            def ov(d):
+                return [Parameter(k, value=v) for k, v in (d or {}).items()]
+
+            self._make_recorder()
+            if self.params["scheduler"] is not None:
+                from lpv_ros.scheduler_node import SchedulerNode
+                self.nodes["scheduler"] = SchedulerNode(
+                    context=self.ctx, parameter_overrides=ov(self.params["scheduler"]))
+            if self.params["pilot"] is not None:
+                from sim_nodes.pilot_node import PilotNode
+                self.nodes["pilot"] = PilotNode(context=self.ctx,
+                                                parameter_overrides=ov(self.params["pilot"]))
+            if self.params["plant"] is not None:
+                from sim_nodes.plant_node import PlantNode
+                self.nodes["plant"] = PlantNode(context=self.ctx,
+                                                parameter_overrides=ov(self.params["plant"]))
+            for name, factory in self.extra_factories:
+                self.nodes[name] = factory(self.ctx)
+            self.executor = MultiThreadedExecutor(num_threads=self.threads, context=self.ctx)
+            for node in [self.recorder, *self.nodes.values()]:
+                self.executor.add_node(node)
+            self._thread = threading.Thread(target=self._spin, daemon=True)
+            self._thread.start()
+        except BaseException:
+            self._shutdown()
+            raise
+        return self
+
+    def _spin(self):
+        from rclpy.executors import ExternalShutdownException
+        try:
+            self.executor.spin()
+        except (ExternalShutdownException, KeyboardInterrupt):
+            pass
+        except Exception as exc:    # surfaced by the waiting methods
+            self.spin_error = exc
+
+    def __exit__(self, *exc):
+        self._shutdown()
+        return False
+
+    def _shutdown(self):
+        import rclpy
+        ex = getattr(self, "executor", None)
+        if ex is not None:
+            ex.shutdown(timeout_sec=2.0)
+        for node in list(self.nodes.values()) + [getattr(self, "recorder", None)]:
+            if node is not None:
+                try:
+                    node.destroy_node()
+                except Exception:   # noqa: BLE001 - best effort teardown
+                    pass
+        rclpy.try_shutdown(context=self.ctx)
+        t = getattr(self, "_thread", None)
+        if t is not None:
+            t.join(timeout=5.0)
+
+    # ------------------------------------------------------------ recorder
+    def _make_recorder(self):
+        from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.node import Node
+        from std_msgs.msg import Float64, Float64MultiArray
+
+        from lpv_ros.ros_common import DATA_QOS
+
+        self.recorder = Node("loop_recorder", context=self.ctx)
+        for key, topic in TOPICS.items():
+            self.recorder.create_subscription(Float64, topic,
+                                              lambda m, k=key: self._record(k, m.data),
+                                              DATA_QOS)
+        self.recorder.create_subscription(Float64MultiArray, "/flight/state",
+                                          lambda m: self._record_state(list(m.data)), DATA_QOS)
+        self.recorder.create_subscription(DiagnosticArray, "/diagnostics",
+                                          self._record_diag, 50)
+        self.publishers = {k: self.recorder.create_publisher(Float64, t, DATA_QOS)
+                           for k, t in TOPICS.items()}
+
+    def _record(self, key, value):
+        with self._cond:
+            self.rec.data[key].append(float(value))
+            self._cond.notify_all()
+
+    def _record_state(self, values):
+        with self._cond:
+            self.rec.state.append(values)
+            self._cond.notify_all()
+
+    def _record_diag(self, msg):
+        with self._cond:
+            for st in msg.status:
+                self.rec.diagnostics.append((time.monotonic(), st.name, int.from_bytes(
+                    st.level, "little") if isinstance(st.level, bytes) else int(st.level),
+                    st.message, {v.key: v.value for v in st.values}))
+            self._cond.notify_all()
+
+    # ------------------------------------------------------------ helpers
+    def publish(self, key, value):
+        """Publish a Float64 on one of :data:`TOPICS` from the recorder node."""
+        from std_msgs.msg import Float64
+        self.publishers[key].publish(Float64(data=float(value)))
+
+    def wait_for(self, predicate, timeout, what="condition"):
+        """Block until ``predicate(rec)`` is true; TimeoutError naming ``what``."""
+        end = time.monotonic() + timeout
+        with self._cond:
+            while not predicate(self.rec):
+                err = getattr(self, "spin_error", None)
+                if err is not None:
+                    raise RuntimeError(f"executor failed: {err!r}") from err
+                left = end - time.monotonic()
+                if left <= 0:
+                    counts = {k: len(v) for k, v in self.rec.data.items()}
+                    raise TimeoutError(f"timed out after {timeout} s waiting for {what}; "
+                                       f"messages so far {counts}")
+                self._cond.wait(min(left, 0.1))
+
+    def wait_samples(self, n, timeout=120.0, key="q"):
+        self.wait_for(lambda r: len(r.data[key]) >= n, timeout, f"{n} samples of {key}")
+
+    def latest_diag(self, name_prefix):
+        with self._cond:
+            for item in reversed(self.rec.diagnostics):
+                if item[1].startswith(name_prefix):
+                    return item
+        return None
+
+
+def lockstep_params(controller_file, *, model="f16", mach=0.6, altitude_m=4572.0,
+                    rate_hz=100.0, profile="step", amplitude=0.1, start_s=1.0, width_s=1.0,
+                    max_steps=0, plant_extra=None, scheduler_extra=None, pilot_extra=None):
+    """Parameter overrides of the three nodes for a deterministic lockstep run."""
+    plant = {"model": model, "mach": float(mach), "altitude_m": float(altitude_m),
+             "rate_hz": float(rate_hz), "mode": "lockstep", "lockstep_min_subscribers": 2,
+             "lockstep_start_delay_s": 0.5, "max_steps": int(max_steps),
+             **(plant_extra or {})}
+    pilot = {"profile": profile, "amplitude": float(amplitude), "start_s": float(start_s),
+             "width_s": float(width_s), "mode": "clock", "use_sim_time": True,
+             **(pilot_extra or {})}
+    scheduler = {"controller_file": str(controller_file), "rate_hz": float(rate_hz),
+                 "trigger": "inputs", "stale_timeout_s": 30.0, "autostart": True,
+                 "use_sim_time": True, **(scheduler_extra or {})}
+    return plant, pilot, scheduler
+
+
+def run_lockstep(controller_file, n, timeout=None, **kwargs):
+    """Run ``n`` lockstep samples; returns ``(arrays, harness_diagnostics)``."""
+    plant, pilot, sched = lockstep_params(controller_file, max_steps=n, **kwargs)
+    timeout = timeout if timeout is not None else 30.0 + 0.02 * n
+    with LoopHarness(plant=plant, pilot=pilot, scheduler=sched) as h:
+        h.wait_samples(n + 1, timeout=timeout)       # k = 0..n
+        # let the in-flight elevator command of the last sample arrive
+        h.wait_for(lambda r: len(r.data["elevator"]) >= n, 10.0, "last elevator command")
+        arrays = h.rec.arrays(n)
+        diags = list(h.rec.diagnostics)
+    return arrays, diags
+
+
+def run_closed_loop(controller_file, out_dir, *, model="f16", mach=0.6, altitude_m=4572.0,
+                    rate_hz=100.0, amplitude=math.radians(5.0), start_s=1.0, duration_s=6.0,
+                    plot=True):
+    """Closed-loop pitch-rate step over DDS, measured from the recorded q.
+
+    Parameters
+    ----------
+    controller_file : str or Path
+        ``lpv-lft/1`` controller (``kind: controller``).
+    out_dir : str or Path
+        Receives ``closed_loop.png`` and ``closed_loop.json``.
+    model : {"f16", "f16_paper_lpv"}
+    mach, altitude_m : float
+        Trim condition (m).
+    rate_hz : float
+    amplitude : float
+        Step size, rad/s.
+    start_s, duration_s : float
+        Step time and record length, s.
+
+    Returns
+    -------
+    dict
+        ``{"mach", "altitude_m", "t1", "dq2_dq1", "dt", "level", "samples",
+        "controller", "plant", ...}`` (also written to closed_loop.json).
+    """
+    from lpv_design.handling import handling_qualities
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    n = int(round(duration_s * rate_hz))
+    t_wall = time.perf_counter()
+    arr, _ = run_lockstep(controller_file, n, model=model, mach=mach, altitude_m=altitude_m,
+                          rate_hz=rate_hz, profile="step", amplitude=amplitude,
+                          start_s=start_s)
+    wall = time.perf_counter() - t_wall
+    t = np.arange(len(arr["q"])) / rate_hz
+    hq = handling_qualities(t, arr["q"], mach, altitude_m, t_step=start_s)
+    d = hq.as_dict()
+    result = {"mach": float(mach), "altitude_m": float(altitude_m), "t1": d["t1"],
+              "dq2_dq1": d["dq2_dq1"], "dt": d["dt"], "level": int(d["level"]),
+              "samples": int(len(arr["q"])), "controller": str(controller_file),
+              "plant": model, "rate_hz": float(rate_hz), "step_rad_s": float(amplitude),
+              "vt_fps": d["vt_fps"], "failures": d["failures"],
+              "wall_time_s": round(wall, 3), "source": "q recorded from /flight/pitch_rate"}
+    if plot:
+        result["figure"] = str(plot_closed_loop(arr, t, hq, out / "closed_loop.png", result))
+    (out / "closed_loop.json").write_text(json.dumps(result, indent=2))
+    return result
+
+
+def plot_closed_loop(arr, t, hq, path, info):
+    """q, q_cmd, elevator, Mach and altitude with the Level 1 HQ limits marked."""
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from lpv_design.handling import level_limits
+
+    m = hq.metrics
+    lim = level_limits(hq.vt_fps)
+    fig, ax = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
+    ax[0].plot(t, np.degrees(arr["q_cmd"]), "k--", label="q_cmd")
+    ax[0].plot(t, np.degrees(arr["q"]), "b", label="q (over DDS)")
+    t0 = info.get("step_time", 1.0)
+    q0, qss = math.degrees(m.q0), math.degrees(m.q_ss)
+    # tangent at max slope and Level 1 t1 limit
+    ts = np.array([t0 + m.t1, t0 + m.t2])
+    ax[0].plot(ts, [q0, qss], "r:", label=f"tangent: t1={m.t1:.3f} s, Δt={m.dt:.3f} s")
+    l1 = lim[1] if isinstance(lim, dict) and 1 in lim else None
+    t1max = (l1 or {}).get("t1_max", 0.12) if isinstance(l1, dict) else 0.12
+    ax[0].axvline(t0 + t1max, color="g", lw=0.8, label=f"Level 1 t1 max {t1max} s")
+    ax[0].axhspan(qss, qss + 0.3 * max(math.degrees(m.dq1), 1e-9) + 1e-9, color="g", alpha=0.1)
+    ax[0].set_ylabel("pitch rate, deg/s")
+    ax[0].legend(fontsize=7, loc="lower right")
+    ax[0].set_title(f"{info['plant']} at M {info['mach']} / {info['altitude_m']:.0f} m: "
+                    f"Level {hq.level} (Δq2/Δq1={m.dq2_dq1:.3f})", fontsize=9)
+    ax[1].plot(t, np.degrees(arr["elevator"]), "m")
+    ax[1].set_ylabel("elevator cmd, deg")
+    ax[2].plot(t, arr["mach"], "c")
+    ax[2].set_ylabel("Mach")
+    ax[3].plot(t, arr["altitude"], "y")
+    ax[3].set_ylabel("altitude, m")
+    ax[3].set_xlabel("sim time, s")
+    for a in ax:
+        a.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+    return path

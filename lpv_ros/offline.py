@@ -1,0 +1,65 @@
+"""Offline closed loop: plant simulation + controller runtime + pilot profile, no ROS.
+
+The same objects and the same per-sample order as the ROS nodes in lockstep
+(plant output at ``t_k`` -> pilot command at ``t_k`` -> controller sample ->
+plant step), so a lockstep ROS run reproduces it sample for sample.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from lpv_ros.runtime import ControllerRuntime
+from sim_nodes.plant_sim import PlantConfig, PlantSim
+
+
+@dataclass(frozen=True)
+class ClosedLoopRecord:
+    """Per-sample histories (length ``n``), SI units."""
+
+    t: np.ndarray             #: s
+    q: np.ndarray             #: measured pitch rate, rad/s
+    q_cmd: np.ndarray         #: rad/s
+    elevator_cmd: np.ndarray  #: total command, rad
+    mach: np.ndarray
+    altitude_m: np.ndarray
+    clamped: np.ndarray       #: bool
+    limited: np.ndarray       #: bool
+    theta: np.ndarray         #: (n, nblocks)
+
+
+def simulate_closed_loop(runtime: ControllerRuntime, plant_config: PlantConfig, profile, n):
+    """Run ``n`` samples of the closed loop.
+
+    Parameters
+    ----------
+    runtime : ControllerRuntime
+        Fresh runtime (its ``dt`` must equal the plant's).
+    plant_config : PlantConfig
+    profile : callable ``t [s] -> pitch-rate command [rad/s]``
+    n : int
+        Number of controller samples.
+
+    Returns
+    -------
+    ClosedLoopRecord
+    """
+    plant = PlantSim(plant_config)
+    if abs(runtime.dt - plant_config.dt_ns / 1e9) > 1e-15:
+        raise ValueError(f"runtime dt={runtime.dt} s differs from the plant dt="
+                         f"{plant_config.dt_ns / 1e9} s")
+    out = plant.output()
+    runtime.prime(out.mach, out.altitude_m)
+    rows = []
+    for _ in range(int(n)):
+        r = float(profile(out.t_ns / 1e9))
+        res = runtime.step(out.mach, out.altitude_m, r, out.pitch_rate)
+        rows.append((out.t_ns / 1e9, out.pitch_rate, r, res.elevator, out.mach, out.altitude_m,
+                     res.clamped, res.limited, res.theta))
+        out = plant.step(res.elevator)
+    cols = list(zip(*rows))
+    return ClosedLoopRecord(*(np.array(c) for c in cols[:6]),
+                            clamped=np.array(cols[6], bool), limited=np.array(cols[7], bool),
+                            theta=np.array(cols[8], float))

@@ -1,0 +1,390 @@
+"""``scheduler_node``: the gain-scheduled pitch-rate controller as a managed (lifecycle) node.
+
+Thin shell over :class:`lpv_ros.runtime.ControllerRuntime` (see docs/nodes.md):
+
+* *configure* loads and validates ``controller_file``; a
+  :class:`~lpv_design.errors.ModelFileError` is logged (its text) and the
+  node stays *unconfigured*;
+* *activate* starts the control timer at ``rate_hz`` (``trigger: timer``) or
+  steps once per complete set of fresh inputs (``trigger: inputs``, used in
+  lockstep simulation);
+* subscribes ``/flight/mach``, ``/flight/altitude`` [m], ``/flight/pitch_rate``
+  [rad/s], ``/pilot/pitch_rate_cmd`` [rad/s] (std_msgs/Float64), publishes
+  ``/control/elevator_cmd`` [rad] = trim + controller output;
+* fail-safes: stale input (any topic silent for ``stale_timeout_s``) -> hold
+  trim + diagnostic ERROR, bumpless resume; NaN/inf sample -> rejected,
+  counted, WARN; Mach/altitude outside the envelope -> clamped, WARN;
+* hot reload: set ``controller_file`` (validated in the set-parameters
+  callback: a bad file is rejected with the ModelFileError text and the old
+  controller keeps running) or call ``~/reload`` (std_srvs/Trigger) to
+  re-read the file; the swap is atomic and bumpless;
+* ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every
+  ``diagnostics_period_s`` with state and counters.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.lifecycle import Node, TransitionCallbackReturn
+from std_msgs.msg import Float64
+from std_srvs.srv import Trigger
+
+from lpv_design.errors import LPVError, ModelFileError
+from lpv_ros.ros_common import DATA_QOS, check_choices, declare, kv
+from lpv_ros.runtime import ControllerRuntime, Limits
+
+INPUT_KEYS = ("mach", "altitude", "pitch_rate", "pitch_rate_cmd")
+TRIGGERS = ("timer", "inputs")
+
+
+class SchedulerNode(Node):
+    """Managed node running the scheduled controller (see module docstring)."""
+
+    def __init__(self, node_name="scheduler_node", **kwargs):
+        super().__init__(node_name, **kwargs)
+        self.p = {}
+        P = self.p
+        P["controller_file"] = declare(self, "controller_file", "",
+                                       "lpv-lft/1 controller file (kind: controller); setting "
+                                       "it while configured hot-reloads (validated first)")
+        P["rate_hz"] = declare(self, "rate_hz", 100.0, "control rate, Hz (controller dt = "
+                               "1/rate_hz)", read_only=True, float_range=(1.0, 2000.0))
+        P["trigger"] = declare(self, "trigger", "timer", "'timer': sample at rate_hz; "
+                               "'inputs': sample once every input has a new message "
+                               "(lockstep)", read_only=True, choices=TRIGGERS)
+        P["stale_timeout_s"] = declare(self, "stale_timeout_s", 0.1, "an input silent for "
+                                       "longer is stale -> hold-trim fail-safe, s",
+                                       float_range=(0.001, 60.0))
+        P["elevator_limit_rad"] = declare(self, "elevator_limit_rad", math.radians(25.0),
+                                          "magnitude limit of the total elevator command, rad",
+                                          float_range=(1e-3, 1.0))
+        P["elevator_rate_limit_rad_s"] = declare(self, "elevator_rate_limit_rad_s",
+                                                 math.radians(60.0), "rate limit of the "
+                                                 "elevator command, rad/s",
+                                                 float_range=(1e-3, 100.0))
+        P["theta_tolerance"] = declare(self, "theta_tolerance", 0.0, "reuse the frozen "
+                                       "discretisation while |theta change| <= this "
+                                       "(normalised); 0 = exact", float_range=(0.0, 0.5))
+        P["antiwindup"] = declare(self, "antiwindup", True, "condition the controller state "
+                                  "on the limited output (observer anti-windup)")
+        P["autostart"] = declare(self, "autostart", False, "configure and activate at start "
+                                 "(for ros2 run without a lifecycle manager)", read_only=True)
+        P["diagnostics_period_s"] = declare(self, "diagnostics_period_s", 1.0, "period of "
+                                            "/diagnostics, s", read_only=True,
+                                            float_range=(0.01, 60.0))
+        for key, default in (("mach_topic", "/flight/mach"),
+                             ("altitude_topic", "/flight/altitude"),
+                             ("pitch_rate_topic", "/flight/pitch_rate"),
+                             ("pitch_rate_cmd_topic", "/pilot/pitch_rate_cmd"),
+                             ("elevator_cmd_topic", "/control/elevator_cmd")):
+            P[key] = declare(self, key, default, f"topic name ({key[:-6]})", read_only=True)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+        self._lock = threading.RLock()
+        self.runtime = None
+        self.state_label = "unconfigured"
+        self.last_error = ""
+        self._subs = []
+        self._pub = None
+        self._timer = None
+        self._values = dict.fromkeys(INPUT_KEYS)       # last valid value
+        self._stamps = dict.fromkeys(INPUT_KEYS)       # node-clock ns of last valid value
+        self._fresh = dict.fromkeys(INPUT_KEYS, False)
+        self.counters = {"samples": 0, "failsafe_samples": 0, "stale_events": 0,
+                         "clamped_samples": 0, "limited_samples": 0, "reloads": 0,
+                         "reload_failures": 0, "runtime_errors": 0,
+                         **{f"rejected_{k}": 0 for k in INPUT_KEYS}}
+        self.failsafe = True          # no data yet
+        self.stale_inputs = list(INPUT_KEYS)
+        self.last_result = None
+        self._period_flags = set()    # WARN reasons since the last diagnostics message
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._diag_timer = self.create_timer(P["diagnostics_period_s"], self.publish_diagnostics)
+        self._reload_srv = self.create_service(Trigger, "~/reload", self._on_reload)
+        if P["autostart"]:
+            if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
+                self.trigger_activate()
+
+    # ------------------------------------------------------------ parameters
+    def _limits(self, P=None):
+        P = P or self.p
+        return Limits(P["elevator_limit_rad"], P["elevator_rate_limit_rad_s"])
+
+    def _make_runtime(self, path, P=None):
+        P = P or self.p
+        return ControllerRuntime(path, 1.0 / P["rate_hz"], limits=self._limits(P),
+                                 theta_tolerance=P["theta_tolerance"],
+                                 antiwindup=P["antiwindup"])
+
+    def _on_set_parameters(self, params):
+        res = check_choices(params, {"trigger": TRIGGERS})
+        if not res.successful:
+            return res
+        new = dict(self.p)
+        for prm in params:
+            new[prm.name] = prm.value
+        with self._lock:
+            if self.runtime is not None:
+                try:
+                    if new["controller_file"] != self.p["controller_file"]:
+                        self._swap(new["controller_file"], new)
+                    else:
+                        self.runtime.limits = self._limits(new)
+                        self.runtime.theta_tolerance = new["theta_tolerance"]
+                        self.runtime.antiwindup = new["antiwindup"]
+                except (LPVError, ValueError, OSError) as exc:
+                    self.counters["reload_failures"] += 1
+                    self.get_logger().error(f"controller reload rejected: {exc}")
+                    return SetParametersResult(successful=False, reason=str(exc))
+            self.p.update(new)
+        return SetParametersResult(successful=True)
+
+    def _swap(self, path, P):
+        """Atomic, bumpless replacement of the runtime (caller holds the lock)."""
+        old = self.runtime
+        u = old.last_inputs
+        mach, alt = self._sched_values()
+        new = old.reloaded(path, mach, alt, float(u[0]), float(u[1]))
+        new.limits = self._limits(P)
+        new.theta_tolerance = P["theta_tolerance"]
+        new.antiwindup = P["antiwindup"]
+        self.runtime = new
+        self.counters["reloads"] += 1
+        self.get_logger().info(f"controller reloaded from {path} ({new.ctrl.name}, "
+                               f"{new.ctrl.nstates} states)")
+
+    def _on_reload(self, request, response):
+        with self._lock:
+            if self.runtime is None:
+                response.success = False
+                response.message = f"not configured (state {self.state_label})"
+                return response
+            try:
+                self._swap(self.p["controller_file"], self.p)
+                response.success = True
+                response.message = f"reloaded {self.p['controller_file']}"
+            except (LPVError, ValueError, OSError) as exc:
+                self.counters["reload_failures"] += 1
+                self.get_logger().error(f"controller reload failed: {exc}")
+                response.success = False
+                response.message = str(exc)
+        return response
+
+    # ------------------------------------------------------------ lifecycle
+    def on_configure(self, state):
+        try:
+            rt = self._make_runtime(self.p["controller_file"])
+        except (ModelFileError, LPVError, ValueError) as exc:
+            self.last_error = str(exc)
+            self.get_logger().error(f"configure failed: {exc}")
+            return TransitionCallbackReturn.FAILURE
+        with self._lock:
+            self.runtime = rt
+            self.last_error = ""
+        P = self.p
+        self._pub = self.create_lifecycle_publisher(Float64, P["elevator_cmd_topic"], DATA_QOS)
+        for key in INPUT_KEYS:
+            topic = P[f"{key}_topic"]
+            self._subs.append(self.create_subscription(
+                Float64, topic, lambda msg, k=key: self._on_input(k, msg), DATA_QOS))
+        self.state_label = "inactive"
+        self.get_logger().info(f"configured: {rt.ctrl.name} ({rt.ctrl.nstates} states, blocks "
+                               f"{[b.name for b in rt.ctrl.blocks]}) at {P['rate_hz']} Hz")
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_activate(self, state):
+        with self._lock:
+            self._fresh = dict.fromkeys(INPUT_KEYS, False)
+            self.failsafe = True
+            mach, alt = self._sched_values()
+            self.runtime.prime(mach, alt)
+        self._timer = self.create_timer(1.0 / self.p["rate_hz"], self._on_timer)
+        self.state_label = "active"
+        self.get_logger().info("activated")
+        return super().on_activate(state)
+
+    def on_deactivate(self, state):
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+        self.state_label = "inactive"
+        return super().on_deactivate(state)
+
+    def on_cleanup(self, state):
+        for s in self._subs:
+            self.destroy_subscription(s)
+        self._subs = []
+        if self._pub is not None:
+            self.destroy_lifecycle_publisher(self._pub)
+            self._pub = None
+        with self._lock:
+            self.runtime = None
+        self.state_label = "unconfigured"
+        return TransitionCallbackReturn.SUCCESS
+
+    def on_shutdown(self, state):
+        if self._timer is not None:
+            self.destroy_timer(self._timer)
+            self._timer = None
+        self.state_label = "finalized"
+        return TransitionCallbackReturn.SUCCESS
+
+    # ------------------------------------------------------------ inputs
+    def _on_input(self, key, msg):
+        value = float(msg.data)
+        with self._lock:
+            if not math.isfinite(value):
+                self.counters[f"rejected_{key}"] += 1
+                self._period_flags.add(f"rejected non-finite {key}")
+                self.get_logger().warn(f"rejected non-finite {key} sample {value!r} "
+                                       f"(total {self.counters[f'rejected_{key}']})",
+                                       throttle_duration_sec=1.0)
+                return
+            self._values[key] = value
+            self._stamps[key] = self.get_clock().now().nanoseconds
+            self._fresh[key] = True
+            if (self.p["trigger"] == "inputs" and self.state_label == "active"
+                    and all(self._fresh.values())):
+                self._control_sample()
+
+    def _on_timer(self):
+        with self._lock:
+            if self.p["trigger"] == "timer":
+                self._control_sample()
+            else:
+                # watchdog only: fail-safe output when inputs stop (once data has flowed;
+                # before the first complete set a lockstep plant must not be stepped)
+                if all(t is not None for t in self._stamps.values()) and self._stale_list():
+                    self._control_sample()
+
+    def _sched_values(self):
+        """Last valid (mach, altitude) or the controller's envelope centre."""
+        rt = self.runtime
+        centre = {b.name: b.center for b in rt.ctrl.blocks} if rt else {}
+        mach = self._values["mach"]
+        alt = self._values["altitude"]
+        return (centre.get("mach", 0.6) if mach is None else mach,
+                centre.get("altitude", 4572.0) if alt is None else alt)
+
+    def _stale_list(self):
+        now = self.get_clock().now().nanoseconds
+        limit = self.p["stale_timeout_s"] * 1e9
+        return [k for k in INPUT_KEYS
+                if self._stamps[k] is None or now - self._stamps[k] > limit]
+
+    # ------------------------------------------------------------ control
+    def _control_sample(self):
+        """One output sample (caller holds the lock)."""
+        rt = self.runtime
+        if rt is None or self._pub is None:
+            return
+        stale = self._stale_list()
+        mach, alt = self._sched_values()
+        v = self._values
+        if stale:
+            if not self.failsafe or stale != self.stale_inputs:
+                self.counters["stale_events"] += 1
+                self.get_logger().error(f"stale input(s) {stale} (no valid message for "
+                                        f"{self.p['stale_timeout_s']} s): holding trim")
+            self.failsafe = True
+            self.stale_inputs = stale
+            res = rt.hold_trim(mach, alt)
+            self.counters["failsafe_samples"] += 1
+        else:
+            try:
+                if self.failsafe:
+                    # bumpless resume: controller output continues from what is applied now
+                    _, _, point = rt.schedule(mach, alt)
+                    rt.align(mach, alt, v["pitch_rate_cmd"], v["pitch_rate"],
+                             rt.last_elevator - rt.trim_at(point))
+                    self.get_logger().info("inputs fresh again: control resumed (bumpless)")
+                    self.failsafe = False
+                    self.stale_inputs = []
+                res = rt.step(mach, alt, v["pitch_rate_cmd"], v["pitch_rate"])
+            except (LPVError, ValueError, ArithmeticError) as exc:
+                self.counters["runtime_errors"] += 1
+                self.last_error = str(exc)
+                self.get_logger().error(f"controller step failed: {exc}; holding trim",
+                                        throttle_duration_sec=1.0)
+                self.failsafe = True
+                res = rt.hold_trim(mach, alt)
+                self.counters["failsafe_samples"] += 1
+            if res.clamped:
+                self.counters["clamped_samples"] += 1
+                self._period_flags.add("scheduling clamped to the envelope")
+                env = rt.ctrl.envelope
+                self.get_logger().warn(f"Mach {mach:.4f} / altitude {alt:.1f} m outside the "
+                                       f"controller envelope {env}: clamped",
+                                       throttle_duration_sec=1.0)
+            if res.limited:
+                self.counters["limited_samples"] += 1
+        self.counters["samples"] += 1
+        self._fresh = dict.fromkeys(INPUT_KEYS, False)
+        self.last_result = res
+        self._pub.publish(Float64(data=float(res.elevator)))
+
+    # ------------------------------------------------------------ diagnostics
+    def diagnostics_status(self):
+        """The current ``DiagnosticStatus`` (also used by tests)."""
+        with self._lock:
+            st = DiagnosticStatus(name=f"{self.get_name()}: scheduled controller",
+                                  hardware_id=self.get_fully_qualified_name())
+            if self.runtime is None:
+                st.level = DiagnosticStatus.ERROR if self.last_error else DiagnosticStatus.WARN
+                st.message = (f"{self.state_label}: {self.last_error}" if self.last_error
+                              else self.state_label)
+            elif self.state_label == "active" and self.failsafe:
+                st.level = DiagnosticStatus.ERROR
+                st.message = f"fail-safe: holding trim (stale {self.stale_inputs})"
+            elif self._period_flags:
+                st.level = DiagnosticStatus.WARN
+                st.message = "; ".join(sorted(self._period_flags))
+            else:
+                st.level = DiagnosticStatus.OK
+                st.message = self.state_label
+            vals = [kv("state", self.state_label),
+                    kv("mode", "failsafe" if self.failsafe else "control"),
+                    kv("controller_file", self.p["controller_file"])]
+            if self.runtime is not None:
+                vals += [kv("controller_name", self.runtime.ctrl.name),
+                         kv("controller_states", self.runtime.ctrl.nstates)]
+            vals += [kv(k, v) for k, v in self.counters.items()]
+            r = self.last_result
+            if r is not None:
+                vals += [kv("elevator_cmd_rad", repr(r.elevator)), kv("trim_rad", repr(r.trim)),
+                         kv("theta", list(r.theta)), kv("clamped", r.clamped)]
+            if self.last_error:
+                vals.append(kv("last_error", self.last_error))
+            st.values = vals
+            self._period_flags = set()
+            return st
+
+    def publish_diagnostics(self):
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [self.diagnostics_status()]
+        self._diag_pub.publish(arr)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = SchedulerNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,27 @@
+# plant_node parameters (docs/nodes.md). Load with:
+#   ros2 run sim_nodes plant_node --ros-args --params-file params/plant_node.yaml
+plant_node:
+  ros__parameters:
+    model: "f16"                    # f16 | f16_paper_lpv
+    mach: 0.6                       # initial trim Mach
+    altitude_m: 4572.0              # initial trim altitude, m (15000 ft)
+    xcg: 0.30                       # centre of gravity, chord fraction
+    rate_hz: 100.0                  # step rate, Hz
+    mode: "realtime"                # realtime | lockstep
+    noise_std: 0.0                  # pitch-rate sensor noise, rad/s
+    seed: 0
+    sensor_corner: 100.0            # gyro filter corner, rad/s
+    throttle: -1.0                  # -1 = trim throttle
+    lpv_trim: "f16"                 # f16_paper_lpv trim elevator: f16 | zero
+    mach_rate: 0.0                  # f16_paper_lpv prescribed dMach/dt, 1/s
+    climb_rate: 0.0                 # f16_paper_lpv prescribed dh/dt, m/s
+    publish_clock: true
+    lockstep_autostart: true
+    lockstep_min_subscribers: 1
+    lockstep_start_delay_s: 0.5
+    max_steps: 0                    # 0 = run forever
+    mach_topic: "/flight/mach"
+    altitude_topic: "/flight/altitude"
+    pitch_rate_topic: "/flight/pitch_rate"
+    state_topic: "/flight/state"
+    elevator_cmd_topic: "/control/elevator_cmd"

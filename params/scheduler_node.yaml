@@ -1,0 +1,19 @@
+# scheduler_node parameters (docs/nodes.md). Load with:
+#   ros2 run lpv_ros scheduler_node --ros-args --params-file params/scheduler_node.yaml
+scheduler_node:
+  ros__parameters:
+    controller_file: "build/f16_controller.yaml"   # lpv-lft/1, kind: controller (lpv-design synth --problem f16-paper)
+    rate_hz: 100.0                  # control rate, Hz (read-only)
+    trigger: "timer"                # timer | inputs (lockstep)
+    stale_timeout_s: 0.1            # input silent longer -> hold-trim fail-safe
+    elevator_limit_rad: 0.4363323129985824       # 25 deg, total deflection
+    elevator_rate_limit_rad_s: 1.0471975511965976  # 60 deg/s
+    theta_tolerance: 0.0            # 0 = exact frozen discretisation every sample
+    antiwindup: true
+    autostart: true                 # configure + activate at start (no lifecycle manager)
+    diagnostics_period_s: 1.0
+    mach_topic: "/flight/mach"
+    altitude_topic: "/flight/altitude"
+    pitch_rate_topic: "/flight/pitch_rate"
+    pitch_rate_cmd_topic: "/pilot/pitch_rate_cmd"
+    elevator_cmd_topic: "/control/elevator_cmd"

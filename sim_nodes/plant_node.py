@@ -1,0 +1,270 @@
+"""``plant_node``: the simulated aircraft (thin shell over :mod:`sim_nodes.plant_sim`).
+
+Publishes ``/clock`` (rosgraph_msgs/Clock, sim time ``t_k = k dt``),
+``/flight/mach``, ``/flight/altitude`` [m], ``/flight/pitch_rate`` [rad/s,
+sensor output] (std_msgs/Float64) and ``/flight/state``
+(std_msgs/Float64MultiArray, layout :data:`sim_nodes.plant_sim.STATE_LAYOUT`,
+labelled in ``layout.dim[0].label``); subscribes ``/control/elevator_cmd``
+[rad, total deflection].
+
+Modes (``mode``):
+
+``realtime``  a wall-clock timer at ``rate_hz`` steps the plant with the
+              latest command (trim until the first one arrives).
+``lockstep``  one step per received command (or per ``~/step`` std_srvs/Trigger
+              call, which uses the latest command): deterministic. The first
+              sample (k = 0) is published by ``~/start`` or automatically once
+              ``/flight/pitch_rate`` has ``lockstep_min_subscribers`` subscribers
+              and ``/control/elevator_cmd`` a publisher, after
+              ``lockstep_start_delay_s``. Commands before the start are ignored.
+
+``max_steps > 0`` stops stepping after that many steps (soak runs, tests).
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+import time
+
+import rclpy
+from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rcl_interfaces.msg import SetParametersResult
+from rclpy.executors import ExternalShutdownException
+from rclpy.node import Node
+from rosgraph_msgs.msg import Clock
+from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
+from std_srvs.srv import Trigger
+
+from lpv_design.errors import LPVError
+from lpv_ros.ros_common import DATA_QOS, check_choices, declare, kv
+from sim_nodes.plant_sim import LPV_TRIMS, MODELS, STATE_LAYOUT, PlantConfig, PlantSim
+
+MODES = ("realtime", "lockstep")
+
+
+class PlantNode(Node):
+    """Plant simulation node (see module docstring)."""
+
+    def __init__(self, node_name="plant_node", **kwargs):
+        super().__init__(node_name, **kwargs)
+        P = self.p = {}
+        ro = dict(read_only=True)
+        P["model"] = declare(self, "model", "f16", "plant model", choices=MODELS, **ro)
+        P["mach"] = declare(self, "mach", 0.6, "initial trim Mach", float_range=(0.1, 2.0), **ro)
+        P["altitude_m"] = declare(self, "altitude_m", 4572.0, "initial trim altitude, m",
+                                  float_range=(0.0, 20000.0), **ro)
+        P["xcg"] = declare(self, "xcg", 0.30, "centre of gravity, fraction of the mean chord",
+                           float_range=(0.05, 0.95), **ro)
+        P["rate_hz"] = declare(self, "rate_hz", 100.0, "step rate, Hz (dt = 1/rate_hz, whole "
+                               "ns)", float_range=(1.0, 10000.0), **ro)
+        P["mode"] = declare(self, "mode", "realtime", "realtime timer or lockstep",
+                            choices=MODES, **ro)
+        P["noise_std"] = declare(self, "noise_std", 0.0, "pitch-rate sensor white noise, rad/s",
+                                 float_range=(0.0, 1.0), **ro)
+        P["seed"] = declare(self, "seed", 0, "sensor noise seed", int_range=(0, 2**31 - 1),
+                            **ro)
+        P["sensor_corner"] = declare(self, "sensor_corner", 100.0, "gyro filter corner, rad/s",
+                                     float_range=(0.1, 1e6), **ro)
+        P["throttle"] = declare(self, "throttle", -1.0, "f16 throttle 0..1; -1 = trim value",
+                                float_range=(-1.0, 1.0), **ro)
+        P["lpv_trim"] = declare(self, "lpv_trim", "f16", "trim elevator of the f16_paper_lpv "
+                                "plant", choices=LPV_TRIMS, **ro)
+        P["mach_rate"] = declare(self, "mach_rate", 0.0, "f16_paper_lpv: prescribed dMach/dt, "
+                                 "1/s", float_range=(-1.0, 1.0), **ro)
+        P["climb_rate"] = declare(self, "climb_rate", 0.0, "f16_paper_lpv: prescribed dh/dt, "
+                                  "m/s", float_range=(-500.0, 500.0), **ro)
+        P["publish_clock"] = declare(self, "publish_clock", True, "publish /clock", **ro)
+        P["lockstep_autostart"] = declare(self, "lockstep_autostart", True, "lockstep: publish "
+                                          "the first sample once subscribers are matched", **ro)
+        P["lockstep_min_subscribers"] = declare(self, "lockstep_min_subscribers", 1,
+                                                "lockstep autostart: subscribers needed on "
+                                                "the pitch-rate topic", int_range=(0, 100), **ro)
+        P["lockstep_start_delay_s"] = declare(self, "lockstep_start_delay_s", 0.5,
+                                              "lockstep autostart: wait after matching, s",
+                                              float_range=(0.0, 60.0), **ro)
+        P["max_steps"] = declare(self, "max_steps", 0, "stop after this many steps (0 = never)",
+                                 int_range=(0, 2**62))
+        for key, default in (("mach_topic", "/flight/mach"),
+                             ("altitude_topic", "/flight/altitude"),
+                             ("pitch_rate_topic", "/flight/pitch_rate"),
+                             ("state_topic", "/flight/state"),
+                             ("elevator_cmd_topic", "/control/elevator_cmd")):
+            P[key] = declare(self, key, default, f"topic name ({key[:-6]})", **ro)
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        if self.get_parameter("use_sim_time").value:
+            raise ValueError("plant_node publishes /clock itself: use_sim_time must be false")
+
+        dt_ns = round(1e9 / P["rate_hz"])
+        cfg = PlantConfig(model=P["model"], mach=P["mach"], altitude_m=P["altitude_m"],
+                          xcg=P["xcg"], dt=dt_ns / 1e9, noise_std=P["noise_std"],
+                          seed=P["seed"], sensor_corner=P["sensor_corner"],
+                          throttle=None if P["throttle"] < 0 else P["throttle"],
+                          lpv_trim=P["lpv_trim"], mach_rate=P["mach_rate"],
+                          climb_rate=P["climb_rate"])
+        self.sim = PlantSim(cfg)
+        self._lock = threading.Lock()
+        self.command = self.sim.trim_elevator
+        self.started = P["mode"] == "realtime"
+        self.counters = {"steps": 0, "commands": 0, "ignored_commands": 0,
+                         "rejected_commands": 0}
+        self._pubs = {k: self.create_publisher(Float64, P[f"{k}_topic"], DATA_QOS)
+                      for k in ("mach", "altitude", "pitch_rate")}
+        self._state_pub = self.create_publisher(Float64MultiArray, P["state_topic"], DATA_QOS)
+        self._clock_pub = self.create_publisher(Clock, "/clock", DATA_QOS) \
+            if P["publish_clock"] else None
+        self._sub = self.create_subscription(Float64, P["elevator_cmd_topic"], self._on_cmd,
+                                             DATA_QOS)
+        self._step_srv = self.create_service(Trigger, "~/step", self._on_step_srv)
+        self._start_srv = self.create_service(Trigger, "~/start", self._on_start_srv)
+        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._diag_timer = self.create_timer(1.0, self.publish_diagnostics)
+        self._matched_since = None
+        if P["mode"] == "realtime":
+            self.publish_output(self.sim.output())
+            self._timer = self.create_timer(dt_ns / 1e9, self._on_timer)
+        elif P["lockstep_autostart"]:
+            self._timer = self.create_timer(0.05, self._autostart_check)
+        else:
+            self._timer = None
+        self.get_logger().info(f"plant {cfg.model} at M {cfg.mach} / {cfg.altitude_m} m, "
+                               f"{P['rate_hz']} Hz, {P['mode']}; trim elevator "
+                               f"{self.sim.trim_elevator:.6f} rad")
+
+    def _on_set_parameters(self, params):
+        res = check_choices(params, {"model": MODELS, "mode": MODES, "lpv_trim": LPV_TRIMS})
+        if res.successful:
+            for prm in params:
+                if prm.name in self.p:
+                    self.p[prm.name] = prm.value
+        return res
+
+    # ------------------------------------------------------------ publishing
+    def publish_output(self, out):
+        if self._clock_pub is not None:
+            c = Clock()
+            c.clock.sec, c.clock.nanosec = divmod(out.t_ns, 1_000_000_000)
+            self._clock_pub.publish(c)
+        self._pubs["mach"].publish(Float64(data=out.mach))
+        self._pubs["altitude"].publish(Float64(data=out.altitude_m))
+        arr = Float64MultiArray()
+        arr.layout.dim = [MultiArrayDimension(label=",".join(STATE_LAYOUT),
+                                              size=len(STATE_LAYOUT), stride=len(STATE_LAYOUT))]
+        arr.data = [float(v) for v in out.state]
+        self._state_pub.publish(arr)
+        self._pubs["pitch_rate"].publish(Float64(data=out.pitch_rate))
+
+    def _advance(self):
+        """One plant step with the current command (caller holds the lock)."""
+        if self.p["max_steps"] and self.counters["steps"] >= self.p["max_steps"]:
+            return False
+        try:
+            out = self.sim.step(self.command)
+        except (LPVError, ValueError, ArithmeticError) as exc:
+            self.get_logger().error(f"plant step failed: {exc}", throttle_duration_sec=1.0)
+            return False
+        self.counters["steps"] += 1
+        self.publish_output(out)
+        return True
+
+    # ------------------------------------------------------------ callbacks
+    def _on_cmd(self, msg):
+        with self._lock:
+            value = float(msg.data)
+            self.counters["commands"] += 1
+            if not math.isfinite(value):
+                self.counters["rejected_commands"] += 1
+                self.get_logger().warn(f"rejected non-finite elevator command {value!r}; "
+                                       f"holding {self.command}", throttle_duration_sec=1.0)
+            else:
+                self.command = value
+            if self.p["mode"] == "lockstep":
+                if not self.started:
+                    self.counters["ignored_commands"] += 1
+                    return
+                self._advance()
+
+    def _on_timer(self):
+        with self._lock:
+            self._advance()
+
+    def start(self):
+        """Lockstep: publish the first sample (idempotent)."""
+        with self._lock:
+            if self.started:
+                return False
+            self.started = True
+            self.publish_output(self.sim.output())
+            return True
+
+    def _autostart_check(self):
+        n = self._pubs["pitch_rate"].get_subscription_count()
+        m = self._sub.get_publisher_count() if hasattr(self._sub, "get_publisher_count") else \
+            self.count_publishers(self.p["elevator_cmd_topic"])
+        ok = n >= self.p["lockstep_min_subscribers"] and m >= 1
+        now = time.monotonic()
+        if not ok:
+            self._matched_since = None
+            return
+        if self._matched_since is None:
+            self._matched_since = now
+        if now - self._matched_since >= self.p["lockstep_start_delay_s"]:
+            self.destroy_timer(self._timer)
+            self._timer = None
+            if self.start():
+                self.get_logger().info(f"lockstep started ({n} pitch-rate subscribers)")
+
+    def _on_step_srv(self, request, response):
+        if self.p["mode"] != "lockstep":
+            response.success, response.message = False, "step service works in lockstep mode"
+            return response
+        if not self.started:
+            self.start()
+            response.success, response.message = True, "started (published k=0)"
+            return response
+        with self._lock:
+            response.success = self._advance()
+            response.message = f"k={self.sim.k}"
+        return response
+
+    def _on_start_srv(self, request, response):
+        response.success = self.start()
+        response.message = "started" if response.success else "already started"
+        return response
+
+    def publish_diagnostics(self):
+        st = DiagnosticStatus(name=f"{self.get_name()}: plant {self.p['model']}",
+                              hardware_id=self.get_fully_qualified_name(),
+                              level=DiagnosticStatus.OK)
+        with self._lock:
+            out = self.sim.output()
+            st.message = f"{self.p['mode']}, k={out.k}, t={out.t:.3f} s"
+            if self.counters["rejected_commands"]:
+                st.level = DiagnosticStatus.WARN
+                st.message += f", {self.counters['rejected_commands']} rejected commands"
+            st.values = [kv("mode", self.p["mode"]), kv("started", self.started),
+                         kv("sim_time_s", repr(out.t)), kv("mach", repr(out.mach)),
+                         kv("altitude_m", repr(out.altitude_m))] + \
+                        [kv(k, v) for k, v in self.counters.items()]
+        arr = DiagnosticArray()
+        arr.header.stamp = self.get_clock().now().to_msg()
+        arr.status = [st]
+        self._diag_pub.publish(arr)
+
+
+def main(args=None):
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = PlantNode()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

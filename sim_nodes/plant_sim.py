@@ -1,0 +1,324 @@
+"""ROS-free fixed-step plant simulation shared by ``plant_node`` and offline runs.
+
+Two plant models (``PlantConfig.model``):
+
+``f16``
+    The nonlinear Stevens & Lewis F-16 longitudinal model
+    (:mod:`sim_nodes.models.f16`), trimmed in level flight at the initial
+    (Mach, altitude), throttle held at its trim value (or ``throttle``),
+    integrated with RK4 (:func:`sim_nodes.models.f16_sim.rk4_step_book`), with
+    the first-order elevator actuator (20.2 rad/s, +-25 deg, 60 deg/s) and the
+    pitch-rate gyro (first-order filter, optional seeded white noise).
+``f16_paper_lpv``
+    The paper's short-period LPV model (:func:`lpv_design.problems.f16_pitch.
+    paper_lpv_model`) closed at the current Mach/altitude and advanced with
+    an exact zero-order-hold step; states are deviations from trim, and its
+    elevator input is ``deflection - trim_elevator(M, h)`` where the trim is
+    0 (``lpv_trim="zero"``) or the nonlinear F-16's level-flight trim
+    (``lpv_trim="f16"``: exact at a fixed condition, bilinear in a trim table
+    when Mach/altitude move). Mach and altitude follow prescribed ramps
+    ``mach_rate`` [1/s] and ``climb_rate`` [m/s] (a scheduled manoeuvre).
+
+Timing: sample ``k`` is at ``t_k = k dt_ns`` ns (integer nanoseconds, so the
+ROS ``/clock`` carries it exactly). :meth:`PlantSim.output` is the
+measurement at ``t_k``; :meth:`PlantSim.step` holds the actuator deflection
+over ``[t_k, t_k+1)``, integrates, then advances actuator and sensor with the
+command received at ``t_k`` (the order used by
+:func:`sim_nodes.models.f16_sim.simulate`).
+
+``/flight/state`` layout (:data:`STATE_LAYOUT`, SI): ``t [s], mach [1],
+altitude [m], vt [m/s], alpha [rad], theta [rad], q [rad/s] (true),
+elevator [rad] (actuator deflection), elevator_cmd [rad] (last command),
+q_meas [rad/s]``; for ``f16_paper_lpv`` alpha, theta, q are deviations from
+trim and vt is Mach times the book speed of sound.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+import scipy.linalg
+
+from lpv_design.errors import TrimError
+
+MODELS = ("f16", "f16_paper_lpv")
+LPV_TRIMS = ("zero", "f16")
+STATE_LAYOUT = ("t", "mach", "altitude_m", "vt_mps", "alpha_rad", "theta_rad", "q_rad_s",
+                "elevator_rad", "elevator_cmd_rad", "q_meas_rad_s")
+#: trim-table grid of the f16_paper_lpv plant when Mach/altitude move
+TRIM_TABLE_MACH = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+TRIM_TABLE_ALT_M = (0.0, 1500.0, 3000.0, 4500.0, 6000.0, 7500.0, 9000.0)
+
+
+@dataclass(frozen=True)
+class PlantConfig:
+    """Plant simulation settings (SI units).
+
+    Parameters
+    ----------
+    model : {"f16", "f16_paper_lpv"}
+    mach, altitude_m : float
+        Initial trim condition.
+    xcg : float
+        Centre of gravity, chord fraction (f16 and the f16 trim of the LPV plant).
+    dt : float
+        Step, s; must be a whole number of nanoseconds.
+    noise_std : float
+        Pitch-rate sensor white noise, rad/s per sample (0 = none).
+    seed : int
+        Noise seed (``np.random.default_rng``).
+    sensor_corner : float
+        Gyro filter corner, rad/s (``inf`` = no filter).
+    throttle : float or None
+        f16 only: throttle 0..1 (None = trim value).
+    lpv_trim : {"zero", "f16"}
+        Trim elevator used by the f16_paper_lpv plant.
+    mach_rate, climb_rate : float
+        f16_paper_lpv only: prescribed dM/dt [1/s] and dh/dt [m/s].
+    actuator_bandwidth, actuator_position_limit, actuator_rate_limit : float
+        rad/s, rad, rad/s.
+    """
+
+    model: str = "f16"
+    mach: float = 0.6
+    altitude_m: float = 4572.0
+    xcg: float = 0.30
+    dt: float = 0.01
+    noise_std: float = 0.0
+    seed: int = 0
+    sensor_corner: float = 100.0
+    throttle: float | None = None
+    lpv_trim: str = "f16"
+    mach_rate: float = 0.0
+    climb_rate: float = 0.0
+    actuator_bandwidth: float = 20.2
+    actuator_position_limit: float = math.radians(25.0)
+    actuator_rate_limit: float = math.radians(60.0)
+
+    def __post_init__(self):
+        if self.model not in MODELS:
+            raise ValueError(f"model must be one of {MODELS}, got {self.model!r}")
+        if self.lpv_trim not in LPV_TRIMS:
+            raise ValueError(f"lpv_trim must be one of {LPV_TRIMS}, got {self.lpv_trim!r}")
+        for name in ("mach", "dt", "sensor_corner", "actuator_bandwidth",
+                     "actuator_position_limit", "actuator_rate_limit"):
+            v = getattr(self, name)
+            if not (v > 0):
+                raise ValueError(f"{name} must be > 0, got {v!r}")
+        for name in ("altitude_m", "noise_std", "mach_rate", "climb_rate", "xcg"):
+            if not math.isfinite(getattr(self, name)):
+                raise ValueError(f"{name} must be finite, got {getattr(self, name)!r}")
+        if self.noise_std < 0:
+            raise ValueError(f"noise_std must be >= 0, got {self.noise_std!r}")
+        ns = self.dt * 1e9
+        if abs(ns - round(ns)) > 1e-6 or round(ns) < 1:
+            raise ValueError(f"dt={self.dt!r} s must be a whole number of nanoseconds")
+        if self.throttle is not None and not (0.0 <= self.throttle <= 1.0):
+            raise ValueError(f"throttle must be in [0, 1] or None, got {self.throttle!r}")
+        if self.model == "f16" and (self.mach_rate or self.climb_rate):
+            raise ValueError("mach_rate/climb_rate prescribe the scheduling trajectory of the "
+                             "f16_paper_lpv plant only; the nonlinear f16 flies its own")
+
+    @property
+    def dt_ns(self):
+        return int(round(self.dt * 1e9))
+
+
+@dataclass(frozen=True)
+class PlantOutput:
+    """Measurement at sample ``k`` (SI)."""
+
+    k: int
+    t_ns: int
+    mach: float
+    altitude_m: float
+    pitch_rate: float        #: sensor output, rad/s
+    state: tuple             #: values in :data:`STATE_LAYOUT` order
+
+    @property
+    def t(self):
+        return self.t_ns / 1e9
+
+
+@functools.lru_cache(maxsize=8)
+def _f16_trim_table(xcg):
+    from sim_nodes.models.f16_trim import trim_level
+
+    tab = np.empty((len(TRIM_TABLE_MACH), len(TRIM_TABLE_ALT_M)))
+    for i, m in enumerate(TRIM_TABLE_MACH):
+        for j, h in enumerate(TRIM_TABLE_ALT_M):
+            tab[i, j] = trim_level(mach=m, altitude_m=h, xcg=xcg).elevator_rad
+    return tab
+
+
+def _bilinear(xs, ys, tab, x, y):
+    xs, ys = np.asarray(xs), np.asarray(ys)
+    x = min(max(x, xs[0]), xs[-1])
+    y = min(max(y, ys[0]), ys[-1])
+    i = min(int(np.searchsorted(xs, x, side="right")) - 1, len(xs) - 2)
+    j = min(int(np.searchsorted(ys, y, side="right")) - 1, len(ys) - 2)
+    u = (x - xs[i]) / (xs[i + 1] - xs[i])
+    v = (y - ys[j]) / (ys[j + 1] - ys[j])
+    return float((1 - u) * (1 - v) * tab[i, j] + u * (1 - v) * tab[i + 1, j]
+                 + (1 - u) * v * tab[i, j + 1] + u * v * tab[i + 1, j + 1])
+
+
+class PlantSim:
+    """Fixed-step plant with actuator and pitch-rate sensor (see module docstring).
+
+    Parameters
+    ----------
+    config : PlantConfig
+
+    Raises
+    ------
+    TrimError
+        No level-flight trim at the initial condition.
+    """
+
+    def __init__(self, config: PlantConfig):
+        from sim_nodes.models.actuators import FirstOrderActuator
+        from sim_nodes.models.sensors import pitch_rate_sensor
+
+        self.config = config
+        c = config
+        self.actuator = FirstOrderActuator(c.actuator_bandwidth, c.actuator_position_limit,
+                                           c.actuator_rate_limit)
+        corner = None if math.isinf(c.sensor_corner) else c.sensor_corner
+        self.sensor = pitch_rate_sensor(corner=corner, noise_std=c.noise_std, seed=c.seed)
+        self._dt = c.dt_ns / 1e9
+        self.k = 0
+        self.last_cmd = None
+        if c.model == "f16":
+            self._init_f16()
+        else:
+            self._init_lpv()
+        self.sensor.reset(self._true_q())
+        self._q_meas = self._true_q()
+
+    # ------------------------------------------------------------------ f16
+    def _init_f16(self):
+        from sim_nodes.models.atmosphere import FT
+        from sim_nodes.models.f16 import F16Model
+        from sim_nodes.models.f16_trim import trim_level
+
+        c = self.config
+        self.model = F16Model(c.xcg)
+        self.trim = trim_level(self.model, mach=c.mach, altitude_m=c.altitude_m)
+        self.throttle = self.trim.throttle if c.throttle is None else c.throttle
+        x = self.trim.x
+        self._FT = FT
+        self._s = [x[0] / FT, x[1], x[2], x[3], x[4] / FT, x[5] / FT, x[6]]
+        self.trim_elevator = self.trim.elevator_rad
+        self.actuator.reset(self.trim_elevator)
+
+    # ------------------------------------------------------------------ lpv
+    def _init_lpv(self):
+        from lpv_design.problems.f16_pitch import paper_lpv_model
+
+        c = self.config
+        self.lpv = paper_lpv_model()
+        self._mach, self._alt = float(c.mach), float(c.altitude_m)
+        self._x = np.zeros(2)          # alpha, q deviations
+        self._theta = 0.0              # pitch-attitude deviation (integral of q)
+        self._frozen_at = None
+        self._frozen = None
+        self._fixed_trim = None
+        if c.lpv_trim == "f16":
+            from sim_nodes.models.f16_trim import trim_level
+
+            if not (c.mach_rate or c.climb_rate):
+                self._fixed_trim = trim_level(mach=c.mach, altitude_m=c.altitude_m,
+                                              xcg=c.xcg).elevator_rad
+        self.trim_elevator = self._lpv_trim(self._mach, self._alt)
+        self.actuator.reset(self.trim_elevator)
+
+    def _lpv_trim(self, mach, alt):
+        c = self.config
+        if c.lpv_trim == "zero":
+            return 0.0
+        if self._fixed_trim is not None:
+            return self._fixed_trim
+        try:
+            tab = _f16_trim_table(c.xcg)
+        except TrimError as exc:
+            raise TrimError(f"f16_paper_lpv trim table at xcg={c.xcg}: {exc}") from None
+        return _bilinear(TRIM_TABLE_MACH, TRIM_TABLE_ALT_M, tab, mach, alt)
+
+    def _lpv_matrices(self, mach, alt):
+        key = (mach, alt)
+        if self._frozen_at != key:
+            sys = self.lpv.close({"mach": mach, "altitude": alt})
+            n, m = sys.A.shape[0], sys.B.shape[1]
+            M = np.zeros((n + m, n + m))
+            M[:n, :n] = sys.A * self._dt
+            M[:n, n:] = sys.B * self._dt
+            E = scipy.linalg.expm(M)
+            self._frozen = (E[:n, :n], E[:n, n:])
+            self._frozen_at = key
+        return self._frozen
+
+    # ------------------------------------------------------------------ common
+    def _true_q(self):
+        return self._s[3] if self.config.model == "f16" else float(self._x[1])
+
+    def _flight(self):
+        """(mach, altitude_m, vt, alpha, theta, q) now."""
+        if self.config.model == "f16":
+            s = self._s
+            vt, h = s[0] * self._FT, s[4] * self._FT
+            mach, _ = self.model.air_data(vt, h)
+            return mach, h, vt, s[1], s[2], s[3]
+        from sim_nodes.models.atmosphere import FT, speed_of_sound_book_fps
+
+        vt = self._mach * speed_of_sound_book_fps(self._alt / FT) * FT
+        return self._mach, self._alt, vt, float(self._x[0]), self._theta, float(self._x[1])
+
+    def output(self) -> PlantOutput:
+        """The measurement at the current sample."""
+        mach, h, vt, al, th, q = self._flight()
+        cmd = self.actuator.position if self.last_cmd is None else self.last_cmd
+        t_ns = self.k * self.config.dt_ns
+        state = (t_ns / 1e9, mach, h, vt, al, th, q, self.actuator.position, cmd, self._q_meas)
+        return PlantOutput(self.k, t_ns, float(mach), float(h), float(self._q_meas), state)
+
+    def step(self, elevator_cmd) -> PlantOutput:
+        """Advance one step under the total elevator command [rad]; return the new output."""
+        cmd = float(elevator_cmd)
+        if not math.isfinite(cmd):
+            raise ValueError(f"elevator_cmd must be finite, got {elevator_cmd!r}")
+        dt = self._dt
+        deflection = self.actuator.position
+        if self.config.model == "f16":
+            from sim_nodes.models.f16 import RTOD
+            from sim_nodes.models.f16_sim import rk4_step_book
+
+            self._s = rk4_step_book(self.model, self._s, self.throttle, deflection * RTOD, dt)
+            if not all(math.isfinite(v) for v in self._s):
+                raise FloatingPointError(f"f16 state diverged at k={self.k}: {self._s}")
+        else:
+            Phi, Gam = self._lpv_matrices(self._mach, self._alt)
+            u = deflection - self._lpv_trim(self._mach, self._alt)
+            q0 = float(self._x[1])
+            self._x = Phi @ self._x + Gam[:, 0] * u
+            self._theta += 0.5 * dt * (q0 + float(self._x[1]))
+            self._mach += self.config.mach_rate * dt
+            self._alt += self.config.climb_rate * dt
+        self.actuator.step(cmd, dt)
+        self.last_cmd = cmd
+        self._q_meas = self.sensor.step(self._true_q(), dt)
+        self.k += 1
+        return self.output()
+
+
+def make_plant(**kwargs) -> PlantSim:
+    """``PlantSim(PlantConfig(**kwargs))``."""
+    return PlantSim(PlantConfig(**kwargs))
+
+
+def with_changes(config: PlantConfig, **changes) -> PlantConfig:
+    """A copy of ``config`` with fields replaced (validated)."""
+    return replace(config, **changes)
