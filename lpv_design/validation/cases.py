@@ -160,3 +160,76 @@ def synthetic_record(delta=None, *, dt=0.01, period=1000, n_periods=6, bins=None
 def bin_noise_std(noise_std, period, n_periods):
     """Std of one period-averaged DFT coefficient of white noise (1/N scaling)."""
     return noise_std / np.sqrt(period * n_periods)
+
+
+# ---------------------------------------------------------------------------
+# Table V-1 style test cases
+# ---------------------------------------------------------------------------
+def _times_mq(factor):
+    def alter(A, B, C, D):
+        A = A.copy()
+        A[1, 1] *= factor          # states (alpha, q): M_q entry
+        return A, B, C, D
+    alter.__name__ = f"M_q x {factor}"
+    return alter
+
+
+def _actuator_lag(pole=20.2):
+    def alter(A, B, C, D):
+        n = A.shape[0]
+        A2 = np.zeros((n + 1, n + 1))
+        A2[:n, :n] = A
+        A2[:n, n:] = B
+        A2[n, n] = -pole
+        B2 = np.zeros((n + 1, B.shape[1]))
+        B2[n, 0] = pole
+        return A2, B2, np.hstack([C, D]), np.zeros_like(D)
+    alter.__name__ = f"unmodelled actuator {pole}/(s+{pole})"
+    return alter
+
+
+TRUE_DELTA = {"elevator_eff": 0.2}
+
+#: Test cases in the spirit of paper 2 Table V-1. ``gain``: noise bound =
+#: gain x coverage factor x estimated per-bin noise std ("noise gain range
+#: [0, gain]"); ``bound``: |W_Delta| (Delta bound) for every block.
+CASES = (
+    dict(id="1", data="+20 % elevator effectiveness", delta=TRUE_DELTA, alter=None, gain=2.0,
+         structure="full", bound=0.0, expect=True,
+         why="perturbation outside the set (bound 0: nominal model only)"),
+    dict(id="2", data="+20 % elevator effectiveness", delta=TRUE_DELTA, alter=None, gain=1.0,
+         structure="full", bound=1.0, expect=False, why="true perturbation inside the set"),
+    dict(id="3", data="+20 % elevator effectiveness", delta=TRUE_DELTA, alter=None, gain=2.0,
+         structure="full", bound=0.2, expect=False, why="true perturbation on the boundary"),
+    dict(id="4", data="+20 % elevator effectiveness", delta=TRUE_DELTA, alter=None, gain=2.0,
+         structure="structured", bound=1.0, expect=False, why="true perturbation inside the set"),
+    dict(id="5", data="+20 % elevator effectiveness", delta=TRUE_DELTA, alter=None, gain=2.0,
+         structure="structured", bound=0.2, expect=False, why="true perturbation on the boundary"),
+    dict(id="W1", data="+50 % elevator effectiveness", delta={"elevator_eff": 0.5}, alter=None,
+         gain=2.0, structure="structured", bound=0.2, expect=True,
+         why="perturbation outside the set"),
+    dict(id="W2", data="+50 % elevator effectiveness", delta={"elevator_eff": 0.5}, alter=None,
+         gain=2.0, structure="full", bound=0.2, expect=True, why="perturbation outside the set"),
+    dict(id="W3", data="+20 % elevator eff., M_q x 3", delta=TRUE_DELTA, alter=_times_mq(3.0),
+         gain=2.0, structure="full", bound=0.2, expect=True, why="altered dynamics"),
+    dict(id="W4", data="+20 % elevator eff., actuator lag", delta=TRUE_DELTA,
+         alter=_actuator_lag(), gain=2.0, structure="full", bound=0.2, expect=True,
+         why="altered dynamics (unmodelled actuator)"),
+    dict(id="W5", data="nominal plant", delta={}, alter=None, gain=0.2, structure="full",
+         bound=0.0, expect=True, why="inconsistent noise bound (0.2 x coverage)"),
+    dict(id="C5", data="nominal plant", delta={}, alter=None, gain=1.0, structure="full",
+         bound=0.0, expect=False, why="control for W5: consistent noise bound"),
+)
+
+
+def run_case(case, noise_std=2e-4, seed=1, alpha=1e-3):
+    """Run one case; returns (FrequencyValidation, FrequencyData)."""
+    from lpv_design.validation import frequency as F
+
+    model = f16_uncertain_model()
+    fm = F.frozen_model(model, {"mach": MACH0, "altitude": ALT0_M})
+    rec = synthetic_record(case["delta"], noise_std=noise_std, alter=case["alter"], seed=seed)
+    fd = F.frequency_data(rec["u"], rec["y"], rec["dt"], rec["period"], n_transient=1)
+    ww = case["gain"] * F.noise_coverage(fd.omega.size, alpha) * F.smooth_sigma(fd.sigma_Y)
+    res = F.validate(fm, fd, wdelta=case["bound"], wnoise=ww, structure=case["structure"])
+    return res, fd

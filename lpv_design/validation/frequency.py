@@ -899,7 +899,7 @@ def gamma_sdp(forms, structure=None, rtol=1e-4, reuse=True, lower=None, upper=No
                        time.perf_counter() - t0, deltas, cert.n_solves, cert.n_failed)
 
 
-def structured_witness(forms, structure, n_starts=4, seed=0):
+def structured_witness(forms, structure, n_starts=1, seed=0):
     """Explicit structured ``(Delta, w)`` reproducing the data: an upper bound on gamma.
 
     Minimises ``max(max_k ||Delta_k||, ||w||)`` over the block values
@@ -925,8 +925,15 @@ def structured_witness(forms, structure, n_starts=4, seed=0):
         slices.append((b, slice(i0, i0 + b.n_xi), slice(j0, j0 + b.n_eta)))
         i0, j0 = i0 + b.n_xi, j0 + b.n_eta
     full = gamma_full_block(forms)
+    scalar_only = all(b.kind != "complex_full" for b in structure)
     for f in range(nf):
         Le, Lw = forms.Leta[f], forms.Lw[f]
+        if scalar_only:
+            lev, x = _scalar_witness(forms, f, slices, _full_witness_xi(forms, f, full), rng,
+                                     n_starts)
+            levels[f] = math.sqrt(lev) if np.isfinite(lev) else np.inf
+            deltas.append(_delta_from_x(forms, f, x, slices) if x is not None else None)
+            continue
 
         def unpack(z):
             xi = z[:nxi] + 1j * z[nxi:2 * nxi]
@@ -997,6 +1004,74 @@ def structured_witness(forms, structure, n_starts=4, seed=0):
         deltas.append(_delta_from_x(forms, f, best[1], slices) if best[1] is not None else None)
         del x0
     return levels, tuple(deltas)
+
+
+def _scalar_witness(forms, f, slices, xi_full, rng, n_starts):
+    """Witness over the scalar block values directly (Nelder-Mead, multi-start).
+
+    Parameters are ``delta_k`` (real, or real+imag for complex scalars);
+    ``xi`` solves the loop ``xi = Delta (M11 xi + b)`` and ``w`` follows from
+    the data, so every candidate reproduces the data exactly; the objective
+    is ``max(max_k |delta_k|^2, ||w||^2)`` (= gamma^2 of the candidate).
+    """
+    from scipy.optimize import minimize
+
+    Lx, Le = forms.Lxi[f], forms.Leta[f]
+    n = Lx.shape[1] - 1
+    npar = [(1 if b.kind == "real_scalar" else 2) for b, _, _ in slices]
+
+    def delta_mat(p):
+        d = np.zeros(n, complex)
+        i = 0
+        for (b, sx, _), k in zip(slices, npar):
+            d[sx] = p[i] + (1j * p[i + 1] if k == 2 else 0.0)
+            i += k
+        return np.diag(d)
+
+    def candidate(p):
+        D = delta_mat(p)
+        lhs = Lx[:, :-1] - D @ Le[:, :-1]
+        rhs = D @ Le[:, -1] - Lx[:, -1]
+        try:
+            v = np.linalg.solve(lhs, rhs)
+        except np.linalg.LinAlgError:
+            return None
+        return np.concatenate([v, [1.0]])
+
+    def objective(p):
+        x = candidate(p)
+        if x is None:
+            return np.inf
+        w = forms.Lw[f] @ x
+        return max(float(np.max(np.abs(p))) ** 2 if p.size else 0.0, np.vdot(w, w).real)
+
+    # starts: the full-block witness projected on the structure, zero, random
+    x0 = np.concatenate([xi_full, [1.0]])
+    x0 = _project_structure(forms, f, x0, slices)
+    eta = Le @ x0
+    p0 = []
+    for (b, sx, se), k in zip(slices, npar):
+        ne = np.vdot(eta[se], eta[se]).real
+        dk = np.vdot(eta[se], x0[:-1][sx]) / ne if ne > 0 else 0.0
+        p0.extend([dk.real] if k == 1 else [dk.real, dk.imag])
+    p0 = np.asarray(p0, float)
+    scale = max(np.max(np.abs(p0)) if p0.size else 0.0, 0.1)
+    starts = [p0, np.zeros_like(p0)] + [scale * rng.standard_normal(p0.size)
+                                        for _ in range(n_starts)]
+    best_val, best_p = np.inf, None
+    for p in starts:
+        res = minimize(objective, p, method="Nelder-Mead",
+                       options={"xatol": 1e-9, "fatol": 1e-13, "maxiter": 1500})
+        if res.fun < best_val:
+            best_val, best_p = float(res.fun), res.x
+    # one restart from the best point (Nelder-Mead may stall at the kink of the max)
+    res = minimize(objective, best_p, method="Nelder-Mead",
+                   options={"xatol": 1e-10, "fatol": 1e-14, "maxiter": 1500})
+    if res.fun < best_val:
+        best_val, best_p = float(res.fun), res.x
+    if best_p is None or not np.isfinite(best_val):
+        return np.inf, None
+    return best_val, candidate(best_p)
 
 
 def _full_witness_xi(forms, f, full):
@@ -1167,11 +1242,11 @@ def validate(model, data, wdelta=1.0, wnoise=None, structure="full", tol=1e-3,
         res = gamma_sdp(forms, rtol=rtol, reuse=method != "sdp-naive", lower=full.gamma)
         notes.append(f"structured S-procedure: certified lower bound; witness gap max "
                      f"{float(np.max(res.gap)):.3g}")
+    else:
+        raise ValueError(f"structure must be 'full' or 'structured', got {structure!r}")
     if res.n_failed:
         notes.append(f"{res.n_failed} of {res.n_solves + res.n_failed} SDP solves stopped early "
                      f"(counted as 'no certificate': gamma stays a proven lower bound)")
-    else:
-        raise ValueError(f"structure must be 'full' or 'structured', got {structure!r}")
     gamma = res.gamma
     gmax = float(np.max(gamma)) if gamma.size else 0.0
     inconc = (gamma <= 1 + tol) & (res.gamma_upper > 1 + tol)

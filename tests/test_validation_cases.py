@@ -1,0 +1,21 @@
+"""Table V-1 style cases: true perturbations pass, wrong models are invalidated."""
+
+import numpy as np
+import pytest
+
+from lpv_design.validation import cases
+
+IDS = [c["id"] for c in cases.CASES]
+
+
+@pytest.mark.parametrize("case", cases.CASES, ids=IDS)
+def test_case_verdict(case):
+    res, _ = cases.run_case(case)
+    assert res.invalidated == case["expect"], (case["id"], case["why"], res.gamma_max)
+    if case["expect"]:
+        # clearly above the tolerance band, not a numerical accident
+        assert res.gamma_max > 1.2
+    else:
+        # the data are explained by an explicit witness at level <= 1 everywhere
+        assert np.all(res.gamma_upper <= 1.0 + res.tol), np.max(res.gamma_upper)
+        assert not res.inconclusive.any()
