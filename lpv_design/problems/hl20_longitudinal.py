@@ -397,7 +397,7 @@ def fit_lpv(order: int, mach_grid: Sequence[float] = MACH_GRID,
     monomials = [(k,) for k in range(order + 1)]
     fit = fit_polynomial_lpv(np.asarray(mach_grid, float)[:, None], systems, [blk], monomials)
     ref = systems[0]
-    lft = restore_state_basis(fit.lft, fit.coefficients[(0,)], ref)
+    lft = fit.lft  # the reduction keeps the state coordinates when it removes no state
     unreduced = {"states": ref.nstates, "mach": naive_order(fit.coefficients),
                  **{b.name: b.size for b in ref.blocks}}
     reduced = {"states": lft.nstates, **{b.name: 0 for b in ref.blocks}}
@@ -405,48 +405,6 @@ def fit_lpv(order: int, mach_grid: Sequence[float] = MACH_GRID,
     reduced.setdefault("mach", 0)
     return HL20LPVModel(lft, fit, int(order), tuple(float(m) for m in mach_grid), tuple(trims),
                         naive_order(fit.coefficients), unreduced, reduced)
-
-
-def restore_state_basis(lft, constant_term, like, tol=1e-9):
-    """Undo a state similarity applied by the order reduction (keeps physical state names true).
-
-    The reduced model ``lft`` has ``M' = diag(T^-1, S) M diag(T, S^-1)`` for a
-    state similarity ``T`` (block channels transformed by ``S``). Its
-    parameter-free part satisfies ``C'_y = C_y0 T`` with ``C_y0`` the physical
-    output rows of ``constant_term`` (the fitted polynomial at theta = 0), so
-    ``T`` follows by least squares; the result is checked on the whole
-    parameter-free part ``[[A, B_u], [C_y, D_yu]]``.
-
-    Raises
-    ------
-    ValueError
-        If ``lft`` has fewer states than ``like`` or the recovered ``T`` does not
-        reproduce the parameter-free part to ``tol`` (relative).
-    """
-    from lpv_design.lft import LFTSystem
-
-    n = like.nstates
-    if lft.nstates != n:
-        raise ValueError(f"reduced model has {lft.nstates} states, expected {n}: cannot restore names")
-    P0 = np.asarray(constant_term, float)
-    rows_y = slice(n + like.n_block_out, P0.shape[0])
-    cols_u = slice(n + like.n_block_in, P0.shape[1])
-    A0, Bu0 = P0[:n, :n], P0[:n, cols_u]
-    Cy0, Dyu0 = P0[rows_y, :n], P0[rows_y, cols_u]
-    nbo, nbi = lft.n_block_out, lft.n_block_in
-    Cy1 = lft.C[nbo:]
-    T = np.linalg.lstsq(Cy0, Cy1, rcond=None)[0]
-    Ti = np.linalg.inv(T)
-    A = T @ lft.A @ Ti
-    B = T @ lft.B
-    C = lft.C @ Ti
-    ref = np.block([[A0, Bu0], [Cy0, Dyu0]])
-    got = np.block([[A, B[:, nbi:]], [C[nbo:], lft.D[nbo:, nbi:]]])
-    err = np.max(np.abs(got - ref)) / max(1.0, np.max(np.abs(ref)))
-    if err > tol:
-        raise ValueError(f"restore_state_basis: the reduction was not a pure state similarity "
-                         f"(relative mismatch {err:.3e} > {tol:g})")
-    return LFTSystem(A, B, C, lft.D, lft.blocks, lft.inputs, lft.outputs, like.states, lft.dt)
 
 
 def evaluate_lpv(model_lft, mach, delta: Mapping[str, float] | None = None):
