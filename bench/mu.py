@@ -40,14 +40,13 @@ def representative_system(seed: int = 0, nx: int = 15, p: int = 4, m: int = 3):
     return A, B, C, D
 
 
-def _bare_ab13md(F, warm: bool):
+def _bare_ab13md(F, warm: bool, itype0: int = 2):
     import slycot
 
-    bl = as_blocks(BLOCKS)
     # padded layout: block 1 at [0], full block rows 1..3 (reads 3 outputs) / cols 1..2 (+ zero col)
     n = 4
     nblock = np.array([1, 3])
-    itype = np.array([2, 2])
+    itype = np.array([itype0, 2])
     x = None
     out = np.empty(F.shape[0])
     t0 = time.perf_counter()
@@ -59,11 +58,10 @@ def _bare_ab13md(F, warm: bool):
         else:
             out[k], _, _, x = slycot.ab13md(Z, nblock, itype)
     dt = time.perf_counter() - t0
-    del bl
     return out, dt
 
 
-def rows(repeats: int = 3) -> list[dict]:
+def rows(repeats: int = 5) -> list[dict]:
     """Measure; best of ``repeats`` runs for each timing."""
     A, B, C, D = representative_system()
     w = np.logspace(-2, 3, NW)
@@ -80,6 +78,17 @@ def rows(repeats: int = 3) -> list[dict]:
         t_cold.append(dt)
         ref_w, dt = _bare_ab13md(F, warm=True)
         t_warm.append(dt)
+    # mixed structure (real 1x1 uncertainty): warm vs cold ab13md, and our sweep
+    mixed = [("real_scalar", 1), ("complex_full", (2, 3))]
+    tm_c, tm_w, tm_o = [], [], []
+    for _ in range(repeats):
+        ref_m, dt = _bare_ab13md(F, warm=False, itype0=1)
+        tm_c.append(dt)
+        _, dt = _bare_ab13md(F, warm=True, itype0=1)
+        tm_w.append(dt)
+        t0 = time.perf_counter()
+        res_m = mu_sweep(F, w, mixed, warm_start=True, lower=True)
+        tm_o.append(time.perf_counter() - t0)
     agree = float(np.max(np.abs(res.upper - ref_c) / ref_c))
     gap = float(np.max(res.relative_gap))
     o, c, wm, u = min(t_ours), min(t_cold), min(t_warm), min(t_up)
@@ -94,6 +103,12 @@ def rows(repeats: int = 3) -> list[dict]:
          "baseline": gap, "ratio": float("nan")},
         {"what": "peak mu upper | peak mu lower", "ours": res.peak_upper, "baseline": res.peak_lower,
          "ratio": res.peak_lower / res.peak_upper},
+        {"what": f"mixed (real 1x1 + 2x3 full): bare ab13md warm vs cold, {NW} freq", "ours": min(tm_w),
+         "baseline": min(tm_c), "ratio": min(tm_w) / min(tm_c)},
+        {"what": f"mixed: mu sweep upper+D+G+lower (ours, warm) vs bare ab13md cold", "ours": min(tm_o),
+         "baseline": min(tm_c), "ratio": min(tm_o) / min(tm_c)},
+        {"what": "mixed: peak upper | peak lower; max rel. gap in last col", "ours": res_m.peak_upper,
+         "baseline": res_m.peak_lower, "ratio": float(np.max(res_m.relative_gap))},
     ]
 
 

@@ -752,10 +752,10 @@ def _scan_real_crossings(Mp, family, grid, floor):
     """
     scale = max(float(np.linalg.norm(Mp, 2)), _TINY)
     best, bestD = floor, None
-    E = [np.linalg.eigvals(Mp @ family(t)) for t in grid]
+    E = np.linalg.eigvals(Mp[None, :, :] @ np.stack([family(t) for t in grid]))
     for k in range(len(grid)):
         for lam in E[k]:  # (nearly) exactly real at a grid point
-            if abs(lam.imag) <= 1e-13 * scale and abs(lam) > best:
+            if abs(lam.imag) <= 1e-13 * scale and abs(lam.real) > best:
                 best, bestD = abs(lam.real) * (1 - 1e-12), family(grid[k]) / lam.real
     for k in range(len(grid) - 1):
         e1 = E[k + 1]
@@ -767,21 +767,30 @@ def _scan_real_crossings(Mp, family, grid, floor):
             if (lam.imag > 0) == (other.imag > 0):
                 continue
             ta, tb, la, lb = grid[k], grid[k + 1], lam, other
-            for _ in range(60):
-                tm = 0.5 * (ta + tb)
+            side = 0
+            for it in range(60):
+                # Illinois regula falsi on Im(lambda) along the tracked branch (bisection every 4th step)
+                fa, fb = la.imag, lb.imag
+                if it % 4 == 3 or fa == fb:
+                    tm = 0.5 * (ta + tb)
+                else:
+                    wa, wb = (0.5 if side == -1 else 1.0), (0.5 if side == 1 else 1.0)
+                    tm = (ta * fb * wa - tb * fa * wb) / (fb * wa - fa * wb)
+                    if not (min(ta, tb) < tm < max(ta, tb)):
+                        tm = 0.5 * (ta + tb)
                 em = np.linalg.eigvals(Mp @ family(tm))
                 lm = em[int(np.argmin(np.abs(em - la)))]
                 if (lm.imag > 0) == (la.imag > 0):
-                    ta, la = tm, lm
+                    ta, la, side = tm, lm, -1
                 else:
-                    tb, lb = tm, lm
-                if min(abs(la.imag), abs(lb.imag)) <= 1e-14 * scale:
+                    tb, lb, side = tm, lm, 1
+                if min(abs(la.imag), abs(lb.imag)) <= 1e-14 * scale or abs(tb - ta) <= 1e-15:
                     break
             if abs(la.imag) <= abs(lb.imag):
                 tr, lr = ta, la
             else:
                 tr, lr = tb, lb
-            if abs(lr.imag) > 1e-9 * abs(lr):
+            if abs(lr.imag) > 1e-9 * abs(lr) or lr.real == 0:
                 continue  # bracket did not close onto a real eigenvalue (branch mix-up)
             val = min(abs(la), abs(lb)) * (1 - 1e-10)
             if val > best:
@@ -789,7 +798,7 @@ def _scan_real_crossings(Mp, family, grid, floor):
     return best, bestD
 
 
-def _real_eig_lower(Mp, Delta, st, nphi=48, nreal=24):
+def _real_eig_lower(Mp, Delta, st, nphi=48, nreal=24, target=np.inf):
     """Real-block heuristic: real eigenvalues of Mp Delta along 1-D families through Delta.
 
     Families: (i) the complex blocks rotated by a common phase e^{j phi}; (ii) for each
@@ -810,6 +819,8 @@ def _real_eig_lower(Mp, Delta, st, nphi=48, nreal=24):
     for b, sl in zip(st.blocks, st.slices()):
         if b.kind != "real_scalar":
             continue
+        if best >= target * (1 - 1e-9):
+            break
 
         def fam_real(t, sl=sl):
             D = Delta.copy()
@@ -851,6 +862,7 @@ def _lower(Mp, st, P, upper, maxit, dvec=None, svd=None):
             yield Us2[:, 0], Vh2[0].conj()
 
     best, bestD = 0.0, np.zeros((n, n), complex)
+    scanned = []
     for a0, w0 in starts():
         a0 = a0 / max(np.sqrt(np.vdot(a0, a0).real), _TINY)
         w0 = w0 / max(np.sqrt(np.vdot(w0, w0).real), _TINY)
@@ -868,7 +880,11 @@ def _lower(Mp, st, P, upper, maxit, dvec=None, svd=None):
                     if b.kind == "real_scalar":
                         q = D[sl.start, sl.start]
                         D[sl, sl] = (1.0 if q.real >= 0 else -1.0) * np.eye(sl.stop - sl.start)
-                r, Dr = _real_eig_lower(Mp, D, st)
+                # the scans are invariant to a common phase of the complex blocks: skip repeats
+                if any(np.allclose(D, E, atol=1e-9) for E in scanned):
+                    continue
+                scanned.append(D)
+                r, Dr = _real_eig_lower(Mp, D, st, target=upper)
                 if r > best:
                     best, bestD = r, Dr
         if best >= upper * (1 - 1e-9):
