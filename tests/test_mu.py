@@ -363,3 +363,17 @@ def test_mu_iterations_figure(tmp_path):
     fig = plot_mu_iterations([r1, r2], path=str(out))
     assert out.stat().st_size > 1000
     assert len(fig.axes[0].lines) == 5  # 2 x (upper, lower) + mu = 1 line
+
+
+def test_ab13md_lmi_polish_never_worse():
+    """'ab13md+lmi' starts from ab13md's certified scalings: its bound can only go down."""
+    rng = np.random.default_rng(5)
+    for _ in range(7):  # the 7th case of the 20-case set is the one where ab13md stops 1.7e-3 high
+        blocks = random_structure(rng, square_only=False)
+        M = cplx(rng, *dims(blocks))
+    a = mu_bounds(M, blocks)
+    b = mu_bounds(M, blocks, method="ab13md+lmi")
+    assert b.method == "ab13md+lmi"
+    assert b.upper <= a.upper * (1 + 1e-12)
+    assert b.upper < a.upper * (1 - 1e-3)
+    assert b.lower <= b.upper

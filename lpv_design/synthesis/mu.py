@@ -939,9 +939,11 @@ def mu_bounds(M: Any, blocks: Iterable[Any], *, method: str = "auto", tol: float
     ----------
     M : array_like, shape (p, m), complex
     blocks : block specs (see :func:`as_blocks`); ``p = sum n_out``, ``m = sum n_in``.
-    method : {"auto", "ab13md", "lmi"}
+    method : {"auto", "ab13md", "lmi", "ab13md+lmi"}
         ``auto`` uses ab13md when every real/complex scalar block has size 1, the
-        LMI otherwise.
+        LMI otherwise; ``lmi`` runs the LMI from ``D = I`` (independent of ab13md);
+        ``ab13md+lmi`` polishes ab13md's scalings with the LMI bisection (ab13md's
+        mixed-μ iteration can stop ~1e-3 above the D-G optimum).
     tol : float
         Relative bisection tolerance of the LMI engine.
     lower : bool
@@ -961,7 +963,9 @@ def mu_bounds(M: Any, blocks: Iterable[Any], *, method: str = "auto", tol: float
     st = _structure(bl)
     M = M if _trusted else _check_matrix(M, st)
     Mp = st.pad(M)
-    use_lmi = method == "lmi" or (method == "auto" and not st.ab13md_ok)
+    if method not in ("auto", "ab13md", "lmi", "ab13md+lmi"):
+        raise LPVError(f"method must be 'auto', 'ab13md', 'lmi' or 'ab13md+lmi', got method={method!r}")
+    use_lmi = method in ("lmi", "ab13md+lmi") or (method == "auto" and not st.ab13md_ok)
     lo, Dp = (0.0, np.zeros((st.n, st.n), complex))
     if use_lmi:
         # lower bound first (from the split-structure scalings) to bracket the bisection
@@ -975,6 +979,8 @@ def mu_bounds(M: Any, blocks: Iterable[Any], *, method: str = "auto", tol: float
         if lower:
             lo, Dp = _lower(Mp, st, st.assemble(start[1]), start[0], maxit)
         up, P_parts, G_parts, xo, meth, eng = _upper(Mp, st, "lmi", None, lo, tol, start=start)
+        if method == "ab13md+lmi":
+            meth = method
         if lower and lo < up * (1 - 1e-6):
             lo2, Dp2 = _lower(Mp, st, st.assemble(P_parts), up, maxit)
             if lo2 > lo:
