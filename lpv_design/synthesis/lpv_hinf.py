@@ -474,6 +474,46 @@ class _LMIs:
         return (R, S, tuple(_sym(v.value) for v in self.L3), tuple(_sym(v.value) for v in self.J3))
 
 
+def balance_states(pd: PlantData, iterations=20):
+    """Diagonal state scaling x = T x_b (powers of 2) equalising row/column norms of [A B; C].
+
+    γ and the controller do not depend on the plant's state coordinates, but the
+    LMIs' numerical conditioning does (e.g. a 20.2/(s + 20.2) actuator feeding
+    M_δe ≈ -12 gives an entry ≈ -240 in A next to weights with poles at 0.02).
+
+    Returns
+    -------
+    (PlantData, ndarray)
+        The balanced plant and the diagonal of T.
+    """
+    n = pd.n
+    t = np.ones(n)
+    if n == 0:
+        return pd, t
+    A, B, C = pd.A.copy(), pd.B.copy(), pd.C.copy()
+    for _ in range(iterations):
+        changed = False
+        for i in range(n):
+            r = np.linalg.norm(np.r_[np.delete(A[i], i), B[i]])
+            c = np.linalg.norm(np.r_[np.delete(A[:, i], i), C[:, i]])
+            if r == 0 or c == 0:
+                continue
+            f = 2.0 ** np.round(0.5 * np.log2(r / c))
+            f = float(np.clip(f * t[i], 2.0 ** -16, 2.0 ** 16) / t[i])
+            if f != 1.0:
+                # x_i = f x_b,i: row i of A, B divided by f, column i of A, C times f
+                A[i] /= f
+                B[i] /= f
+                A[:, i] *= f
+                C[:, i] *= f
+                t[i] *= f
+                changed = True
+        if not changed:
+            break
+    return PlantData(A, B, C, pd.D, pd.theta_sizes, pd.n_d, pd.n_u, pd.n_e, pd.n_y,
+                     pd.theta_names), t
+
+
 def minimize_gamma(pd: PlantData, method="sdp", normalization="envelope", margin=None,
                    gamma_max=1e6, rtol=1e-4, bound=None, progress=None):
     """Minimise γ of the gain-scheduled H∞ LMI conditions (SPEC §2).
@@ -544,17 +584,23 @@ def minimize_gamma(pd: PlantData, method="sdp", normalization="envelope", margin
     def feasible(gv):
         nonlocal nsolve
         gpar.value = gv
-        status = _solve(prob, f"feasibility at gamma={gv:.6g}", tol=0.5 * eps)
         nsolve += 1
+        try:
+            status = _solve(prob, f"feasibility at gamma={gv:.6g}", tol=0.5 * eps)
+        except SynthesisError:
+            # numerical failure (typically right at the feasibility boundary): counted as
+            # infeasible, which can only make the returned gamma larger (every returned gamma
+            # has a verified feasible solution); recorded in the history and the progress
+            status = "solver_failure"
         if status in _OK:
             ok = True
-        elif status in ("infeasible", "infeasible_inaccurate"):
+        elif status in ("infeasible", "infeasible_inaccurate", "solver_failure", "optimal_inaccurate"):
             ok = False
         else:
             raise SynthesisError(f"feasibility at gamma={gv:.6g}: solver CLARABEL returned "
                                  f"status {status!r}")
-        history.append((gv, ok))
-        say(f"gamma {gv:.6g}: {'feasible' if ok else 'infeasible'}")
+        history.append((gv, ok, status))
+        say(f"gamma {gv:.6g}: {'feasible' if ok else 'infeasible'} ({status})")
         return ok
 
     hi = 1.0
@@ -912,6 +958,8 @@ def lpv_hinf(pd: PlantData, delta=0.03, normalization="envelope", method="sdp", 
         raise SynthesisError(f"delta must be >= 0, got {delta!r}")
     say = progress or (lambda m: None)
     t0 = time.perf_counter()
+    pd_orig = pd
+    pd, tscale = balance_states(pd)
     gr = minimize_gamma(pd, method=method, normalization=normalization, margin=margin,
                         gamma_max=gamma_max, progress=progress)
     t1 = time.perf_counter()
@@ -932,11 +980,14 @@ def lpv_hinf(pd: PlantData, delta=0.03, normalization="envelope", method="sdp", 
     fastest = float(np.abs(poles).max(initial=0.0))
     say(f"controller: order {ctrl.A.shape[0]}, |Omega| = {info['omega_norm']:.4g}, "
         f"fastest LTI-part pole {fastest:.4g} rad/s, cond X_cl = {info['cond_xcl']:.3g}")
+    Tfull = np.diag(np.r_[1.0 / tscale, np.ones(ctrl.A.shape[0])])   # x_b = T^-1 x
+    X_orig = Tfull.T @ info["X_cl"] @ Tfull
+    del pd_orig
     return SynthesisResult(
         controller=ctrl, gamma=grec, gamma_opt=gr.gamma, delta=float(delta),
         normalization=normalization, cond_xcl=info["cond_xcl"], cond_lcl=info["cond_lcl"],
         omega_norm=info["omega_norm"], fastest_pole=fastest,
         times={"gamma": t1 - t0, "conditioning": t2 - t1, "controller": t3 - t2,
                "total": t3 - t0},
-        X_cl=info["X_cl"], L_cl=info["L_cl"], gamma_result=gr,
+        X_cl=X_orig, L_cl=info["L_cl"], gamma_result=gr,
         extra={**cinfo, "cond_M": info["cond_M"]})

@@ -228,14 +228,21 @@ def analysis_lmi(cl: LFTSystem, gamma_check=None, margin=1e-9):
     out = {"gamma": float(g.value), "status": prob.status}
     if gamma_check is None:
         return out
-    # max-margin certificate at gamma_check: M <= -mu I with 1e-6 I <= X, L_i <= 1e6 I
+    # max-margin certificate at gamma_check, margin relative to the scale of the minimal-γ
+    # solution: M <= -mu * blockdiag(X0, L0, γI, L0, γI) (X0, L0 fixed numbers), X >= 0
+    X0 = (X.value + X.value.T) / 2
+    L0 = [(l.value + l.value.T) / 2 for l in Ls]
+    W = sla.block_diag(*([X0] + L0 + [gamma_check * np.eye(nd)] + L0 + [gamma_check * np.eye(ne)]))
+    keep = np.r_[np.arange(n), n + np.arange(sum(sizes)), n + sum(sizes) + np.arange(nd),
+                 n + sum(sizes) + nd + np.arange(sum(sizes)), n + 2 * sum(sizes) + nd + np.arange(ne)]
+    W = W[np.ix_(keep, keep)]
+    wmin = float(np.linalg.eigvalsh(W).min())
     mu = cp.Variable()
     X2 = cp.Variable((n, n), symmetric=True)
     L2 = [cp.Variable((r, r), symmetric=True) for r in sizes]
     M2 = _analysis_matrix(A, B, C, D, sizes, X2, L2, gamma_check, nd, ne)
-    cons2 = [(M2 + M2.T) / 2 << -mu * np.eye(N), X2 >> np.eye(n) * 1e-6, X2 << np.eye(n) * 1e6]
-    cons2 += [Li >> 1e-6 * np.eye(Li.shape[0]) for Li in L2] + \
-        [Li << 1e6 * np.eye(Li.shape[0]) for Li in L2] + [mu <= 1.0]
+    cons2 = [(M2 + M2.T) / 2 << -mu * W, X2 >> 1e-3 * wmin * np.eye(n), mu <= 1.0]
+    cons2 += [Li >> 1e-3 * wmin * np.eye(Li.shape[0]) for Li in L2]
     prob2 = cp.Problem(cp.Maximize(mu), cons2)
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", UserWarning)
@@ -291,7 +298,7 @@ def switching_simulation(cl: LFTSystem, X=None, t_end=5.0, dwell=0.02, seed=0, n
 
 
 def verify_controller(plant: GeneralizedPlant, controller: LFTSystem, gamma, n_grid=9, rtol=1e-3,
-                      simulate=True, seed=0, progress=None):
+                      simulate=True, seed=0, theta_range=1.0, progress=None):
     """Verify a scheduled controller on its generalised plant (public entry point).
 
     Parameters
@@ -309,6 +316,10 @@ def verify_controller(plant: GeneralizedPlant, controller: LFTSystem, gamma, n_g
     simulate : bool
         Run the switching simulation.
     seed : int
+    theta_range : float
+        Verify over |θ_i| <= theta_range (1: the envelope; 1/γ for a controller
+        designed in the ``spec`` normalisation, whose certificate covers only
+        ‖Θ‖ <= 1/γ).
 
     Returns
     -------
@@ -317,6 +328,13 @@ def verify_controller(plant: GeneralizedPlant, controller: LFTSystem, gamma, n_g
     say = progress or (lambda m: None)
     t0 = time.perf_counter()
     cl = open_uncertainty(closed_loop(plant, controller))
+    if theta_range != 1.0:
+        # verify over |θ| <= theta_range: θ = theta_range θ~ with |θ~| <= 1
+        nb = cl.n_block_in
+        B, D = cl.B.copy(), cl.D.copy()
+        B[:, :nb] *= theta_range
+        D[:, :nb] *= theta_range
+        cl = cl.with_matrices(cl.A, B, cl.C, D)
     say(f"verify: frozen grid {n_grid}^{len(cl.blocks)}")
     fg = frozen_grid_check(cl, controller, n_grid)
     t1 = time.perf_counter()
