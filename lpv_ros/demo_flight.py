@@ -312,10 +312,12 @@ def plot_closed_loop(arr, t, hq, path, info):
     # tangent at max slope and Level 1 t1 limit
     ts = np.array([t0 + m.t1, t0 + m.t2])
     ax[0].plot(ts, [q0, qss], "r:", label=f"tangent: t1={m.t1:.3f} s, Δt={m.dt:.3f} s")
-    l1 = lim[1] if isinstance(lim, dict) and 1 in lim else None
-    t1max = (l1 or {}).get("t1_max", 0.12) if isinstance(l1, dict) else 0.12
+    t1max = lim["t1"][1]          # (kind, Level 1, Level 2)
     ax[0].axvline(t0 + t1max, color="g", lw=0.8, label=f"Level 1 t1 max {t1max} s")
-    ax[0].axhspan(qss, qss + 0.3 * max(math.degrees(m.dq1), 1e-9) + 1e-9, color="g", alpha=0.1)
+    # Level 1 allows a dip of 0.30 x the first overshoot below q_ss
+    if m.dq1 > 0:
+        ax[0].axhspan(qss - lim["dq2_dq1"][1] * math.degrees(m.dq1), qss, color="g", alpha=0.1,
+                      label="Level 1 Δq2 band")
     ax[0].set_ylabel("pitch rate, deg/s")
     ax[0].legend(fontsize=7, loc="lower right")
     ax[0].set_title(f"{info['plant']} at M {info['mach']} / {info['altitude_m']:.0f} m: "

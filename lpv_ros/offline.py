@@ -63,3 +63,30 @@ def simulate_closed_loop(runtime: ControllerRuntime, plant_config: PlantConfig, 
     return ClosedLoopRecord(*(np.array(c) for c in cols[:6]),
                             clamped=np.array(cols[6], bool), limited=np.array(cols[7], bool),
                             theta=np.array(cols[8], float))
+
+
+def ensure_trim_schedule(controller_file, out_dir, xcg=0.30):
+    """The controller file with a trim schedule: itself when it has one, else a copy with the
+    nonlinear F-16 trim table (:func:`sim_nodes.plant_sim.f16_trim_schedule`) added.
+
+    Returns
+    -------
+    path : Path
+    source : str
+        ``"file"`` or a description of the added schedule.
+    """
+    from pathlib import Path
+
+    from lpv_design.io import read_lft, write_lft
+    from sim_nodes.plant_sim import f16_trim_schedule
+
+    lf = read_lft(controller_file)
+    if lf.trim is not None:
+        return Path(controller_file), "file"
+    trim = f16_trim_schedule(xcg)
+    out = Path(out_dir) / (Path(controller_file).stem + "_with_trim.yaml")
+    meta = dict(lf.meta)
+    meta["trim_added_by"] = "lpv_ros.offline.ensure_trim_schedule"
+    write_lft(out, lf.lft, kind=lf.kind, name=lf.name, trim=trim, meta=meta,
+              partition=lf.partition)
+    return out, trim["source"]

@@ -154,6 +154,21 @@ def _f16_trim_table(xcg):
     return tab
 
 
+def f16_trim_schedule(xcg=0.30):
+    """Trim elevator of the nonlinear F-16 as an ``lpv-lft/1`` ``trim`` schedule.
+
+    Level-flight trims on :data:`TRIM_TABLE_MACH` x :data:`TRIM_TABLE_ALT_M`
+    (the table the ``f16_paper_lpv`` plant interpolates), keyed by the
+    controller blocks ``mach`` and ``altitude`` [m], output ``elevator_cmd``
+    [rad].
+    """
+    tab = _f16_trim_table(xcg)
+    return {"parameters": ["mach", "altitude"],
+            "grid": [list(TRIM_TABLE_MACH), list(TRIM_TABLE_ALT_M)],
+            "values": {"elevator_cmd": tab.tolist()},
+            "source": f"nonlinear F-16 level-flight trims, xcg={xcg} (sim_nodes.plant_sim)"}
+
+
 def _bilinear(xs, ys, tab, x, y):
     xs, ys = np.asarray(xs), np.asarray(ys)
     x = min(max(x, xs[0]), xs[-1])

@@ -1,0 +1,129 @@
+"""Closed loop over real DDS: plant_node + pilot_node + scheduler_node in lockstep.
+
+* Level 1 at M 0.6 / 15000 ft on the nonlinear F-16 with the controller that
+  ``lpv-design synth --problem f16-paper`` produces in this test session
+  (no checked-in numbers; if the synthesis command fails, these tests fail);
+* the lockstep ROS run and the offline runtime simulation agree sample for
+  sample;
+* a climbing/accelerating manoeuvre sweeping theta across the envelope, with
+  step metrics measured along the way.
+"""
+
+import json
+import math
+import subprocess
+import sys
+
+import numpy as np
+import pytest
+
+from _ros_fixtures import write_pi_controller
+from lpv_design.handling import handling_qualities
+from lpv_design.io import read_lft
+from lpv_ros.demo_flight import run_closed_loop, run_lockstep
+from lpv_ros.offline import ensure_trim_schedule, simulate_closed_loop
+from lpv_ros.runtime import ControllerRuntime
+from sim_nodes.plant_sim import PlantConfig
+from sim_nodes.profiles import Profile, make_profile
+
+pytestmark = pytest.mark.ros
+
+H15K = 15000 * 0.3048
+STEP = math.radians(5.0)
+
+
+@pytest.fixture(scope="session")
+def synth_controller(tmp_path_factory):
+    """Controller designed in this session by ``lpv-design synth --problem f16-paper``."""
+    d = tmp_path_factory.mktemp("synth")
+    out = d / "f16_controller.yaml"
+    cmd = [sys.executable, "-m", "lpv_design.cli", "synth", "--problem", "f16-paper", "--out",
+           str(out), "--json"]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1200)
+    if proc.returncode != 0 or not out.exists():
+        pytest.fail(f"`{' '.join(cmd[2:])}` failed (exit {proc.returncode}):\n"
+                    f"{proc.stderr[-3000:]}")
+    path, source = ensure_trim_schedule(out, d)
+    return path, source
+
+
+def test_closed_loop_level1_at_m06_15000ft(synth_controller, tmp_path):
+    ctrl, trim_source = synth_controller
+    res = run_closed_loop(ctrl, tmp_path, model="f16", mach=0.6, altitude_m=H15K,
+                          amplitude=STEP, duration_s=6.0)
+    print(json.dumps(res, indent=1))
+    data = json.loads((tmp_path / "closed_loop.json").read_text())
+    for key in ("mach", "altitude_m", "t1", "dq2_dq1", "dt", "level", "samples", "controller",
+                "plant"):
+        assert key in data
+    assert (tmp_path / "closed_loop.png").stat().st_size > 10_000
+    assert data["samples"] == 600 and data["plant"] == "f16"
+    assert data["level"] == 1, data["failures"]
+
+
+def test_lockstep_ros_equals_offline_sample_for_sample(tmp_path):
+    ctrl, _ = ensure_trim_schedule(write_pi_controller(tmp_path / "pi.yaml", kp=2.0, ki=8.0),
+                                   tmp_path)
+    n = 300
+    plant_extra = {"noise_std": 2e-3, "seed": 7}
+    arr, _ = run_lockstep(ctrl, n, model="f16", profile="doublet", amplitude=STEP,
+                          start_s=0.5, width_s=0.8, plant_extra=plant_extra)
+    rec = simulate_closed_loop(ControllerRuntime(ctrl, 0.01),
+                               PlantConfig(model="f16", noise_std=2e-3, seed=7),
+                               make_profile("doublet", STEP, 0.5, 0.8), n)
+    assert arr["q"].shape == (n,)
+    dq = np.max(np.abs(arr["q"] - rec.q))
+    print(f"max |dq| ROS vs offline over {n} samples: {dq:.3e} rad/s")
+    assert dq < 1e-9
+    assert np.max(np.abs(arr["elevator"] - rec.elevator_cmd)) < 1e-9
+    assert np.max(np.abs(arr["q_cmd"] - rec.q_cmd)) == 0.0
+    assert np.ptp(rec.q) > 0.05          # the doublet really moved the aircraft
+
+
+def _square_csv(path, amplitude, period, t_end):
+    rows, level, t = ["t, q_cmd"], 0.0, 1.0
+    rows.append("0.0, 0.0")
+    edges = []
+    while t < t_end:
+        rows.append(f"{t - 0.005!r}, {level!r}")
+        level = amplitude if level == 0.0 else 0.0
+        rows.append(f"{t!r}, {level!r}")
+        edges.append(t)
+        t += period
+    path.write_text("\n".join(rows) + "\n")
+    return edges
+
+
+def test_climbing_accelerating_manoeuvre_sweeps_theta(synth_controller, tmp_path):
+    """f16_paper_lpv plant with prescribed Mach/altitude ramps; step metrics per segment."""
+    ctrl, _ = synth_controller
+    rate, seconds, period = 100.0, 30.0, 3.0
+    mach0, alt0, mach_rate, climb = 0.42, 1700.0, 0.012, 190.0
+    edges = _square_csv(tmp_path / "sq.csv", STEP, period, seconds - period)
+    lpv_trim = "f16" if read_lft(ctrl).trim is not None else "zero"
+    n = int(seconds * rate)
+    arr, _ = run_lockstep(ctrl, n, model="f16_paper_lpv", mach=mach0, altitude_m=alt0,
+                          rate_hz=rate, profile="csv", start_s=0.0,
+                          pilot_extra={"csv_file": str(tmp_path / "sq.csv")},
+                          plant_extra={"mach_rate": mach_rate, "climb_rate": climb,
+                                       "lpv_trim": lpv_trim})
+    t = np.arange(n) / rate
+    mach, alt, q = arr["mach"], arr["altitude"], arr["q"]
+    theta_m = (mach - 0.6) / 0.2
+    theta_h = (alt - 4572.0) / 3048.0
+    assert theta_m.min() < -0.8 and theta_m.max() > 0.8
+    assert theta_h.min() < -0.8 and theta_h.max() > 0.8
+    report = []
+    for te in edges:
+        sel = (t >= te - 0.3) & (t < te + period - 0.01)
+        k = int(round(te * rate))
+        hq = handling_qualities(t[sel], q[sel], mach[k], alt[k], t_step=te)
+        report.append({"t": te, "mach": round(float(mach[k]), 3),
+                       "altitude_m": round(float(alt[k]), 1), **hq.as_dict()})
+    (tmp_path / "sweep.json").write_text(json.dumps(report, indent=1))
+    for r in report:
+        print(f"t={r['t']:5.1f} M={r['mach']:.3f} h={r['altitude_m']:7.1f} m: level "
+              f"{r['level']} t1={r['t1']:.3f} dq2/dq1={r['dq2_dq1']:.3f} dt={r['dt']:.3f}")
+    levels = [r["level"] for r in report]
+    assert len(report) >= 8
+    assert all(lv == 1 for lv in levels), [r for r in report if r["level"] != 1]
