@@ -832,6 +832,81 @@ def _real_eig_lower(Mp, Delta, st, nphi=48, nreal=24, target=np.inf):
     return best, bestD
 
 
+def _closure_lower(Mp, st, directions, floor, upper, maxit, ngrid=41):
+    """Mixed lower bound by closing the real blocks: delta_R = t v, then a complex lower bound.
+
+    With ``F(t) = M_CC + M_CR D_R (I - M_RR D_R)^-1 M_RC`` (``D_R = t diag(v)``, ``max|v| = 1``) and
+    a complex perturbation ``Delta_C`` destabilising ``F`` with ``sigma(Delta_C) = 1/beta(t)``,
+    ``blockdiag(D_R, Delta_C)`` destabilises ``M``: ``mu >= min(1/|t|, beta(t))``. ``t`` is scanned
+    over ``[-1/floor, 1/floor]`` (beyond it no improvement is possible) and refined locally.
+    """
+    rmask = np.zeros(st.n, dtype=bool)
+    for b, sl in zip(st.blocks, st.slices()):
+        if b.kind == "real_scalar":
+            rmask[sl] = True
+    R, C = np.nonzero(rmask)[0], np.nonzero(~rmask)[0]
+    cblocks = tuple(b for b in st.blocks if b.kind != "real_scalar")
+    cst = _structure(cblocks)
+    MRR, MRC, MCR, MCC = Mp[np.ix_(R, R)], Mp[np.ix_(R, C)], Mp[np.ix_(C, R)], Mp[np.ix_(C, C)]
+    I_R = np.eye(R.size)
+    best, bestD = floor, None
+    tmax = 1.0 / max(floor, 1e-12 * upper, _TINY)
+
+    def value(t, v):
+        DR = t * np.diag(v).astype(complex)
+        try:
+            X = np.linalg.solve(I_R - MRR @ DR, MRC)
+        except np.linalg.LinAlgError:
+            return 0.0, None
+        F = MCC + MCR @ DR @ X
+        Us, sv, Vh = np.linalg.svd(F)
+        if sv[0] <= _TINY:
+            return 0.0, None
+        r, Dc = _power(F, cst, Us[:, 0], Vh[0].conj(), False, maxit, np.inf)
+        if Dc is None or r <= _TINY:
+            return 0.0, None
+        val = min(1.0 / max(abs(t), _TINY), r)
+        Dfull = np.zeros((st.n, st.n), complex)
+        Dfull[np.ix_(R, R)] = DR
+        Dfull[np.ix_(C, C)] = Dc / r
+        return val, Dfull
+
+    for v in directions:
+        v = np.asarray(v, float)
+        if not np.any(v):
+            continue
+        v = v / np.max(np.abs(v))
+        ts = np.linspace(-tmax, tmax, ngrid)
+        vals = [value(t, v) for t in ts]
+        k = int(np.argmax([x[0] for x in vals]))
+        if vals[k][0] > best:
+            best, bestD = vals[k]
+        # golden-section refinement around the best grid point
+        a, b = ts[max(k - 1, 0)], ts[min(k + 1, ngrid - 1)]
+        gr = 0.5 * (np.sqrt(5.0) - 1.0)
+        c, d = b - gr * (b - a), a + gr * (b - a)
+        vc, vd = value(c, v), value(d, v)
+        for _ in range(40):
+            if vc[0] >= vd[0]:
+                b, d, vd = d, c, vc
+                c = b - gr * (b - a)
+                vc = value(c, v)
+            else:
+                a, c, vc = c, d, vd
+                d = a + gr * (b - a)
+                vd = value(d, v)
+            if b - a <= 1e-10 * max(abs(a), abs(b), 1e-12):
+                break
+        for cand in (vc, vd):
+            if cand[0] > best and cand[1] is not None:
+                best, bestD = cand
+        if best >= upper * (1 - 1e-9):
+            break
+    if bestD is not None:
+        best *= (1 - 1e-12)
+    return best, bestD
+
+
 def _lower(Mp, st, P, upper, maxit, dvec=None, svd=None):
     """Valid lower bound and the destabilising padded Delta (scaled so I - Mp Delta is singular).
 
@@ -889,6 +964,20 @@ def _lower(Mp, st, P, upper, maxit, dvec=None, svd=None):
                     best, bestD = r, Dr
         if best >= upper * (1 - 1e-9):
             break
+    if has_real and not np.all(st.itype == 1) and best < upper * (1 - 1e-6):
+        # real-block heuristic 2: close the real blocks along directions (each real block alone,
+        # then the sign patterns of the scanned candidates) and bound the complex remainder
+        nreal = int(np.sum(st.itype == 1))
+        dirs = list(np.eye(nreal))
+        ridx = [sl.start for b, sl in zip(st.blocks, st.slices()) if b.kind == "real_scalar"]
+        for D in scanned:
+            dirs.append(np.real(np.diag(D)[ridx]))
+        # expand per-block directions to per-channel (repeated scalars)
+        sizes = [sl.stop - sl.start for b, sl in zip(st.blocks, st.slices()) if b.kind == "real_scalar"]
+        dirs = [np.repeat(v, sizes) for v in dirs]
+        r, Dr = _closure_lower(Mp, st, dirs, best, upper, maxit)
+        if Dr is not None and r > best:
+            best, bestD = r, Dr
     return best, bestD
 
 
