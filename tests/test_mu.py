@@ -377,3 +377,18 @@ def test_ab13md_lmi_polish_never_worse():
     assert b.upper <= a.upper * (1 + 1e-12)
     assert b.upper < a.upper * (1 - 1e-3)
     assert b.lower <= b.upper
+
+
+def test_mixed_real_plus_full_lower_bound_vs_brute_force():
+    """One real scalar + one full block: mu = 1 / min_d max(|d|, 1/sigma(F(d))), F = Fu closure over d."""
+    rng = np.random.default_rng(21)
+    blocks = [("real_scalar", 1), ("complex_full", (2, 2))]
+    for _ in range(4):
+        M = cplx(rng, 3, 3)
+        pt = mu_bounds(M, blocks)
+        check_lower_certificate(M, blocks, pt)
+        ds = np.linspace(-4.0 / pt.upper, 4.0 / pt.upper, 20001)
+        g = np.array([np.linalg.norm(M[1:, 1:] + M[1:, :1] * (d / (1 - M[0, 0] * d)) @ M[:1, 1:], 2) for d in ds])
+        exact = 1.0 / np.min(np.maximum(np.abs(ds), 1.0 / g))  # grid value <= true mu
+        assert pt.lower >= exact * (1 - 1e-3)
+        assert pt.upper >= exact * (1 - 1e-9)
