@@ -61,8 +61,8 @@ def _bare_ab13md(F, warm: bool, itype0: int = 2):
     return out, dt
 
 
-def rows(repeats: int = 5) -> list[dict]:
-    """Measure; best of ``repeats`` runs for each timing."""
+def rows(repeats: int = 9, mixed_repeats: int = 2) -> list[dict]:
+    """Measure; best of ``repeats`` interleaved runs for each timing (the machine is shared)."""
     A, B, C, D = representative_system()
     w = np.logspace(-2, 3, NW)
     F = frequency_response((A, B, C, D), w)
@@ -81,7 +81,7 @@ def rows(repeats: int = 5) -> list[dict]:
     # mixed structure (real 1x1 uncertainty): warm vs cold ab13md, and our sweep
     mixed = [("real_scalar", 1), ("complex_full", (2, 3))]
     tm_c, tm_w, tm_o = [], [], []
-    for _ in range(repeats):
+    for _ in range(mixed_repeats):
         ref_m, dt = _bare_ab13md(F, warm=False, itype0=1)
         tm_c.append(dt)
         _, dt = _bare_ab13md(F, warm=True, itype0=1)
