@@ -146,6 +146,7 @@ class LoopHarness:
     # ------------------------------------------------------------ recorder
     def _make_recorder(self):
         from diagnostic_msgs.msg import DiagnosticArray
+        from rclpy.callback_groups import MutuallyExclusiveCallbackGroup as Group
         from rclpy.node import Node
         from std_msgs.msg import Float64, Float64MultiArray
 
@@ -155,9 +156,10 @@ class LoopHarness:
         for key, topic in TOPICS.items():
             self.recorder.create_subscription(Float64, topic,
                                               lambda m, k=key: self._record(k, m.data),
-                                              DATA_QOS)
+                                              DATA_QOS, callback_group=Group())
         self.recorder.create_subscription(Float64MultiArray, "/flight/state",
-                                          lambda m: self._record_state(list(m.data)), DATA_QOS)
+                                          lambda m: self._record_state(list(m.data)), DATA_QOS,
+                                          callback_group=Group())
         self.recorder.create_subscription(DiagnosticArray, "/diagnostics",
                                           self._record_diag, 50)
         self.publishers = {k: self.recorder.create_publisher(Float64, t, DATA_QOS)

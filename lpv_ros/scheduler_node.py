@@ -30,6 +30,7 @@ import threading
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import Node, TransitionCallbackReturn
 from std_msgs.msg import Float64
@@ -191,8 +192,11 @@ class SchedulerNode(Node):
         self._pub = self.create_lifecycle_publisher(Float64, P["elevator_cmd_topic"], DATA_QOS)
         for key in INPUT_KEYS:
             topic = P[f"{key}_topic"]
+            # one callback group per topic: topics are dispatched concurrently by a
+            # MultiThreadedExecutor (no wait for the next wake-up), each topic stays in order
             self._subs.append(self.create_subscription(
-                Float64, topic, lambda msg, k=key: self._on_input(k, msg), DATA_QOS))
+                Float64, topic, lambda msg, k=key: self._on_input(k, msg), DATA_QOS,
+                callback_group=MutuallyExclusiveCallbackGroup()))
         self.state_label = "inactive"
         self.get_logger().info(f"configured: {rt.ctrl.name} ({rt.ctrl.nstates} states, blocks "
                                f"{[b.name for b in rt.ctrl.blocks]}) at {P['rate_hz']} Hz")

@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -53,7 +54,8 @@ class PilotNode(Node):
         self._t0 = None
         self._pub = self.create_publisher(Float64, P["topic"], DATA_QOS)
         if P["mode"] == "clock":
-            self._sub = self.create_subscription(Clock, "/clock", self._on_clock, DATA_QOS)
+            self._sub = self.create_subscription(Clock, "/clock", self._on_clock, DATA_QOS,
+                                                 callback_group=MutuallyExclusiveCallbackGroup())
         else:
             self._timer = self.create_timer(1.0 / P["rate_hz"], self._on_timer)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)

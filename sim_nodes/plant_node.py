@@ -30,6 +30,7 @@ import time
 import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
+from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
@@ -114,7 +115,8 @@ class PlantNode(Node):
         self._clock_pub = self.create_publisher(Clock, "/clock", DATA_QOS) \
             if P["publish_clock"] else None
         self._sub = self.create_subscription(Float64, P["elevator_cmd_topic"], self._on_cmd,
-                                             DATA_QOS)
+                                             DATA_QOS,
+                                             callback_group=MutuallyExclusiveCallbackGroup())
         self._step_srv = self.create_service(Trigger, "~/step", self._on_step_srv)
         self._start_srv = self.create_service(Trigger, "~/start", self._on_start_srv)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)

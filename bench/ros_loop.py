@@ -1,0 +1,308 @@
+"""Benchmark: controller runtime step cost and plant->scheduler->plant round trip over DDS.
+
+Rows ("what | ours | baseline | ratio"), all measured in this run:
+
+* runtime step (``ControllerRuntime.step``, theta changing every sample so the
+  frozen ZOH is recomputed; and with ``theta_tolerance=0.01``), median and p99
+  in µs, against the median/p99 of a bare rclpy echo round trip (Float64 ping
+  -> echo node -> pong, same process, same executor) -- i.e. "how much of one
+  DDS hop does a controller sample cost";
+* round trip "plant" -> scheduler_node -> "plant": a pinger node publishes
+  the four scheduler inputs and times the elevator command coming back
+  (scheduler in ``trigger: inputs`` mode), against the same echo baseline.
+
+``--soak``: 10 minutes of sim time at 200 Hz in lockstep (plant f16 +
+pilot + scheduler, in-process): RSS growth and dropped steps. Not part of the
+default benchmark (takes ~10-20 min wall time).
+
+Controller: ``--controller FILE`` (default ``build/f16_controller.yaml``,
+synthesised with ``lpv-design synth --problem f16-paper`` when missing).
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parent.parent
+DEFAULT_CONTROLLER = ROOT / "build" / "f16_controller.yaml"
+
+
+def controller_file(path=None):
+    """The controller to benchmark (synthesised into build/ when absent)."""
+    p = Path(path) if path else DEFAULT_CONTROLLER
+    if not p.exists():
+        if path:
+            raise FileNotFoundError(f"controller file {p} does not exist")
+        print(f"[bench] synthesising {p} with lpv-design synth --problem f16-paper ...",
+              file=sys.stderr, flush=True)
+        subprocess.run([sys.executable, "-m", "lpv_design.cli", "synth", "--problem",
+                        "f16-paper", "--out", str(p)], check=True)
+    return p
+
+
+def _stats_us(ns):
+    a = np.asarray(ns, dtype=float) / 1e3
+    return float(np.median(a)), float(np.percentile(a, 99))
+
+
+def runtime_step_cost(path, n=3000, theta_tolerance=0.0):
+    """Per-call wall time of ``ControllerRuntime.step`` [ns] along a slow Mach/altitude drift."""
+    from lpv_ros.runtime import ControllerRuntime
+
+    rt = ControllerRuntime(path, 0.01, theta_tolerance=theta_tolerance)
+    rt.prime(0.5, 3000.0)
+    mach = np.linspace(0.5, 0.7, n)
+    alt = np.linspace(3000.0, 6000.0, n)
+    q = 0.01 * np.sin(np.arange(n) * 0.05)
+    out = np.empty(n)
+    pc = time.perf_counter_ns
+    for k in range(n):
+        t0 = pc()
+        rt.step(mach[k], alt[k], 0.05, q[k])
+        out[k] = pc() - t0
+    return out[100:], rt.recomputations
+
+
+class _Ctx:
+    """Private rclpy context + MultiThreadedExecutor spinning in a thread."""
+
+    def __init__(self, domain_id, threads=4):
+        import rclpy
+        from rclpy.context import Context
+        from rclpy.executors import MultiThreadedExecutor
+
+        self.ctx = Context()
+        rclpy.init(context=self.ctx, domain_id=domain_id)
+        self.ex = MultiThreadedExecutor(num_threads=threads, context=self.ctx)
+        self.nodes = []
+
+    def add(self, node):
+        self.nodes.append(node)
+        self.ex.add_node(node)
+        return node
+
+    def start(self):
+        self.th = threading.Thread(target=self.ex.spin, daemon=True)
+        self.th.start()
+
+    def close(self):
+        import rclpy
+        self.ex.shutdown(timeout_sec=2.0)
+        for n in self.nodes:
+            n.destroy_node()
+        rclpy.try_shutdown(context=self.ctx)
+
+
+def _pinger(ctx, reply_topic, send):
+    """Node whose ``ping()`` calls ``send(node)`` and waits for one message on ``reply_topic``."""
+    from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+    from rclpy.node import Node
+    from std_msgs.msg import Float64
+
+    from lpv_ros.ros_common import DATA_QOS
+
+    node = Node("bench_pinger", context=ctx.ctx)
+    ev = threading.Event()
+    node.create_subscription(Float64, reply_topic, lambda m: ev.set(), DATA_QOS,
+                             callback_group=MutuallyExclusiveCallbackGroup())
+
+    def ping(timeout=5.0):
+        ev.clear()
+        t0 = time.perf_counter_ns()
+        send(node)
+        if not ev.wait(timeout):
+            raise TimeoutError(f"no reply on {reply_topic} within {timeout} s")
+        return time.perf_counter_ns() - t0
+
+    node.ping = ping
+    return node
+
+
+def _wait_matched(pub, n=1, timeout=10.0):
+    end = time.monotonic() + timeout
+    while pub.get_subscription_count() < n:
+        if time.monotonic() > end:
+            raise TimeoutError(f"publisher on {pub.topic_name} not matched")
+        time.sleep(0.05)
+    time.sleep(0.3)
+
+
+def echo_round_trip(n=500, domain_id=None):
+    """Bare rclpy baseline: ping -> echo node -> pong [ns]."""
+    from rclpy.node import Node
+    from std_msgs.msg import Float64
+
+    from lpv_ros.demo_flight import default_domain_id
+    from lpv_ros.ros_common import DATA_QOS
+
+    c = _Ctx(default_domain_id(71) if domain_id is None else domain_id)
+    try:
+        echo = c.add(Node("bench_echo", context=c.ctx))
+        pong = echo.create_publisher(Float64, "/bench/pong", DATA_QOS)
+        echo.create_subscription(Float64, "/bench/ping", lambda m: pong.publish(m), DATA_QOS)
+        holder = {}
+
+        def send(node):
+            holder["pub"].publish(Float64(data=1.0))
+
+        pinger = c.add(_pinger(c, "/bench/pong", send))
+        holder["pub"] = pinger.create_publisher(Float64, "/bench/ping", DATA_QOS)
+        c.start()
+        _wait_matched(holder["pub"])
+        _wait_matched(pong)
+        for _ in range(100):       # warm-up (allocation, discovery settling)
+            pinger.ping()
+        return np.array([pinger.ping() for _ in range(n)])
+    finally:
+        c.close()
+
+
+def scheduler_round_trip(path, n=500, domain_id=None):
+    """Inputs (as plant_node + pilot publish them) -> scheduler_node -> elevator command [ns]."""
+    from rclpy.parameter import Parameter
+    from std_msgs.msg import Float64
+
+    from lpv_ros.demo_flight import default_domain_id
+    from lpv_ros.ros_common import DATA_QOS
+    from lpv_ros.scheduler_node import SchedulerNode
+
+    c = _Ctx(default_domain_id(72) if domain_id is None else domain_id)
+    try:
+        sched = c.add(SchedulerNode(context=c.ctx, parameter_overrides=[
+            Parameter("controller_file", value=str(path)), Parameter("trigger", value="inputs"),
+            Parameter("autostart", value=True), Parameter("stale_timeout_s", value=30.0)]))
+        pubs = {}
+        state = {"k": 0}
+
+        def send(node):
+            k = state["k"]
+            state["k"] += 1
+            pubs["/pilot/pitch_rate_cmd"].publish(Float64(data=0.05))
+            pubs["/flight/mach"].publish(Float64(data=0.6 + 1e-4 * math.sin(k * 0.01)))
+            pubs["/flight/altitude"].publish(Float64(data=4572.0))
+            pubs["/flight/pitch_rate"].publish(Float64(data=0.01 * math.sin(k * 0.05)))
+
+        pinger = c.add(_pinger(c, "/control/elevator_cmd", send))
+        for t in ("/pilot/pitch_rate_cmd", "/flight/mach", "/flight/altitude",
+                  "/flight/pitch_rate"):
+            pubs[t] = pinger.create_publisher(Float64, t, DATA_QOS)
+        c.start()
+        for p in pubs.values():
+            _wait_matched(p)
+        for _ in range(100):       # warm-up (allocation, discovery settling)
+            pinger.ping()
+        out = np.array([pinger.ping() for _ in range(n)])
+        if sched.counters["failsafe_samples"] > 1:
+            raise RuntimeError(f"scheduler went fail-safe during the benchmark: "
+                               f"{sched.counters}")
+        return out
+    finally:
+        c.close()
+
+
+def rows(controller=None, n_steps=3000, n_trips=500):
+    path = controller_file(controller)
+    echo = echo_round_trip(n_trips)
+    e_med, e_p99 = _stats_us(echo)
+    exact, rec_exact = runtime_step_cost(path, n_steps, 0.0)
+    cached, rec_cached = runtime_step_cost(path, n_steps, 0.01)
+    trip = scheduler_round_trip(path, n_trips)
+    out = []
+    for label, ns, extra in (("runtime step, exact frozen ZOH", exact,
+                              f"{rec_exact} recomputations"),
+                             ("runtime step, theta_tolerance 0.01", cached,
+                              f"{rec_cached} recomputations"),
+                             ("round trip inputs->scheduler_node->elevator (DDS)", trip, "")):
+        med, p99 = _stats_us(ns)
+        out.append({"what": f"{label}: median us ({extra or 'lockstep-style'})",
+                    "ours": round(med, 2), "baseline": round(e_med, 2),
+                    "ratio": round(med / e_med, 3)})
+        out.append({"what": f"{label}: p99 us", "ours": round(p99, 2),
+                    "baseline": round(e_p99, 2), "ratio": round(p99 / e_p99, 3)})
+    for r in out:
+        r["baseline_what"] = "bare rclpy echo round trip (same process, same executor)"
+    return out
+
+
+def _rss_mb():
+    with open("/proc/self/status") as f:
+        for line in f:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    return float("nan")
+
+
+def soak(controller=None, sim_seconds=600.0, rate_hz=200.0):
+    """Lockstep soak: returns dict with steps, dropped steps and RSS growth (MB)."""
+    from lpv_ros.demo_flight import LoopHarness, lockstep_params
+    from lpv_ros.offline import ensure_trim_schedule
+
+    path, _ = ensure_trim_schedule(controller_file(controller), ROOT / "build")
+    n = int(round(sim_seconds * rate_hz))
+    plant, pilot, sched = lockstep_params(path, model="f16", rate_hz=rate_hz, max_steps=n,
+                                          profile="doublet", amplitude=0.05, start_s=1.0,
+                                          width_s=2.0)
+    t0 = time.perf_counter()
+    with LoopHarness(plant=plant, pilot=pilot, scheduler=sched) as h:
+        h.wait_samples(min(n, 2000) + 1, timeout=600.0)
+        rss0 = _rss_mb()
+        # drop the recorder history as we go so the soak measures the nodes, not the test
+        samples = []
+        last_report = time.perf_counter()
+        while True:
+            with h._cond:
+                count = len(h.rec.data["q"]) + sum(samples)
+            if count >= n + 1:
+                break
+            if time.perf_counter() - last_report > 5.0:
+                with h._cond:
+                    samples.append(len(h.rec.data["q"]))
+                    for v in h.rec.data.values():
+                        v.clear()
+                    h.rec.state.clear()
+                    h.rec.diagnostics.clear()
+                last_report = time.perf_counter()
+                print(f"[soak] {count}/{n + 1} samples, RSS {_rss_mb():.1f} MB",
+                      file=sys.stderr, flush=True)
+            if time.perf_counter() - t0 > 3 * 3600:
+                break
+            time.sleep(0.2)
+        rss1 = _rss_mb()
+        plant_node = h.nodes["plant"]
+        sched_node = h.nodes["scheduler"]
+        steps = plant_node.counters["steps"]
+    return {"sim_seconds": sim_seconds, "rate_hz": rate_hz, "steps": steps,
+            "expected_steps": n, "dropped_steps": n - steps,
+            "scheduler_samples": sched_node.counters["samples"],
+            "failsafe_samples": sched_node.counters["failsafe_samples"],
+            "rss_start_mb": round(rss0, 1), "rss_end_mb": round(rss1, 1),
+            "rss_growth_mb": round(rss1 - rss0, 1), "wall_s": round(time.perf_counter() - t0, 1)}
+
+
+def main(argv=None):
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--controller", help="controller file (default build/f16_controller.yaml)")
+    ap.add_argument("--soak", action="store_true", help="10 min sim at 200 Hz lockstep")
+    ap.add_argument("--soak-seconds", type=float, default=600.0)
+    args = ap.parse_args(argv)
+    if args.soak:
+        import json
+        print(json.dumps(soak(args.controller, args.soak_seconds), indent=1))
+        return 0
+    print("what | ours | baseline | ratio")
+    for r in rows(args.controller):
+        print(f"{r['what']} | {r['ours']} | {r['baseline']} | {r['ratio']}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
