@@ -102,6 +102,7 @@ class SchedulerNode(Node):
                          "reload_failures": 0, "runtime_errors": 0,
                          **{f"rejected_{k}": 0 for k in INPUT_KEYS}}
         self.failsafe = True          # no data yet
+        self._first_sample = True
         self.stale_inputs = list(INPUT_KEYS)
         self.last_result = None
         self._period_flags = set()    # WARN reasons since the last diagnostics message
@@ -206,6 +207,7 @@ class SchedulerNode(Node):
         with self._lock:
             self._fresh = dict.fromkeys(INPUT_KEYS, False)
             self.failsafe = True
+            self._first_sample = True
             mach, alt = self._sched_values()
             self.runtime.prime(mach, alt)
         self._timer = self.create_timer(1.0 / self.p["rate_hz"], self._on_timer)
@@ -302,7 +304,19 @@ class SchedulerNode(Node):
             self.counters["failsafe_samples"] += 1
         else:
             try:
-                if self.failsafe:
+                if self.failsafe and self._first_sample:
+                    # first data after activation: start from trim with zero controller
+                    # state (exactly what the offline simulation does)
+                    last = rt.last_elevator
+                    rt.reset()
+                    rt.prime(mach, alt)
+                    if self.counters["failsafe_samples"]:
+                        rt.last_elevator = last     # hold-trim was applied: rate-limit from it
+                    self._first_sample = False
+                    self.get_logger().info("inputs complete: control started")
+                    self.failsafe = False
+                    self.stale_inputs = []
+                elif self.failsafe:
                     # bumpless resume: controller output continues from what is applied now
                     _, _, point = rt.schedule(mach, alt)
                     rt.align(mach, alt, v["pitch_rate_cmd"], v["pitch_rate"],

@@ -61,22 +61,27 @@ def test_closed_loop_level1_at_m06_15000ft(synth_controller, tmp_path):
     assert data["level"] == 1, data["failures"]
 
 
-def test_lockstep_ros_equals_offline_sample_for_sample(tmp_path):
+@pytest.mark.parametrize("model, mach, alt, extra", [
+    ("f16", 0.6, H15K, {"noise_std": 2e-3, "seed": 7}),
+    ("f16_paper_lpv", 0.45, 2000.0, {"mach_rate": 0.02, "climb_rate": 150.0, "noise_std": 1e-3,
+                                     "seed": 3}),
+])
+def test_lockstep_ros_equals_offline_sample_for_sample(tmp_path, model, mach, alt, extra):
     ctrl, _ = ensure_trim_schedule(write_pi_controller(tmp_path / "pi.yaml", kp=2.0, ki=8.0),
                                    tmp_path)
     n = 300
-    plant_extra = {"noise_std": 2e-3, "seed": 7}
-    arr, _ = run_lockstep(ctrl, n, model="f16", profile="doublet", amplitude=STEP,
-                          start_s=0.5, width_s=0.8, plant_extra=plant_extra)
+    arr, _ = run_lockstep(ctrl, n, model=model, mach=mach, altitude_m=alt, profile="doublet",
+                          amplitude=STEP, start_s=0.5, width_s=0.8, plant_extra=extra)
     rec = simulate_closed_loop(ControllerRuntime(ctrl, 0.01),
-                               PlantConfig(model="f16", noise_std=2e-3, seed=7),
+                               PlantConfig(model=model, mach=mach, altitude_m=alt, **extra),
                                make_profile("doublet", STEP, 0.5, 0.8), n)
     assert arr["q"].shape == (n,)
     dq = np.max(np.abs(arr["q"] - rec.q))
-    print(f"max |dq| ROS vs offline over {n} samples: {dq:.3e} rad/s")
+    print(f"{model}: max |dq| ROS vs offline over {n} samples: {dq:.3e} rad/s")
     assert dq < 1e-9
     assert np.max(np.abs(arr["elevator"] - rec.elevator_cmd)) < 1e-9
     assert np.max(np.abs(arr["q_cmd"] - rec.q_cmd)) == 0.0
+    assert np.max(np.abs(arr["mach"] - rec.mach)) == 0.0
     assert np.ptp(rec.q) > 0.05          # the doublet really moved the aircraft
 
 
