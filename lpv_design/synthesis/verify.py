@@ -55,12 +55,12 @@ class VerificationReport:
     max_controller_pole : float
         Largest |λ| of the frozen controller A over the grid (rad/s).
     analysis_gamma : float
-        Minimal γ of the analysis LMI.
+        Smallest γ certified by the analysis LMI (bisection, rtol).
     analysis_certified : bool
         Max-margin feasibility of the analysis LMI at γ (1 + rtol), re-checked
         with numpy eigenvalues.
     analysis_margin : float
-        That margin (relative to blockdiag(X, L, γI, ...)).
+        -max eig of the analysis LMI matrix at the certificate (absolute).
     sim_max_growth : float
         max_t ‖x(t)‖ / ‖x(0)‖ in the switching simulation.
     sim_v_monotone : bool
@@ -183,79 +183,155 @@ def _analysis_matrix(A, B, C, D, sizes, X, Ls, gamma, nd, ne):
     return cp.bmat(rows)
 
 
-def analysis_lmi(cl: LFTSystem, gamma_check=None, margin=1e-9):
+def _balance(A, B, C, iterations=20):
+    """Diagonal state scaling (powers of 2) equalising off-diagonal row/column norms."""
+    A, B, C = A.copy(), B.copy(), C.copy()
+    n = A.shape[0]
+    t = np.ones(n)
+    for _ in range(iterations):
+        changed = False
+        for i in range(n):
+            r = np.linalg.norm(np.r_[np.delete(A[i], i), B[i]])
+            c = np.linalg.norm(np.r_[np.delete(A[:, i], i), C[:, i]])
+            if r == 0 or c == 0:
+                continue
+            f = 2.0 ** np.round(0.5 * np.log2(r / c))
+            f = float(np.clip(f * t[i], 2.0 ** -20, 2.0 ** 20) / t[i])
+            if f != 1.0:
+                A[i] /= f
+                B[i] /= f
+                A[:, i] *= f
+                C[:, i] *= f
+                t[i] *= f
+                changed = True
+        if not changed:
+            break
+    return A, B, C, t
+
+
+def _coordinates(A, B, C):
+    """State transform T (x = T x_b) for the analysis SDP: square-root balanced realisation
+    of (A, B, C) when A is Hurwitz and the Gramians are definite, else diagonal balancing."""
+    n = A.shape[0]
+    if n and np.linalg.eigvals(A).real.max() < 0:
+        try:
+            Wc = sla.solve_continuous_lyapunov(A, -B @ B.T)
+            Wo = sla.solve_continuous_lyapunov(A.T, -C.T @ C)
+            Lc = np.linalg.cholesky((Wc + Wc.T) / 2)
+            Lo = np.linalg.cholesky((Wo + Wo.T) / 2)
+            _, sv, vt = np.linalg.svd(Lo.T @ Lc)
+            if sv.min() > 1e-12 * sv.max():
+                T = Lc @ vt.T @ np.diag(sv ** -0.5)
+                Ti = np.linalg.inv(T)
+                return Ti @ A @ T, Ti @ B, C @ T, T
+        except np.linalg.LinAlgError:
+            pass
+    Ab, Bb, Cb, t = _balance(A, B, C)
+    return Ab, Bb, Cb, np.diag(t)
+
+
+def _solve_checked(prob, what):
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", UserWarning)
+        try:
+            prob.solve(solver=cp.CLARABEL)
+        except cp.error.SolverError as exc:
+            raise SynthesisError(f"{what}: solver CLARABEL failed ({exc})") from exc
+    return prob.status
+
+
+def _certificate(A, B, C, D, sizes, gamma, nd, ne):
+    """Max-margin analysis LMI at fixed γ; returns (certified, margin, X, L) re-checked by numpy."""
+    n = A.shape[0]
+    mu = cp.Variable()
+    X = cp.Variable((n, n), symmetric=True)
+    Ls = [cp.Variable((r, r), symmetric=True) for r in sizes]
+    M = _analysis_matrix(A, B, C, D, sizes, X, Ls, gamma, nd, ne)
+    N = M.shape[0]
+    cons = [(M + M.T) / 2 << -mu * np.eye(N), mu <= 1.0, X >> 0]
+    cons += [Li >> 0 for Li in Ls]
+    prob = cp.Problem(cp.Maximize(mu), cons)
+    try:
+        _solve_checked(prob, f"analysis LMI at gamma={gamma:.6g}")
+    except SynthesisError:
+        return False, float("nan"), None, None
+    if prob.status not in ("optimal", "optimal_inaccurate") or mu.value is None:
+        return False, float("nan"), None, None
+    Xv = (X.value + X.value.T) / 2
+    Lv = [(Li.value + Li.value.T) / 2 for Li in Ls]
+    Mv = _analysis_matrix(A, B, C, D, sizes, Xv, Lv, gamma, nd, ne)
+    top = float(np.linalg.eigvalsh((Mv + Mv.T) / 2).max())
+    pos = min([float(np.linalg.eigvalsh(Xv).min())] +
+              [float(np.linalg.eigvalsh(l).min()) for l in Lv])
+    return bool(top < 0 and pos > 0), -top, Xv, Lv
+
+
+def analysis_lmi(cl: LFTSystem, gamma_check, lower=0.0, rtol=5e-3, max_expand=12):
     """Scaled bounded-real analysis of a closed-loop LFT (all blocks scheduling).
 
-    Finds X > 0 and L = blockdiag(L_i), L_i full symmetric (r_i x r_i) > 0,
-    minimising γ such that for all |θ_i(t)| <= 1 the L2 gain inputs -> outputs
-    is below γ (and the loop is exponentially stable):
+    Certifies γ when X > 0 and L = blockdiag(L_i) (L_i full symmetric, r_i x r_i,
+    > 0) exist with
 
     ``[[A'X+XA, XBθ, XB1, Cθ'L, C1'], [., -L, 0, Dθθ'L, D1θ'], [., ., -γI, Dθ1'L, D11'],
-    [., ., ., -L, 0], [., ., ., ., -γI]] < 0``.
+    [., ., ., -L, 0], [., ., ., ., -γI]] < 0``,
+
+    i.e. for every θ(t) with |θ_i(t)| <= 1 the loop is exponentially stable and the
+    L2 gain inputs -> outputs is below γ. Each test solves the max-margin
+    feasibility problem at fixed γ with Clarabel and re-checks the solution with
+    numpy eigenvalues (a failed or inaccurate solve counts as "not certified").
+    The smallest certified γ is found by bisection between ``lower`` (e.g. the
+    largest frozen-point gain, a valid lower bound) and ``gamma_check``.
 
     Parameters
     ----------
     cl : LFTSystem
-    gamma_check : float, optional
-        Also solve the max-margin feasibility problem at this γ and re-check the
-        certificate with numpy (eigenvalues of the LMI matrix and of X, L).
-    margin : float
-        Strictness margin of the γ minimisation.
+    gamma_check : float
+        Level to certify first (the claim, with its tolerance).
+    lower : float
+        Known lower bound of the analysis γ.
+    rtol : float
+        Relative accuracy of the bisection.
+    max_expand : int
+        If ``gamma_check`` is not certified, γ is multiplied by 1.5 up to this
+        many times to report the level that is.
 
     Returns
     -------
-    dict with 'gamma' (minimal γ), 'status', and if ``gamma_check``:
-    'certified' (bool), 'cert_margin', 'X' (the certificate's X).
+    dict with 'gamma' (smallest certified γ, inf if none), 'certified' (at
+    gamma_check), 'cert_margin', 'X' (Lyapunov matrix of the certificate at
+    gamma_check in the original state coordinates, or None), 'solves'.
     """
     if any(not b.is_scheduling for b in cl.blocks):
         raise SynthesisError("analysis_lmi: open the uncertainty blocks first (open_uncertainty)")
     sizes = [b.size for b in cl.blocks]
-    A, B, C, D = cl.A, cl.B, cl.C, cl.D
-    n, nd, ne = cl.nstates, cl.ninputs, cl.noutputs
-    X = cp.Variable((n, n), symmetric=True)
-    Ls = [cp.Variable((r, r), symmetric=True) for r in sizes]
-    g = cp.Variable()
-    M = _analysis_matrix(A, B, C, D, sizes, X, Ls, g, nd, ne)
-    N = M.shape[0]
-    cons = [(M + M.T) / 2 << -margin * np.eye(N), X >> margin * np.eye(n)]
-    cons += [Li >> margin * np.eye(Li.shape[0]) for Li in Ls]
-    prob = cp.Problem(cp.Minimize(g), cons)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        prob.solve(solver=cp.CLARABEL)
-    if prob.status not in ("optimal", "optimal_inaccurate"):
-        raise SynthesisError(f"analysis LMI: solver CLARABEL returned status {prob.status!r}")
-    out = {"gamma": float(g.value), "status": prob.status}
-    if gamma_check is None:
-        return out
-    # max-margin certificate at gamma_check, margin relative to the scale of the minimal-γ
-    # solution: M <= -mu * blockdiag(X0, L0, γI, L0, γI) (X0, L0 fixed numbers), X >= 0
-    X0 = (X.value + X.value.T) / 2
-    L0 = [(l.value + l.value.T) / 2 for l in Ls]
-    W = sla.block_diag(*([X0] + L0 + [gamma_check * np.eye(nd)] + L0 + [gamma_check * np.eye(ne)]))
-    keep = np.r_[np.arange(n), n + np.arange(sum(sizes)), n + sum(sizes) + np.arange(nd),
-                 n + sum(sizes) + nd + np.arange(sum(sizes)), n + 2 * sum(sizes) + nd + np.arange(ne)]
-    W = W[np.ix_(keep, keep)]
-    wmin = float(np.linalg.eigvalsh(W).min())
-    mu = cp.Variable()
-    X2 = cp.Variable((n, n), symmetric=True)
-    L2 = [cp.Variable((r, r), symmetric=True) for r in sizes]
-    M2 = _analysis_matrix(A, B, C, D, sizes, X2, L2, gamma_check, nd, ne)
-    cons2 = [(M2 + M2.T) / 2 << -mu * W, X2 >> 1e-3 * wmin * np.eye(n), mu <= 1.0]
-    cons2 += [Li >> 1e-3 * wmin * np.eye(Li.shape[0]) for Li in L2]
-    prob2 = cp.Problem(cp.Maximize(mu), cons2)
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        prob2.solve(solver=cp.CLARABEL)
-    if prob2.status not in ("optimal", "optimal_inaccurate") or mu.value is None:
-        return {**out, "certified": False, "cert_margin": float("nan"), "X": None}
-    Xv = (X2.value + X2.value.T) / 2
-    Lv = [(Li.value + Li.value.T) / 2 for Li in L2]
-    Mv = _analysis_matrix(A, B, C, D, sizes, Xv, Lv, gamma_check, nd, ne)
-    top = float(np.linalg.eigvalsh((Mv + Mv.T) / 2).max())
-    pos = min([float(np.linalg.eigvalsh(Xv).min())] + [float(np.linalg.eigvalsh(l).min()) for l in Lv])
-    certified = bool(top < 0 and pos > 0)
-    return {**out, "certified": certified, "cert_margin": -top, "X": Xv, "L": Lv}
+    # well-conditioned state coordinates x = T x_b (numerics only; the LMI is solved from
+    # scratch there and X is mapped back): balanced realisation of the θ = 0 loop
+    A, B, C, T = _coordinates(cl.A, cl.B, cl.C)
+    D = cl.D
+    nd, ne = cl.ninputs, cl.noutputs
+    Ti = np.linalg.inv(T).T        # V = x_b' X_b x_b = x' T^-T X_b T^-1 x
+    solves = 1
+    ok, margin, X, _ = _certificate(A, B, C, D, sizes, gamma_check, nd, ne)
+    out = {"certified": ok, "cert_margin": margin, "X": Ti @ X @ Ti.T if ok else None}
+    if ok:
+        hi, lo = gamma_check, max(0.0, float(lower))
+    else:
+        lo, hi = gamma_check, gamma_check
+        for _ in range(max_expand):
+            hi *= 1.5
+            solves += 1
+            if _certificate(A, B, C, D, sizes, hi, nd, ne)[0]:
+                break
+        else:
+            return {**out, "gamma": float("inf"), "solves": solves}
+    while hi - lo > rtol * hi:
+        mid = 0.5 * (lo + hi)
+        solves += 1
+        if _certificate(A, B, C, D, sizes, mid, nd, ne)[0]:
+            hi = mid
+        else:
+            lo = mid
+    return {**out, "gamma": float(hi), "solves": solves}
 
 
 def switching_simulation(cl: LFTSystem, X=None, t_end=5.0, dwell=0.02, seed=0, n_init=2):
@@ -339,7 +415,8 @@ def verify_controller(plant: GeneralizedPlant, controller: LFTSystem, gamma, n_g
     fg = frozen_grid_check(cl, controller, n_grid)
     t1 = time.perf_counter()
     say("verify: analysis LMI")
-    an = analysis_lmi(cl, gamma_check=gamma * (1 + rtol))
+    an = analysis_lmi(cl, gamma_check=gamma * (1 + rtol),
+                      lower=fg["max_gain"] if np.isfinite(fg["max_gain"]) else 0.0)
     t2 = time.perf_counter()
     if simulate:
         say("verify: switching simulation")
