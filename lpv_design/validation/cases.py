@@ -233,3 +233,42 @@ def run_case(case, noise_std=2e-4, seed=1, alpha=1e-3):
     ww = case["gain"] * F.noise_coverage(fd.omega.size, alpha) * F.smooth_sigma(fd.sigma_Y)
     res = F.validate(fm, fd, wdelta=case["bound"], wnoise=ww, structure=case["structure"])
     return res, fd
+
+
+def simulate_ltv(model, schedule, delta, u, dt):
+    """Response of the model with measured time-varying scheduling (frozen ZOH per sample).
+
+    Parameters
+    ----------
+    model : LFTSystem
+    schedule : dict name -> ndarray (T,)
+        Physical scheduling values per sample.
+    delta : dict block -> normalised value (true perturbation)
+    u : ndarray (T,)
+    dt : float
+
+    Returns
+    -------
+    ndarray (T, ny)
+    """
+    u = np.asarray(u, float)
+    u = u[:, None] if u.ndim == 1 else u
+    T = u.shape[0]
+    cache = {}
+    x = None
+    y = []
+    for t in range(T):
+        key = tuple(round(float(schedule[k][t]), 9) for k in sorted(schedule))
+        if key not in cache:
+            vals = {k: schedule[k][t] for k in schedule}
+            for b in model.uncertainty_blocks:
+                vals[b.name] = (delta or {}).get(b.name, 0.0)
+            sys = model.close(vals)
+            Ad, Bd = zoh(np.asarray(sys.A, float), np.asarray(sys.B, float), dt)
+            cache[key] = (Ad, Bd, np.asarray(sys.C, float), np.asarray(sys.D, float))
+        Ad, Bd, C, D = cache[key]
+        if x is None:
+            x = np.zeros(Ad.shape[0])
+        y.append(C @ x + D @ u[t])
+        x = Ad @ x + Bd @ u[t]
+    return np.asarray(y)
