@@ -514,8 +514,16 @@ def balance_states(pd: PlantData, iterations=20):
                      pd.theta_names), t
 
 
+def _contragredient(R, S):
+    """T with T R T' = T^-T S T^-1 = Σ (diagonal), for x_new = T x."""
+    Ls = np.linalg.cholesky(_sym(S))
+    Lr = np.linalg.cholesky(_sym(R))
+    U, sig, _ = np.linalg.svd(Ls.T @ Lr)
+    return (U / np.sqrt(sig)).T @ Ls.T
+
+
 def minimize_gamma(pd: PlantData, method="sdp", normalization="envelope", margin=None,
-                   gamma_max=1e6, rtol=1e-4, bound=None, progress=None):
+                   gamma_max=1e6, rtol=1e-4, bound=None, refine=True, progress=None):
     """Minimise γ of the gain-scheduled H∞ LMI conditions (SPEC §2).
 
     Parameters
@@ -533,6 +541,9 @@ def minimize_gamma(pd: PlantData, method="sdp", normalization="envelope", margin
         Relative tolerance of the bisection.
     bound : float, optional
         Upper bound on ‖R‖, ‖S‖, ‖L3‖, ‖J3‖ (default none).
+    refine : bool
+        'sdp' only: re-solve once in the contragredient state coordinates of the
+        first solution and keep the smaller γ (conditioning; same LMIs).
     progress : callable(str), optional
         Receives progress messages (e.g. print to stderr).
 
@@ -572,9 +583,37 @@ def minimize_gamma(pd: PlantData, method="sdp", normalization="envelope", margin
         status = _accept_scale_only(prob, status, "gamma minimisation")
         gamma = float(g.value)
         R, S, L3, J3 = lm.values()
-        say(f"gamma_opt = {gamma:.6g} (one SDP, status {status})")
+        history = [(gamma, True, status)]
+        nsolve = 1
+        if refine and pd.n:
+            # second pass in the contragredient coordinates of the first solution
+            # (x_new = T x with T R T' = T^-T S T^-1 diagonal): the same LMIs, much better
+            # conditioned when the optimum needs a large R or S (slow or near-integrating
+            # weights); the smaller of the two feasible levels is kept
+            try:
+                T = _contragredient(R, S)
+                Ti = np.linalg.inv(T)
+                p2 = PlantData(T @ pd.A @ Ti, T @ pd.B, pd.C @ Ti, pd.D, pd.theta_sizes, pd.n_d,
+                               pd.n_u, pd.n_e, pd.n_y, pd.theta_names)
+                lm2 = _LMIs(p2, normalization, eps)
+                g2 = cp.Variable(name="gamma")
+                cons2 = lm2.constraints(g2) + [g2 <= gamma_max]
+                if bound is not None:
+                    cons2 += [X << bound * np.eye(X.shape[0]) for X in [lm2.R, lm2.S] + lm2.L3 + lm2.J3]
+                prob2 = cp.Problem(cp.Minimize(g2), cons2)
+                st2 = _solve(prob2, "gamma minimisation (refined)", tol=0.5 * eps)
+                nsolve += 1
+                st2 = _accept_scale_only(prob2, st2, "gamma minimisation (refined)")
+                history.append((float(g2.value), True, st2))
+                if float(g2.value) < gamma:
+                    gamma, status = float(g2.value), st2
+                    R2, S2, L3, J3 = lm2.values()
+                    R, S = _sym(Ti @ R2 @ Ti.T), _sym(T.T @ S2 @ T)
+            except (SynthesisError, np.linalg.LinAlgError) as exc:
+                history.append((float("nan"), False, f"refinement failed: {exc}"))
+        say(f"gamma_opt = {gamma:.6g} ({nsolve} SDP(s), status {status})")
         return GammaResult(gamma, R, S, L3, J3, "sdp", normalization,
-                           time.perf_counter() - t0, 1, ((gamma, True),), status)
+                           time.perf_counter() - t0, nsolve, tuple(history), status)
     # bisection on feasibility
     gpar = cp.Parameter(nonneg=True, name="gamma")
     prob = cp.Problem(cp.Minimize(0), lm.constraints(gpar) + extra_cons)
@@ -809,6 +848,13 @@ def reconstruct_controller(pd: PlantData, R, S, L3, J3, gamma, normalization="en
     norm_cons = [cp.norm(cp.vec(Om, order="F"), 2) <= t]
     if omega_bound is not None:
         norm_cons.append(t <= omega_bound)
+    def max_eig(Ov):
+        """Numerical check of a candidate Ω: largest eigenvalue of the normalised BRL."""
+        Om.value = Ov
+        return float(np.linalg.eigvalsh(_sym(np.asarray(BRL.value))).max())
+
+    omega_minimised = True
+    O_a = None
     if margin is None:
         # (a) the largest strictness margin the closed-loop LMI admits (capped) ...
         mu = cp.Variable(name="margin")
@@ -825,20 +871,30 @@ def reconstruct_controller(pd: PlantData, R, S, L3, J3, gamma, normalization="en
                 f"cond X_cl={np.linalg.cond(X) if n else 1:.3g}"
                 + (f", omega_bound={omega_bound:g}" if omega_bound else "") + "); increase delta")
         eps = 0.5 * float(mu.value)
+        O_a = np.asarray(Om.value).copy()
     else:
         eps = float(margin)
     # (b) ... then the smallest ||Omega|| keeping half of it
     prob = cp.Problem(cp.Minimize(t), [BRL << -eps * I_tot] + norm_cons)
-    status = _solve(prob, "controller LMI", tol=0.5 * eps * lam_min)
-    if status in ("infeasible", "infeasible_inaccurate"):
-        raise SynthesisError(f"controller LMI infeasible at gamma={gamma:.6g} "
-                             f"(cond X_cl={np.linalg.cond(X) if n else 1:.3g}, margin {eps:.3g}"
-                             + (f", omega_bound={omega_bound:g}" if omega_bound else "")
-                             + "); increase delta")
-    if status not in _OK:
+    try:
+        status = _solve(prob, "controller LMI", tol=0.5 * eps * lam_min)
+    except SynthesisError:
+        status = "solver_failure"
+    O = None
+    if status in _OK:
+        O = np.asarray(Om.value).copy()
+    elif status == "optimal_inaccurate" and max_eig(np.asarray(Om.value)) <= -0.1 * eps:
+        O = np.asarray(Om.value).copy()          # numerically verified strict solution
+    elif O_a is not None and max_eig(O_a) < 0:
+        # the norm minimisation did not converge: keep the max-margin solution of (a),
+        # numerically verified (reported as omega_minimised = False)
+        O, omega_minimised = O_a, False
+    if O is None:
         raise SynthesisError(f"controller LMI: solver CLARABEL returned status {status!r} at "
-                             f"gamma={gamma:.6g} (margin {eps:.3g})")
-    O = np.asarray(Om.value)
+                             f"gamma={gamma:.6g} (margin {eps:.3g}); increase delta")
+    if max_eig(O) >= 0:
+        raise SynthesisError(f"controller LMI: solution fails the numerical check (max eig "
+                             f"{max_eig(O):.3g}) at gamma={gamma:.6g}; increase delta")
     nu, ny = pd.n_u, pd.n_y
     AK, BKa, CKa, DKa = O[:nk, :nk], O[:nk, nk:], O[nk:, :nk], O[nk:, nk:]
     # reorder to the lpv-lft convention: inputs [yθ | y], outputs [uθ | u]
@@ -851,6 +907,7 @@ def reconstruct_controller(pd: PlantData, R, S, L3, J3, gamma, normalization="en
             "cond_xcl": float(np.linalg.cond(X)) if n else 1.0,
             "cond_lcl": float(np.linalg.cond(Lcl)) if Lblocks else 1.0, "cond_M": float(condM),
             "omega_norm": float(np.linalg.norm(O, 2)), "time_s": time.perf_counter() - t0,
+            "omega_minimised": omega_minimised, "controller_lmi_margin": -max_eig(O),
             "Omega": O}
     return ctrl, info
 
@@ -990,4 +1047,5 @@ def lpv_hinf(pd: PlantData, delta=0.03, normalization="envelope", method="sdp", 
         times={"gamma": t1 - t0, "conditioning": t2 - t1, "controller": t3 - t2,
                "total": t3 - t0},
         X_cl=X_orig, L_cl=info["L_cl"], gamma_result=gr,
-        extra={**cinfo, "cond_M": info["cond_M"]})
+        extra={**cinfo, "cond_M": info["cond_M"], "omega_minimised": info["omega_minimised"],
+               "controller_lmi_margin": info["controller_lmi_margin"]})

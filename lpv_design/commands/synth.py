@@ -1,0 +1,151 @@
+"""Gain-scheduled H∞ synthesis (Apkarian–Gahinet LMIs) and verification of the controller.
+
+Builds (``--problem f16-paper``, optionally around another LPV model with
+``--model``) or reads (``--plant``) a generalised plant, minimises γ of the
+LMI conditions (SPEC.md §2), reconstructs the scheduled controller at
+γ = (1 + δ) γ_opt, verifies it (frozen θ grid, independent analysis LMI,
+switching simulation) and writes it as an lpv-lft/1 controller file.
+Progress goes to stderr. Exit status 2 (one-line message) when the LMIs are
+infeasible, a solve fails, or the verification does not pass (the
+controller file is still written, with ``meta.verified.passed: false``).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import cvxpy as cp
+import numpy as np
+
+from lpv_design.errors import LPVError, SynthesisError
+
+NAME = "synth"
+PROBLEMS = ("f16-paper",)
+
+
+def configure(parser):
+    src = parser.add_mutually_exclusive_group(required=True)
+    src.add_argument("--problem", choices=PROBLEMS,
+                     help="named design problem (f16-paper: SPEC.md §4 weighted plant)")
+    src.add_argument("--plant", metavar="FILE", help="lpv-lft/1 generalized_plant file")
+    parser.add_argument("--model", metavar="FILE",
+                        help="with --problem f16-paper: LPV aircraft model file (input elevator, "
+                             "output q) instead of the paper polynomials")
+    parser.add_argument("--weights", metavar="FILE",
+                        help="weights file (default params/f16_weights.yaml)")
+    parser.add_argument("--out", required=True, metavar="FILE", help="controller file to write")
+    parser.add_argument("--save-plant", metavar="FILE", help="also write the generalised plant")
+    parser.add_argument("--delta", type=float, default=0.03,
+                        help="back-off: reconstruct at gamma = (1 + delta) gamma_opt (default 0.03)")
+    parser.add_argument("--normalization", choices=("envelope", "spec"), default="envelope",
+                        help="envelope: |theta| <= 1 covered, gain < gamma (default); spec: "
+                             "SPEC.md single-gamma form (||Theta|| <= 1/gamma)")
+    parser.add_argument("--method", choices=("sdp", "bisection"), default=None,
+                        help="gamma minimisation (default sdp; bisection for spec)")
+    parser.add_argument("--max-pole", type=float, default=2000.0,
+                        help="largest allowed |pole| of the frozen controller, rad/s (default 2000)")
+    parser.add_argument("--grid", type=int, default=9, help="verification grid points per parameter")
+    parser.add_argument("--no-verify", action="store_true", help="skip the verification")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _say(msg):
+    print(f"synth: {msg}", file=sys.stderr, flush=True)
+
+
+def _plant(args):
+    from lpv_design.synthesis.plant import read_plant
+
+    if args.plant:
+        if args.model or args.weights:
+            raise SynthesisError("--model/--weights apply to --problem only (a plant file "
+                                 "already contains its weights)")
+        return read_plant(args.plant), {"plant_file": args.plant}
+    from lpv_design.problems.f16_design import design_plant, load_weights
+
+    weights = load_weights(args.weights)
+    if args.model:
+        from lpv_design.io import read_lft
+
+        model = read_lft(args.model).lft
+        src = args.model
+    else:
+        from lpv_design.problems.f16_pitch import paper_lpv_model
+
+        model = paper_lpv_model()
+        src = "paper polynomials (lpv_design.problems.f16_pitch)"
+    return design_plant(model, weights), {"problem": args.problem, "model": src,
+                                          "weights": weights.source}
+
+
+def run(args):
+    from lpv_design.io import write_lft
+    from lpv_design.synthesis.lpv_hinf import lpv_hinf
+    from lpv_design.synthesis.plant import controller_lft, write_plant
+    from lpv_design.synthesis.verify import verify_controller
+
+    t0 = time.perf_counter()
+    plant, source = _plant(args)
+    if args.save_plant:
+        write_plant(args.save_plant, plant, name=(args.problem or "plant").replace("-", "_"),
+                    meta={"created_by": "lpv-design " + " ".join(sys.argv[1:]), **source})
+        _say(f"generalised plant written to {args.save_plant}")
+    pd = plant.plant_data()
+    _say(f"plant: {pd.n} states, scheduling blocks "
+         f"{dict(zip(pd.theta_names, pd.theta_sizes))}, uncertainty blocks "
+         f"{[b.name for b in plant.uncertainty_blocks]} (as unscaled performance channels)")
+    method = args.method or ("sdp" if args.normalization == "envelope" else "bisection")
+    res = lpv_hinf(pd, delta=args.delta, normalization=args.normalization, method=method,
+                   progress=_say)
+    K = controller_lft(res.controller, plant)
+    verified = None
+    status = "optimal"
+    if not args.no_verify:
+        theta_range = 1.0 if args.normalization == "envelope" else 1.0 / res.gamma
+        rep = verify_controller(plant, K, res.gamma, n_grid=args.grid, theta_range=theta_range,
+                                progress=_say)
+        verified = {"grid_points": rep.grid_points, "all_stable": rep.all_stable,
+                    "max_frozen_gain": rep.max_frozen_gain,
+                    "analysis_gamma": rep.analysis_gamma,
+                    "analysis_certified": rep.analysis_certified,
+                    "max_controller_pole": rep.max_controller_pole,
+                    "sim_max_growth": rep.sim_max_growth,
+                    "sim_v_monotone": rep.sim_v_monotone,
+                    "theta_range": theta_range, "passed": rep.passed}
+        fastest = max(res.fastest_pole, rep.max_controller_pole)
+        if not rep.passed:
+            status = "verification_failed"
+    else:
+        fastest = res.fastest_pole
+    if fastest > args.max_pole:
+        status = "pole_bound_exceeded" if status == "optimal" else status
+    total = time.perf_counter() - t0
+    meta = {"created_by": "lpv-design " + " ".join(sys.argv[1:]), **source,
+            "gamma": res.gamma, "gamma_opt": res.gamma_opt, "delta": res.delta,
+            "normalization": res.normalization, "method": method,
+            "solver": f"CLARABEL via cvxpy {cp.__version__}",
+            "times_s": {k: float(v) for k, v in res.times.items()},
+            "fastest_controller_pole_rad_s": fastest, "cond_xcl": res.cond_xcl,
+            "omega_norm": res.omega_norm, "status": status}
+    if verified is not None:
+        meta["verified"] = verified
+    write_lft(args.out, K, kind="controller",
+              name=(args.problem or "controller").replace("-", "_") + "_lpv_hinf", meta=meta)
+    _say(f"controller written to {args.out}")
+    out = {"gamma": res.gamma, "gamma_opt": res.gamma_opt, "order": K.nstates,
+           "blocks": {b.name: b.size for b in K.blocks},
+           "solve_time_s": res.times["total"], "total_time_s": total, "status": status,
+           "normalization": res.normalization, "delta": res.delta,
+           "fastest_controller_pole_rad_s": fastest, "cond_xcl": res.cond_xcl,
+           "verified": verified, "out": args.out}
+    if status == "verification_failed":
+        raise SynthesisError(f"verification failed (controller written to {args.out}): "
+                             f"all_stable={verified['all_stable']}, max_frozen_gain="
+                             f"{verified['max_frozen_gain']:.4g}, analysis_gamma="
+                             f"{verified['analysis_gamma']:.4g} vs gamma={res.gamma:.4g}")
+    if status == "pole_bound_exceeded":
+        raise SynthesisError(f"fastest controller pole {fastest:.4g} rad/s exceeds --max-pole "
+                             f"{args.max_pole:g} (controller written to {args.out}); increase "
+                             f"--delta (now {args.delta:g})")
+    return out
