@@ -210,6 +210,9 @@ def scheduler_round_trip(path, n=500, domain_id=None):
 
 
 def rows(controller=None, n_steps=3000, n_trips=500):
+    from lpv_ros.ros_common import blas_threads
+
+    blas_threads(1)        # as the nodes run (docs/nodes.md)
     path = controller_file(controller)
     echo = echo_round_trip(n_trips)
     e_med, e_p99 = _stats_us(echo)

@@ -83,6 +83,9 @@ class LoopHarness:
         from rclpy.executors import MultiThreadedExecutor
         from rclpy.parameter import Parameter
 
+        from lpv_ros.ros_common import blas_threads
+
+        self._blas_prev = blas_threads(1)
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=self.domain_id)
         try:
@@ -142,6 +145,8 @@ class LoopHarness:
         t = getattr(self, "_thread", None)
         if t is not None:
             t.join(timeout=5.0)
+        from lpv_ros.ros_common import restore_blas_threads
+        restore_blas_threads(getattr(self, "_blas_prev", {}))
 
     # ------------------------------------------------------------ recorder
     def _make_recorder(self):
@@ -272,12 +277,14 @@ def run_closed_loop(controller_file, out_dir, *, model="f16", mach=0.6, altitude
         "controller", "plant", ...}`` (also written to closed_loop.json).
     """
     from lpv_design.handling import handling_qualities
+    from lpv_ros.offline import ensure_trim_schedule
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     n = int(round(duration_s * rate_hz))
+    run_file, trim_source = ensure_trim_schedule(controller_file, out)
     t_wall = time.perf_counter()
-    arr, _ = run_lockstep(controller_file, n, model=model, mach=mach, altitude_m=altitude_m,
+    arr, _ = run_lockstep(run_file, n, model=model, mach=mach, altitude_m=altitude_m,
                           rate_hz=rate_hz, profile="step", amplitude=amplitude,
                           start_s=start_s)
     wall = time.perf_counter() - t_wall
@@ -289,7 +296,9 @@ def run_closed_loop(controller_file, out_dir, *, model="f16", mach=0.6, altitude
               "samples": int(len(arr["q"])), "controller": str(controller_file),
               "plant": model, "rate_hz": float(rate_hz), "step_rad_s": float(amplitude),
               "vt_fps": d["vt_fps"], "failures": d["failures"],
-              "wall_time_s": round(wall, 3), "source": "q recorded from /flight/pitch_rate"}
+              "wall_time_s": round(wall, 3), "source": "q recorded from /flight/pitch_rate",
+              "trim_schedule": trim_source, "controller_run": str(run_file),
+              "step_time": float(start_s)}
     if plot:
         result["figure"] = str(plot_closed_loop(arr, t, hq, out / "closed_loop.png", result))
     (out / "closed_loop.json").write_text(json.dumps(result, indent=2))

@@ -59,3 +59,69 @@ def kv(key, value):
 def time_to_ns(stamp):
     """builtin_interfaces/Time -> integer nanoseconds."""
     return int(stamp.sec) * 1_000_000_000 + int(stamp.nanosec)
+
+
+def _openblas_libs():
+    """Paths of the OpenBLAS libraries loaded in this process (numpy's and scipy's)."""
+    libs = set()
+    try:
+        with open("/proc/self/maps") as f:
+            for line in f:
+                path = line.rsplit(" ", 1)[-1].strip()
+                if "openblas" in path.lower() and ".so" in path:
+                    libs.add(path)
+    except OSError:
+        pass
+    return sorted(libs)
+
+
+_SETTERS = ("scipy_openblas_set_num_threads64_", "scipy_openblas_set_num_threads",
+            "openblas_set_num_threads64_", "openblas_set_num_threads")
+_GETTERS = ("scipy_openblas_get_num_threads64_", "scipy_openblas_get_num_threads",
+            "openblas_get_num_threads64_", "openblas_get_num_threads")
+
+
+def blas_threads(n=None):
+    """Get (``n=None``) or set the thread count of every loaded OpenBLAS.
+
+    The controller and plant work on matrices of size ~10, where OpenBLAS
+    threads only contend with the executor threads: on the 2-core test machine
+    one controller sample took 7.7 ms median with the default threads and
+    0.29 ms with one (bench/ros_loop.py, docs/nodes.md). The nodes' ``main()``
+    and :class:`lpv_ros.demo_flight.LoopHarness` set 1 (the harness restores
+    the previous value on exit).
+
+    Returns
+    -------
+    dict library path -> previous thread count
+    """
+    import ctypes
+
+    prev = {}
+    for path in _openblas_libs():
+        try:
+            lib = ctypes.CDLL(path)
+        except OSError:
+            continue
+        get = next((getattr(lib, g) for g in _GETTERS if hasattr(lib, g)), None)
+        put = next((getattr(lib, s) for s in _SETTERS if hasattr(lib, s)), None)
+        if get is None or put is None:
+            continue
+        get.restype = ctypes.c_int
+        prev[path] = int(get())
+        if n is not None:
+            put.argtypes = [ctypes.c_int]
+            put(int(n))
+    return prev
+
+
+def restore_blas_threads(prev):
+    """Undo :func:`blas_threads` (``prev`` as it returned)."""
+    import ctypes
+
+    for path, n in prev.items():
+        lib = ctypes.CDLL(path)
+        put = next((getattr(lib, s) for s in _SETTERS if hasattr(lib, s)), None)
+        if put is not None:
+            put.argtypes = [ctypes.c_int]
+            put(int(n))

@@ -255,6 +255,9 @@ class PlantNode(Node):
 
 
 def main(args=None):
+    from lpv_ros.ros_common import blas_threads
+
+    blas_threads(1)     # small matrices: BLAS threads only contend (docs/nodes.md)
     rclpy.init(args=args)
     node = None
     try:
