@@ -272,3 +272,23 @@ def simulate_ltv(model, schedule, delta, u, dt):
         y.append(C @ x + D @ u[t])
         x = Ad @ x + Bd @ u[t]
     return np.asarray(y)
+
+
+def write_run_bag(path, delta=None, *, seed=1, storage="mcap", alter=None, n_periods=6,
+                  elevator_trim=-0.05, **kwargs):
+    """Write a synthetic steady-flight multisine run as a rosbag2 (the DESIGN.md topics).
+
+    Mach and altitude carry small sensor noise around the design point; the
+    elevator command is trim + multisine; pitch rate from
+    :func:`synthetic_record`. Returns the record dict.
+    """
+    from lpv_design.validation.data import uniform_signals, write_bag
+
+    rec = synthetic_record(delta, seed=seed, alter=alter, n_periods=n_periods, **kwargs)
+    rng = np.random.default_rng(seed + 7)
+    n = rec["t"].size
+    sig = uniform_signals(rec["t"], mach=MACH0 + 2e-4 * rng.standard_normal(n),
+                          altitude=ALT0_M + 1.0 * rng.standard_normal(n),
+                          pitch_rate=rec["y"], elevator_cmd=elevator_trim + rec["u"])
+    write_bag(path, sig, storage=storage, t_origin_ns=1_765_000_000_000_000_000)
+    return rec
