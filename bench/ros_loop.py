@@ -44,8 +44,14 @@ def controller_file(path=None):
             raise FileNotFoundError(f"controller file {p} does not exist")
         print(f"[bench] synthesising {p} with lpv-design synth --problem f16-paper ...",
               file=sys.stderr, flush=True)
-        subprocess.run([sys.executable, "-m", "lpv_design.cli", "synth", "--problem",
-                        "f16-paper", "--out", str(p)], check=True)
+        proc = subprocess.run([sys.executable, "-m", "lpv_design.cli", "synth", "--problem",
+                               "f16-paper", "--out", str(p)])
+        if not p.exists():
+            raise RuntimeError(f"lpv-design synth failed (exit {proc.returncode}) and wrote no "
+                               f"{p}")
+        if proc.returncode != 0:
+            print(f"[bench] synth exited {proc.returncode} (verification) but wrote {p}; the "
+                  f"step-cost benchmark uses it as is", file=sys.stderr, flush=True)
     return p
 
 
@@ -97,6 +103,9 @@ class _Ctx:
     def close(self):
         import rclpy
         self.ex.shutdown(timeout_sec=2.0)
+        th = getattr(self, "th", None)
+        if th is not None:
+            th.join(timeout=5.0)
         for n in self.nodes:
             n.destroy_node()
         rclpy.try_shutdown(context=self.ctx)

@@ -134,7 +134,10 @@ class LoopHarness:
         import rclpy
         ex = getattr(self, "executor", None)
         if ex is not None:
-            ex.shutdown(timeout_sec=2.0)
+            ex.shutdown(timeout_sec=2.0)     # spin() returns
+        t = getattr(self, "_thread", None)
+        if t is not None:
+            t.join(timeout=5.0)
         for node in list(self.nodes.values()) + [getattr(self, "recorder", None)]:
             if node is not None:
                 try:
@@ -142,9 +145,6 @@ class LoopHarness:
                 except Exception:   # noqa: BLE001 - best effort teardown
                     pass
         rclpy.try_shutdown(context=self.ctx)
-        t = getattr(self, "_thread", None)
-        if t is not None:
-            t.join(timeout=5.0)
         from lpv_ros.ros_common import restore_blas_threads
         restore_blas_threads(getattr(self, "_blas_prev", {}))
 
