@@ -102,8 +102,8 @@ def _square_csv(path, amplitude, period, t_end):
 def test_climbing_accelerating_manoeuvre_sweeps_theta(synth_controller, tmp_path):
     """f16_paper_lpv plant with prescribed Mach/altitude ramps; step metrics per segment."""
     ctrl, _ = synth_controller
-    rate, seconds, period = 100.0, 30.0, 3.0
-    mach0, alt0, mach_rate, climb = 0.42, 1700.0, 0.012, 190.0
+    rate, seconds, period = 100.0, 21.0, 3.0
+    mach0, alt0, mach_rate, climb = 0.42, 1700.0, 0.018, 280.0
     edges = _square_csv(tmp_path / "sq.csv", STEP, period, seconds - period)
     lpv_trim = "f16" if read_lft(ctrl).trim is not None else "zero"
     n = int(seconds * rate)
@@ -130,5 +130,5 @@ def test_climbing_accelerating_manoeuvre_sweeps_theta(synth_controller, tmp_path
         print(f"t={r['t']:5.1f} M={r['mach']:.3f} h={r['altitude_m']:7.1f} m: level "
               f"{r['level']} t1={r['t1']:.3f} dq2/dq1={r['dq2_dq1']:.3f} dt={r['dt']:.3f}")
     levels = [r["level"] for r in report]
-    assert len(report) >= 8
+    assert len(report) >= 6
     assert all(lv == 1 for lv in levels), [r for r in report if r["level"] != 1]

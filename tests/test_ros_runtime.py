@@ -21,10 +21,10 @@ NOLIM = Limits(math.inf, math.inf)
 
 
 def test_runtime_does_not_import_rclpy():
-    assert "rclpy" not in sys.modules or "lpv_ros.runtime" in sys.modules
     import subprocess
-    out = subprocess.run([sys.executable, "-c", "import lpv_ros.runtime, sys; "
-                          "print('rclpy' in sys.modules)"], capture_output=True, text=True,
+    code = ("import lpv_ros.runtime, lpv_ros.offline, sim_nodes.plant_sim, sim_nodes.profiles, "
+            "sys; print('rclpy' in sys.modules)")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)
     assert out.stdout.strip() == "False"
 
