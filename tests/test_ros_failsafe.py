@@ -167,3 +167,40 @@ def test_hot_reload_by_parameter_and_service_is_bumpless_and_atomic(ctrl, tmp_pa
         assert fut.result().success, fut.result().message
         d = _wait_diag(h, lambda d: int(d[4]["reloads"]) == 2, what="2 reloads counted")
         assert int(d[4]["reload_failures"]) == 1
+
+
+def test_parameters_have_descriptors_ranges_and_read_only(ctrl):
+    from rclpy.parameter import Parameter
+
+    with LoopHarness(plant={"model": "f16_paper_lpv", "mode": "lockstep",
+                            "lockstep_autostart": False},
+                     pilot={"profile": "doublet"},
+                     scheduler={"controller_file": str(ctrl), **SCHED},
+                     domain_id=default_domain_id(16)) as h:
+        for name, node in h.nodes.items():
+            names = [n for n in node._parameters if n != "use_sim_time"]
+            assert len(names) >= 8, (name, names)
+            for d in node.describe_parameters(names):
+                assert d.description, f"{name}.{d.name} has no description"
+        s = h.nodes["scheduler"]
+        r = s.set_parameters([Parameter("rate_hz", value=50.0)])[0]
+        assert not r.successful and "read-only" in r.reason
+        r = s.set_parameters([Parameter("stale_timeout_s", value=-1.0)])[0]
+        assert not r.successful
+        r = s.set_parameters([Parameter("stale_timeout_s", value=0.5)])[0]
+        assert r.successful and s.p["stale_timeout_s"] == 0.5
+        r = s.set_parameters([Parameter("elevator_limit_rad", value=0.2)])[0]
+        assert r.successful and s.runtime.limits.magnitude == 0.2
+        r = h.nodes["plant"].set_parameters([Parameter("model", value="f16")])[0]
+        assert not r.successful and "read-only" in r.reason
+        r = h.nodes["pilot"].set_parameters([Parameter("amplitude", value=0.5)])[0]
+        assert not r.successful
+
+
+def test_bad_plant_and_pilot_parameters_fail_loudly():
+    with pytest.raises(ValueError, match="model must be one of"):
+        with LoopHarness(plant={"model": "hl21"}, domain_id=default_domain_id(17)):
+            pass
+    with pytest.raises(ValueError, match="profile kind"):
+        with LoopHarness(pilot={"profile": "sawtooth"}, domain_id=default_domain_id(18)):
+            pass
