@@ -346,3 +346,25 @@ def plot_closed_loop(arr, t, hq, path, info):
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
+
+
+def main(argv=None):
+    """``python -m lpv_ros.demo_flight --controller FILE [--out-dir DIR] [--plant f16]``."""
+    import argparse
+
+    ap = argparse.ArgumentParser(description="closed-loop pitch-rate step over DDS (lockstep)")
+    ap.add_argument("--controller", required=True, help="lpv-lft/1 controller file")
+    ap.add_argument("--out-dir", default="build/demo")
+    ap.add_argument("--plant", default="f16", choices=("f16", "f16_paper_lpv"))
+    ap.add_argument("--mach", type=float, default=0.6)
+    ap.add_argument("--altitude-m", type=float, default=4572.0)
+    args = ap.parse_args(argv)
+    res = run_closed_loop(args.controller, args.out_dir, model=args.plant, mach=args.mach,
+                          altitude_m=args.altitude_m)
+    print(json.dumps(res, indent=1))
+    return 0 if res["level"] == 1 else 1
+
+
+if __name__ == "__main__":
+    import sys
+    sys.exit(main())
