@@ -928,14 +928,15 @@ def tightened_plant(pd: PlantData, alpha, beta):
                      pd.n_e, pd.n_y, pd.theta_names)
 
 
-def _conditioned_solution(pd, gamma_rec, gamma_opt, normalization, margin, bound_relax=2.0,
-                          progress=None):
+def _conditioned_solution(pd, gamma_rec, gamma_opt, normalization, margin, ref_mats=(),
+                          bound_relax=2.0, progress=None):
     """Step 2: well-conditioned (R, S, L3, J3) with slack for the reconstruction at γ_rec.
 
     Solves the LMIs of a *tightened* plant (:func:`tightened_plant`, α and β
-    shrunk tenfold up to three times if infeasible) at γ_c = (γ_opt + γ_rec)/2:
-    (1) smallest common bound t on R, S, L3, J3; (2) with the bounds relaxed to
-    ``bound_relax * t``, the largest ε with S - R^-1 >= ε I, J3 - L3^-1 >= ε I.
+    shrunk tenfold up to three times if infeasible) at γ_c = (γ_opt + γ_rec)/2,
+    maximising ε with S - R^-1 >= ε I and J3 - L3^-1 >= ε I (keeps I - RS far
+    from singular) under the bounds R, S, L3, J3 <= ``bound_relax`` times the
+    largest eigenvalue of a central feasible point of the same LMIs.
     """
     say = progress or (lambda m: None)
     eps = (1e-7 * _scale(pd)) if margin is None else float(margin)
@@ -947,36 +948,52 @@ def _conditioned_solution(pd, gamma_rec, gamma_opt, normalization, margin, bound
     for k in range(4):
         alpha, beta = alpha0 / 10 ** k, beta0 / 10 ** k
         pt = tightened_plant(pd, alpha, beta)
-        lm = _LMIs(pt, normalization, eps)
-        mats = ([lm.R, lm.S] if pd.n else []) + lm.L3 + lm.J3
-        t = cp.Variable(name="t")
-        cons = lm.constraints(gamma_c) + [X << t * np.eye(X.shape[0]) for X in mats]
-        prob = cp.Problem(cp.Minimize(t), cons)
+        # a central feasible point (zero objective: the interior-point solver stops near the
+        # analytic centre); its size, times bound_relax, bounds R, S, L3, J3 below
+        lm1 = _LMIs(pt, normalization, eps)
+        prob = cp.Problem(cp.Minimize(0), lm1.constraints(gamma_c))
         try:
-            status = _solve(prob, f"bounded solution at gamma={gamma_c:.6g}", tol=0.5 * eps)
-        except SynthesisError as exc:   # numerical failure: treat like infeasible, shrink
-            status = f"solver failure ({exc})"
-        if status not in ("optimal", "optimal_inaccurate"):
-            last = status
-            say(f"tightened LMIs (alpha={alpha:.3g}, beta={beta:.3g}) infeasible at gamma "
+            _accept_scale_only(prob, _solve(prob, "tightened feasibility"), "tightened feasibility")
+        except SynthesisError as exc:
+            last = str(exc)
+            say(f"tightened LMIs (alpha={alpha:.3g}, beta={beta:.3g}) not solved at gamma "
                 f"{gamma_c:.6g}; shrinking the margins")
             continue
-        _accept_scale_only(prob, status, f"bounded solution at gamma={gamma_c:.6g}")
-        break
+        tb = bound_relax * max([float(np.linalg.eigvalsh(_sym(X.value)).max()) for X in
+                                ([lm1.R, lm1.S] if pd.n else []) + lm1.L3 + lm1.J3] + [1e-12])
+        lm2 = _LMIs(pt, normalization, eps)
+        mats = ([lm2.R, lm2.S] if pd.n else []) + lm2.L3 + lm2.J3
+        ce = cp.Variable(name="coupling_eps")
+        cons = lm2.constraints(gamma_c, coupling_eps=ce) + \
+            [X << tb * np.eye(X.shape[0]) for X in mats]
+        prob = cp.Problem(cp.Maximize(ce), cons + [ce <= tb])
+        try:
+            status = _solve(prob, f"coupling margin at gamma={gamma_c:.6g}", tol=0.5 * eps)
+            # a small relative violation of the *tightened* LMIs is harmless: the tightening
+            # gives the original LMIs at gamma_rec real slack, and the controller LMI is
+            # verified itself
+            status = _accept_scale_only(prob, status, f"coupling margin at gamma={gamma_c:.6g}")
+        except SynthesisError as exc:   # numerical failure or infeasible: shrink the margins
+            last = str(exc)
+            say(f"tightened LMIs (alpha={alpha:.3g}, beta={beta:.3g}) failed at gamma "
+                f"{gamma_c:.6g}; shrinking the margins")
+            continue
+        if ce.value is not None and ce.value > 0:
+            # numerical check of the strict couplings S - R^-1 > 0, J3 - L3^-1 > 0
+            vals = lm2.values()
+            pairs = ([(vals[1], vals[0])] if pd.n else []) + list(zip(vals[3], vals[2]))
+            worst = min(float(np.linalg.eigvalsh(_sym(Sx - np.linalg.inv(Rx))).min())
+                        for Sx, Rx in pairs) if pairs else 1.0
+            if worst > 0:
+                break
+            last = f"coupling not strict after the solve (min eig {worst:.3g})"
+        else:
+            last = f"coupling margin {ce.value}"
+        say(f"tightened LMIs (alpha={alpha:.3g}, beta={beta:.3g}): {last}; shrinking the margins")
     else:
-        raise SynthesisError(f"conditioning: tightened LMIs infeasible at gamma_c={gamma_c:.6g} "
-                             f"even with alpha={alpha:.3g}, beta={beta:.3g} (status {last!r}); "
+        raise SynthesisError(f"conditioning: tightened LMIs failed at gamma_c={gamma_c:.6g} "
+                             f"even with alpha={alpha:.3g}, beta={beta:.3g} ({last}); "
                              "increase delta")
-    tb = float(t.value) * bound_relax
-    lm2 = _LMIs(pt, normalization, eps)
-    mats = ([lm2.R, lm2.S] if pd.n else []) + lm2.L3 + lm2.J3
-    ce = cp.Variable(name="coupling_eps")
-    cons = lm2.constraints(gamma_c, coupling_eps=ce) + [X << tb * np.eye(X.shape[0]) for X in mats]
-    prob = cp.Problem(cp.Maximize(ce), cons + [ce <= tb])
-    status = _solve(prob, f"coupling margin at gamma={gamma_c:.6g}", tol=0.5 * eps)
-    # a small relative violation of the *tightened* LMIs is harmless: the tightening gives the
-    # original LMIs at gamma_rec real slack, and the controller LMI below is verified itself
-    _accept_scale_only(prob, status, f"coupling margin at gamma={gamma_c:.6g}")
     return lm2.values(), {"bound": tb, "alpha": alpha, "beta": beta, "gamma_c": gamma_c,
                           "coupling_eps": float(ce.value)}
 
@@ -1021,12 +1038,15 @@ def lpv_hinf(pd: PlantData, delta=0.03, normalization="envelope", method="sdp", 
                         gamma_max=gamma_max, progress=progress)
     t1 = time.perf_counter()
     grec = (1.0 + delta) * gr.gamma
+    T_total = np.diag(1.0 / tscale)          # x_work = T_total x
+    R0, S0 = gr.R, gr.S
     if delta > 0:
         say(f"conditioning at gamma = (1+{delta:g}) gamma_opt = {grec:.6g}")
+        ref = ([gr.R, gr.S] if pd.n else []) + list(gr.L3) + list(gr.J3)
         (R, S, L3, J3), cinfo = _conditioned_solution(pd, grec, gr.gamma, normalization, margin,
-                                                      progress=progress)
+                                                      ref_mats=ref, progress=progress)
     else:
-        R, S, L3, J3 = gr.R, gr.S, gr.L3, gr.J3
+        R, S, L3, J3 = R0, S0, gr.L3, gr.J3
         cinfo = {}
     t2 = time.perf_counter()
     say("solving the controller LMI")
@@ -1037,8 +1057,8 @@ def lpv_hinf(pd: PlantData, delta=0.03, normalization="envelope", method="sdp", 
     fastest = float(np.abs(poles).max(initial=0.0))
     say(f"controller: order {ctrl.A.shape[0]}, |Omega| = {info['omega_norm']:.4g}, "
         f"fastest LTI-part pole {fastest:.4g} rad/s, cond X_cl = {info['cond_xcl']:.3g}")
-    Tfull = np.diag(np.r_[1.0 / tscale, np.ones(ctrl.A.shape[0])])   # x_b = T^-1 x
-    X_orig = Tfull.T @ info["X_cl"] @ Tfull
+    Tfull = sla.block_diag(T_total, np.eye(ctrl.A.shape[0]))
+    X_orig = _sym(Tfull.T @ info["X_cl"] @ Tfull)
     del pd_orig
     return SynthesisResult(
         controller=ctrl, gamma=grec, gamma_opt=gr.gamma, delta=float(delta),
