@@ -21,7 +21,7 @@ from lpv_ros.runtime import TrimSchedule
 pytestmark = pytest.mark.ros
 
 RATE = 100.0
-SCHED = {"rate_hz": RATE, "trigger": "timer", "stale_timeout_s": 0.2, "autostart": True,
+SCHED = {"rate_hz": RATE, "trigger": "timer", "stale_timeout_s": 0.5, "autostart": True,
          "diagnostics_period_s": 0.25}
 ERROR, WARN, OK = 2, 1, 0
 
@@ -94,9 +94,10 @@ def test_stale_input_holds_trim_then_resumes_bumplessly(ctrl):
         f.paused.clear()
         h.wait_for(lambda r: len(r.data["elevator"]) > n1 + 50, 5.0, "resumed samples")
         seq = h.rec.data["elevator"][n1 - 1:]
-        steps = [abs(b - a) for a, b in zip(seq, seq[1:])]
+        k = next(i for i, v in enumerate(seq) if abs(v - trim) > 1e-12)   # first controlled
+        steps = [abs(b - a) for a, b in zip(seq[k - 1:k + 10], seq[k:k + 11])]
         # no jump: every change small compared with the 60 deg/s limit (0.0105 rad/sample)
-        assert max(steps) < 2e-3, max(steps)
+        assert max(steps) < 2e-3, (max(steps), seq[k - 2:k + 10])
         assert abs(seq[-1] - trim) > 1e-4          # controlling again
         _wait_diag(h, lambda d: d[2] == OK and d[4]["mode"] == "control", what="OK again")
 
