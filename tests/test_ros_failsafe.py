@@ -205,3 +205,28 @@ def test_bad_plant_and_pilot_parameters_fail_loudly():
     with pytest.raises(ValueError, match="profile kind"):
         with LoopHarness(pilot={"profile": "sawtooth"}, domain_id=default_domain_id(18)):
             pass
+
+
+def test_plant_lockstep_step_service_is_deterministic():
+    from std_srvs.srv import Trigger
+
+    from sim_nodes.plant_sim import PlantConfig, PlantSim
+
+    with LoopHarness(plant={"model": "f16", "mode": "lockstep", "lockstep_autostart": False,
+                            "noise_std": 1e-3, "seed": 4},
+                     domain_id=default_domain_id(19)) as h:
+        cli = h.recorder.create_client(Trigger, "/plant_node/step")
+        assert cli.wait_for_service(timeout_sec=5.0)
+        time.sleep(0.5)
+        for i in range(4):       # first call publishes k = 0, then one step each
+            fut = cli.call_async(Trigger.Request())
+            h.wait_for(lambda r: fut.done(), 5.0, "step service")
+            assert fut.result().success
+            h.wait_samples(i + 1, timeout=5.0)
+        q = list(h.rec.data["q"])
+        t = [row[0] for row in h.rec.state]
+    ref = PlantSim(PlantConfig(model="f16", noise_std=1e-3, seed=4))
+    expect = [ref.output().pitch_rate] + [ref.step(ref.trim_elevator).pitch_rate
+                                          for _ in range(3)]
+    assert q == expect
+    assert t == [0.0, 0.01, 0.02, 0.03]
