@@ -361,7 +361,10 @@ def _worst_violation(prob, relative=False):
     """Largest constraint violation (absolute, or relative to the constraint's magnitude)."""
     worst = 0.0
     for c in prob.constraints:
-        v = float(np.max(c.violation()))
+        try:
+            v = float(np.max(c.violation()))
+        except ValueError:          # no values (the solver returned none)
+            return float("inf")
         if relative:
             mag = max(1.0, float(np.max(np.abs(c.args[0].value))))
             v /= mag
