@@ -83,13 +83,14 @@ class VerificationReport:
     sim_v_monotone: bool
     rtol: float
     times: dict = field(default_factory=dict)
+    simulated: bool = True
 
     @property
     def passed(self):
         return bool(self.all_stable and self.max_frozen_gain <= self.gamma * (1 + self.rtol)
                     and self.analysis_gamma <= self.gamma * (1 + self.rtol)
                     and self.analysis_certified and self.sim_v_monotone
-                    and np.isfinite(self.sim_max_growth))
+                    and (np.isfinite(self.sim_max_growth) or not self.simulated))
 
     def as_dict(self):
         return {"gamma": self.gamma, "grid_points": self.grid_points,
@@ -431,4 +432,5 @@ def verify_controller(plant: GeneralizedPlant, controller: LFTSystem, gamma, n_g
         analysis_gamma=an["gamma"], analysis_certified=an["certified"],
         analysis_margin=an["cert_margin"], sim_max_growth=sim["max_growth"],
         sim_final_ratio=sim["final_ratio"], sim_v_monotone=sim["v_monotone"] and an["X"] is not None,
-        rtol=rtol, times={"grid": t1 - t0, "analysis": t2 - t1, "simulation": t3 - t2})
+        rtol=rtol, times={"grid": t1 - t0, "analysis": t2 - t1, "simulation": t3 - t2},
+        simulated=bool(simulate))
