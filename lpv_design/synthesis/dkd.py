@@ -581,7 +581,14 @@ def dkd(plant: GeneralizedPlant, iterations=4, omegas=None, n_grid=3, fit_order=
         t0 = time.perf_counter()
         base = 3 * (it - 1)
         step(base, f"it {it}: LPV synthesis on the scaled plant")
-        res, scaled, fits, retries = _synthesise(plant, fits, refits, delta, synth_kwargs, it)
+        try:
+            res, scaled, fits, retries = _synthesise(plant, fits, refits, delta, synth_kwargs, it)
+        except SynthesisError as exc:
+            if not history:
+                raise
+            # later iterations: keep the controllers found so far and say why we stopped
+            stop = f"synthesis failed at iteration {it}: {exc}"
+            break
         K = controller_lft(res.controller, scaled)
         t1 = time.perf_counter()
         step(base + 1, f"it {it}: gamma {res.gamma:.4g}; mu on the frozen grid")
@@ -637,14 +644,17 @@ def _synthesise(plant, fits, refits, delta, synth_kwargs, it):
     retries = []
     for cand in [fits] + list(refits):
         scaled = scale_plant(plant, cand)
-        try:
-            res = lpv_hinf(scaled.plant_data(), delta=delta, **(synth_kwargs or {}))
-            return res, scaled, cand, retries
-        except (SynthesisError, ValueError) as exc:
-            # ValueError: lpv_hinf's violation check on a solve without a solution (reported to
-            # helper-4 in notes/requests.md); recorded like a solver failure
-            retries.append(f"{type(exc).__name__} at fit orders { {k: f.order for k, f in cand.items()} } "
-                           f"({scaled.lft.nstates} plant states): {exc}")
+        pd = scaled.plant_data()
+        for dl in (delta, 3.0 * delta, delta / 3.0):
+            try:
+                res = lpv_hinf(pd, delta=dl, **(synth_kwargs or {}))
+                return res, scaled, cand, retries
+            except (SynthesisError, ValueError) as exc:
+                # ValueError: lpv_hinf's violation check on a solve without a solution (reported
+                # to helper-4 in notes/requests.md); recorded like a solver failure
+                retries.append(f"{type(exc).__name__} at fit orders "
+                               f"{ {k: f.order for k, f in cand.items()} }, delta {dl:g} "
+                               f"({scaled.lft.nstates} plant states): {str(exc)[:300]}")
     raise SynthesisError(f"dkd iteration {it}: LPV synthesis failed on the scaled plant for every "
                          "fit order tried: " + " | ".join(retries))
 

@@ -1,0 +1,105 @@
+"""Handling qualities and μ of a scheduled pitch-rate controller on frozen linear closed loops.
+
+For every flight condition of the grid M ∈ {0.4, 0.5, 0.6, 0.7, 0.8} ×
+h ∈ {5000, 10000, 15000, 20000, 25000} ft the LPV aircraft model
+(``--problem f16-paper``: the paper polynomials, or ``--model FILE``), the
+actuator of the weights file and the frozen controller are connected; a
+pitch-rate command step is simulated (exact ZOH, 2 ms, 10 s) and rated
+with lpv_design.handling (t1, Δq2/Δq1, Δt, Level; VT from the standard
+atmosphere). ``mu_peak`` is the robust-performance μ upper bound of the
+weighted closed loop, max over the same 25 frozen points. ``--figures DIR``
+writes step_grid.png with the Level 1 limits.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+
+from lpv_design.errors import LPVError
+
+NAME = "analyze"
+
+
+def configure(parser):
+    parser.add_argument("--controller", required=True, metavar="FILE", help="controller file")
+    parser.add_argument("--problem", choices=("f16-paper",), default="f16-paper",
+                     help="aircraft model and weights (default f16-paper)")
+    parser.add_argument("--model", metavar="FILE",
+                        help="LPV aircraft model file (input elevator, output q) instead of the "
+                             "paper polynomials")
+    parser.add_argument("--weights", metavar="FILE",
+                        help="weights file: actuator and μ weights (default params/f16_weights.yaml)")
+    parser.add_argument("--figures", metavar="DIR", help="write step_grid.png there")
+    parser.add_argument("--t-end", type=float, default=10.0, help="simulated time, s (default 10)")
+    parser.add_argument("--dt", type=float, default=0.002, help="sample time, s (default 0.002)")
+    parser.add_argument("--omega-points", type=int, default=73, help="frequencies for μ")
+    parser.add_argument("--no-mu", action="store_true", help="skip the μ evaluation")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def run(args):
+    from lpv_design.problems.f16_design import design_plant, load_weights
+    from lpv_design.synthesis.closed_loop_hq import GRID_ALT_FT, GRID_MACH, FT, hq_grid
+    from lpv_design.synthesis.dkd import default_omegas, mu_on_grid
+    from lpv_design.synthesis.dkd_io import read_controller, say
+
+    if not (args.t_end > 0 and args.dt > 0 and args.dt < args.t_end):
+        raise LPVError(f"need 0 < --dt ({args.dt}) < --t-end ({args.t_end})")
+    t0 = time.perf_counter()
+    cf = read_controller(args.controller)
+    K = cf.lft
+    weights = load_weights(args.weights)
+    if args.model:
+        from lpv_design.io import read_lft
+
+        model = read_lft(args.model).lft
+    else:
+        from lpv_design.problems.f16_pitch import paper_lpv_model
+
+        model = paper_lpv_model()
+    say("analyze", f"frozen closed loops on {len(GRID_MACH)}x{len(GRID_ALT_FT)} grid")
+    pts = hq_grid(model, weights.actuator, K, t_end=args.t_end, dt=args.dt)
+    hq = [p.as_dict() for p in pts]
+    stable = all(p.stable for p in pts)
+    misses = []
+    for p, d in zip(pts, hq):
+        if d.get("level") != 1:
+            misses.append({"mach": p.mach, "altitude_m": p.altitude_m, "level": d.get("level"),
+                           "why": d.get("level1_failures") or d.get("error")})
+    mu_peak = None
+    mu_where = None
+    if not args.no_mu:
+        plant = design_plant(model, weights)
+        names = [b.name for b in plant.scheduling_blocks]
+        blk = {b.name: b for b in plant.scheduling_blocks}
+        grid = []
+        for h_ft in GRID_ALT_FT:
+            for M in GRID_MACH:
+                phys = {"mach": M, "altitude": h_ft * FT}
+                grid.append([float(blk[n].normalize(phys[n])) for n in names])
+        say("analyze", "μ on the same frozen points")
+        g = mu_on_grid(plant, K, default_omegas(args.omega_points), points=np.array(grid))
+        mu_peak = g.peak_upper
+        mu_where = {n: float(blk[n].physical(v)) for n, v in zip(names, g.points[g.worst])}
+    figures = []
+    if args.figures:
+        import matplotlib.pyplot as plt
+
+        from lpv_design.handling_plots import plot_step_grid
+
+        d = Path(args.figures)
+        d.mkdir(parents=True, exist_ok=True)
+        cases = [{"mach": p.mach, "altitude_m": p.altitude_m, "t": p.t, "q": p.q,
+                  "assessment": p.assessment} for p in pts if p.assessment is not None]
+        if cases:
+            path = d / "step_grid.png"
+            fig = plot_step_grid(cases, path=str(path))
+            plt.close(fig)
+            figures.append(str(path))
+    return {"hq": hq, "mu_peak": mu_peak, "mu_peak_at": mu_where, "stable_everywhere": stable,
+            "level1_everywhere": not misses, "misses": misses, "controller": args.controller,
+            "controller_order": K.nstates, "figures": figures,
+            "total_time_s": time.perf_counter() - t0}

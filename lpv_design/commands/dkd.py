@@ -1,0 +1,93 @@
+"""D-K-D iteration: LPV H∞ synthesis with frequency-dependent D-scales on the uncertainty (SPEC.md §3).
+
+Builds (``--problem f16-paper``) or reads (``--plant FILE``) the weighted
+plant, runs up to ``--iterations`` D-K-D iterations (inner D-scales on Δ,
+outer constant LPV scaling on Θ from the synthesis LMIs, μ on a frozen
+scheduling grid with a full complex performance block, D-scale fit), and
+writes the controller with the lowest μ peak. Progress bar on stderr.
+``--figures DIR`` writes mu_iterations.png (first and last iteration).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+from lpv_design.errors import LPVError
+
+NAME = "dkd"
+
+
+def configure(parser):
+    from lpv_design.synthesis.dkd_io import add_problem_arguments
+
+    add_problem_arguments(parser)
+    parser.add_argument("--iterations", type=int, default=4, help="maximum iterations N (default 4)")
+    parser.add_argument("--out", required=True, metavar="FILE", help="controller file to write")
+    parser.add_argument("--figures", metavar="DIR", help="write mu_iterations.png there")
+    parser.add_argument("--grid", type=int, default=3,
+                        help="frozen scheduling points per parameter for mu (default 3)")
+    parser.add_argument("--omega-points", type=int, default=73,
+                        help="frequencies, log-spaced 1e-2..1e4 rad/s (default 73)")
+    parser.add_argument("--fit-order", type=int, default=None,
+                        help="fixed D-scale fit order (default: automatic up to --max-fit-order)")
+    parser.add_argument("--max-fit-order", type=int, default=2, help="default 2")
+    parser.add_argument("--fit-tol-db", type=float, default=1.0, help="fit tolerance, dB")
+    parser.add_argument("--delta", type=float, default=0.03, help="LPV synthesis back-off")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def run(args):
+    from lpv_design.io import write_lft
+    from lpv_design.synthesis.dkd import default_omegas, dkd
+    from lpv_design.synthesis.dkd_io import controller_trim, load_problem, say
+
+    if args.iterations < 1:
+        raise LPVError(f"--iterations={args.iterations} must be >= 1")
+    if args.grid < 1:
+        raise LPVError(f"--grid={args.grid} must be >= 1")
+    if args.omega_points < 8:
+        raise LPVError(f"--omega-points={args.omega_points} must be >= 8")
+    t0 = time.perf_counter()
+    plant, _, _, source, trim = load_problem(args)
+    say("dkd", f"plant: {plant.lft.nstates} states, blocks "
+        f"{[(b.name, b.kind, b.n_in) for b in plant.lft.blocks]}")
+    res = dkd(plant, iterations=args.iterations, omegas=default_omegas(args.omega_points),
+              n_grid=args.grid, fit_order=args.fit_order, max_fit_order=args.max_fit_order,
+              fit_tol_db=args.fit_tol_db, delta=args.delta, progress=True)
+    summary = res.summary()
+    best = res.best_iteration
+    meta = {"created_by": "lpv-design " + " ".join(sys.argv[1:]), **source,
+            "method": "D-K-D (SPEC.md section 3)", "gamma": best.gamma,
+            "mu_peak": best.mu_upper, "mu_lower": best.mu_lower, "mu_grid": res.grid_note,
+            "best_iteration": res.best, "fit_orders": best.fit_orders,
+            "mu_history": summary["mu_history"], "gamma_history": summary["gamma_history"],
+            "stop_reason": res.stop_reason}
+    K = res.controller
+    ktrim = controller_trim(trim, K)
+    write_lft(args.out, K, kind="controller", name="dkd_controller", trim=ktrim, meta=meta)
+    say("dkd", f"controller ({K.nstates} states) written to {args.out}")
+    figures = []
+    if args.figures:
+        from lpv_design.synthesis.mu_plots import plot_mu_iterations
+
+        d = Path(args.figures)
+        d.mkdir(parents=True, exist_ok=True)
+        h = res.history
+        items = {f"iteration {h[0].index}": h[0].mu.envelope}
+        if len(h) > 1:
+            items[f"iteration {h[-1].index}"] = h[-1].mu.envelope
+        p = d / "mu_iterations.png"
+        import matplotlib.pyplot as plt
+
+        fig = plot_mu_iterations(items, path=str(p),
+                                 title="μ upper/lower bound (max over the frozen grid)")
+        plt.close(fig)
+        figures.append(str(p))
+    out = {k: summary[k] for k in ("mu_history", "mu_lower_history", "gamma_history", "order",
+                                   "times_s")}
+    out.update(best_iteration=res.best, stop_reason=res.stop_reason, mu_grid=res.grid_note,
+               iterations=summary["iterations"], out=args.out, figures=figures,
+               trim_kept=ktrim is not None, total_time_s=time.perf_counter() - t0)
+    return out

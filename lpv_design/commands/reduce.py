@@ -1,0 +1,93 @@
+"""Reduce the order of a scheduled controller (balanced truncation / residualisation of K(s)).
+
+The LTI part K(s) (scheduling channels kept as inputs/outputs, so the result
+is scheduled by the same Θ) is split into stable and unstable/marginal parts;
+the unstable part is kept, the stable part is balanced and truncated or
+residualised. Reports the Hankel-singular-value bound 2Σσ_tail on
+‖K - K_r‖∞ and the closed-loop robust-performance μ peak (max over a frozen
+scheduling grid) and the largest frozen closed-loop H∞ norm before and after.
+The output file keeps the source's trim schedule and meta (plus the reduction).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from lpv_design.errors import LPVError
+
+NAME = "reduce"
+
+
+def configure(parser):
+    from lpv_design.synthesis.dkd_io import add_problem_arguments
+
+    parser.add_argument("--controller", required=True, metavar="FILE", help="controller file")
+    parser.add_argument("--order", required=True, type=int, help="target number of states")
+    parser.add_argument("--out", required=True, metavar="FILE", help="reduced controller file")
+    parser.add_argument("--method", choices=("truncate", "residualize"), default="residualize",
+                        help="balanced truncation or residualisation (default residualize: keeps "
+                             "the DC gain)")
+    add_problem_arguments(parser, required=False)
+    parser.add_argument("--grid", type=int, default=3, help="frozen points per parameter for μ")
+    parser.add_argument("--omega-points", type=int, default=73, help="frequencies for μ")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def _closed_loop_stats(plant, K, omegas, n_grid):
+    from lpv_design.synthesis.dkd import closed_loop_open, mu_on_grid
+    from lpv_design.synthesis.riccati import hinf_norm
+
+    g = mu_on_grid(plant, K, omegas, n_grid=n_grid)
+    cl = closed_loop_open(plant, K)
+    gmax = 0.0
+    for th in g.points:
+        f = cl.close({n: float(v) for n, v in zip(g.names, th)}, normalised=True)
+        if np.linalg.eigvals(f.A).real.max() >= 0:
+            gmax = float("inf")
+            break
+        gmax = max(gmax, hinf_norm(f.A, f.B, f.C, f.D))
+    return g, gmax
+
+
+def run(args):
+    from lpv_design.io import write_lft
+    from lpv_design.synthesis.controller_reduction import reduce_controller
+    from lpv_design.synthesis.dkd import default_omegas
+    from lpv_design.synthesis.dkd_io import load_problem, read_controller, say
+
+    t0 = time.perf_counter()
+    if args.grid < 1:
+        raise LPVError(f"--grid={args.grid} must be >= 1")
+    cf = read_controller(args.controller)
+    K = cf.lft
+    rep = reduce_controller(K, args.order, args.method)
+    if args.problem is None and args.plant is None:
+        args.problem = "f16-paper"
+    plant, _, _, source, _ = load_problem(args)
+    w = default_omegas(args.omega_points)
+    say("reduce", f"{K.nstates} -> {rep.order_after} states ({rep.n_unstable} unstable/marginal "
+        f"kept), bound 2*sum(tail hsv) = {rep.error_bound:.4g}; closed-loop μ before/after")
+    before, gb = _closed_loop_stats(plant, K, w, args.grid)
+    after, ga = _closed_loop_stats(plant, rep.controller, w, args.grid)
+    meta = dict(cf.meta or {})
+    meta.update({"created_by": "lpv-design " + " ".join(sys.argv[1:]),
+                 "reduced_from": {"file": args.controller, "order": K.nstates,
+                                  "mu_peak": before.peak_upper},
+                 "reduction": {"method": args.method, "hsv": rep.hsv.tolist(),
+                               "error_bound": rep.error_bound, "n_unstable_kept": rep.n_unstable},
+                 "mu_peak": after.peak_upper, "mu_grid_points": int(len(after.points))})
+    write_lft(args.out, rep.controller, kind="controller", name=f"{cf.name}_r{rep.order_after}",
+              trim=cf.trim, meta=meta)
+    say("reduce", f"reduced controller written to {args.out}")
+    return {"order": rep.order_after, "order_before": rep.order_before,
+            "mu_peak_before": before.peak_upper, "mu_peak_after": after.peak_upper,
+            "mu_lower_before": before.peak_lower, "mu_lower_after": after.peak_lower,
+            "stable_after": after.all_stable,
+            "gamma_frozen_before": gb, "gamma_frozen_after": ga,
+            "error_bound": rep.error_bound, "hsv": rep.hsv.tolist(),
+            "n_unstable_kept": rep.n_unstable, "method": args.method, "out": args.out,
+            "trim_kept": cf.trim is not None, "plant": source,
+            "total_time_s": time.perf_counter() - t0}

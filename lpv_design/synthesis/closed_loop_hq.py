@@ -1,0 +1,169 @@
+"""Frozen linear closed loops of a scheduled pitch-rate controller and their handling qualities.
+
+At a flight condition (Mach, altitude) the LPV aircraft model, the actuator
+and the scheduled controller are frozen and connected (the controller sees
+``[pitch_rate_cmd, pitch_rate]`` and commands ``elevator_cmd``; the actuator
+turns the command into the deflection ``elevator`` of the aircraft model;
+``pitch_rate`` = the model's ``q``, no noise). A unit pitch-rate command step
+is simulated exactly (zero-order-hold discretisation of the continuous loop,
+which is exact for a step) and rated with :mod:`lpv_design.handling`.
+
+Closed loop, states ``[x_aircraft, x_actuator, x_controller]``::
+
+    x_a' = A_a x_a + B_a de,            q  = C_a x_a + D_a de
+    x_c' = A_c x_c + B_c u,             de = C_c x_c          (strictly proper actuator)
+    x_k' = A_k x_k + B_k [r; q],        u  = C_k x_k + D_k [r; q]
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+
+from lpv_design.errors import LPVError
+
+__all__ = ["frozen_closed_loop", "step_response", "GRID_MACH", "GRID_ALT_FT", "hq_grid", "FT"]
+
+FT = 0.3048
+GRID_MACH = (0.4, 0.5, 0.6, 0.7, 0.8)
+GRID_ALT_FT = (5000.0, 10000.0, 15000.0, 20000.0, 25000.0)
+
+
+def _mats(sys_):
+    return tuple(np.atleast_2d(np.asarray(m, float)) for m in (sys_.A, sys_.B, sys_.C, sys_.D))
+
+
+def frozen_closed_loop(model, actuator, controller, mach, altitude_m):
+    """``(A, B, C, D)`` from the command ``r`` [rad/s] to ``q`` [rad/s] at a flight condition.
+
+    Parameters
+    ----------
+    model : LFTSystem
+        LPV aircraft with input ``elevator`` [rad], output ``q`` [rad/s], scheduling
+        blocks ``mach`` and ``altitude`` (physical units).
+    actuator : (num, den)
+        Strictly proper actuator transfer function (e.g. the weights file's).
+    controller : LFTSystem
+        Inputs ``[pitch_rate_cmd, pitch_rate]``, output ``elevator_cmd``.
+    mach, altitude_m : float
+
+    Returns
+    -------
+    tuple of ndarray and the frozen controller's A (for its poles).
+    """
+    import control
+
+    vals = {"mach": float(mach), "altitude": float(altitude_m)}
+    ac = model.select(outputs=["q"], inputs=["elevator"]).evaluate(
+        {k: v for k, v in vals.items() if k in {b.name for b in model.scheduling_blocks}})
+    kin = [s.name for s in controller.inputs]
+    if kin != ["pitch_rate_cmd", "pitch_rate"] or [s.name for s in controller.outputs] != ["elevator_cmd"]:
+        raise LPVError(f"controller must have inputs ['pitch_rate_cmd', 'pitch_rate'] and output "
+                       f"['elevator_cmd'], got {kin} -> {[s.name for s in controller.outputs]}")
+    K = controller.evaluate({k: v for k, v in vals.items()
+                             if k in {b.name for b in controller.scheduling_blocks}})
+    act = control.tf2ss(*actuator)
+    Aa, Ba, Ca, Da = _mats(ac)
+    Ac, Bc, Cc, Dc = _mats(act)
+    if np.abs(Dc).max() > 0:
+        raise LPVError(f"actuator must be strictly proper, got D = {Dc.tolist()}")
+    Ak, Bk, Ck, Dk = _mats(K)
+    na, nc, nk = Aa.shape[0], Ac.shape[0], Ak.shape[0]
+    Bk1, Bk2 = Bk[:, :1], Bk[:, 1:2]
+    Dk1, Dk2 = Dk[:, :1], Dk[:, 1:2]
+    Cq_a, Cq_c = Ca, Da @ Cc              # q = Cq_a x_a + Cq_c x_c
+    A = np.zeros((na + nc + nk,) * 2)
+    A[:na, :na] = Aa
+    A[:na, na:na + nc] = Ba @ Cc
+    A[na:na + nc, :na] = Bc @ Dk2 @ Cq_a
+    A[na:na + nc, na:na + nc] = Ac + Bc @ Dk2 @ Cq_c
+    A[na:na + nc, na + nc:] = Bc @ Ck
+    A[na + nc:, :na] = Bk2 @ Cq_a
+    A[na + nc:, na:na + nc] = Bk2 @ Cq_c
+    A[na + nc:, na + nc:] = Ak
+    B = np.vstack([np.zeros((na, 1)), Bc @ Dk1, Bk1])
+    C = np.hstack([Cq_a, Cq_c, np.zeros((1, nk))])
+    D = np.zeros((1, 1))
+    return (A, B, C, D), Ak
+
+
+def step_response(A, B, C, D, t_end=10.0, dt=0.002):
+    """Unit-step response from rest (exact ZOH discretisation), ``t`` [s] and ``y``.
+
+    Returns
+    -------
+    (t, y) : ndarray (N,), ndarray (N,)
+    """
+    n = A.shape[0]
+    N = int(round(t_end / dt)) + 1
+    M = np.zeros((n + 1, n + 1))
+    M[:n, :n] = A
+    M[:n, n:] = B
+    E = sla.expm(M * dt)
+    Ad, Bd = E[:n, :n], E[:n, n:]
+    x = np.zeros((n, 1))
+    y = np.empty(N)
+    for k in range(N):
+        y[k] = (C @ x + D).item()
+        x = Ad @ x + Bd
+    return np.arange(N) * dt, y
+
+
+@dataclass(frozen=True)
+class HQPoint:
+    """One grid point: flight condition, response, assessment (or an error)."""
+
+    mach: float
+    altitude_m: float
+    stable: bool
+    t: np.ndarray
+    q: np.ndarray
+    assessment: object
+    error: str | None = None
+
+    def as_dict(self):
+        d = {"mach": self.mach, "altitude_m": self.altitude_m, "stable": self.stable}
+        if self.assessment is not None:
+            m = self.assessment.metrics
+            d.update(t1=m.t1, dq2_dq1=m.dq2_dq1, dt=m.dt, level=self.assessment.level,
+                     vt_fps=self.assessment.vt_fps,
+                     margins={f"{c.name}_{c.kind}_L{c.level}": c.margin
+                              for c in self.assessment.checks if c.level == 1},
+                     level1_failures=[c.describe() for c in self.assessment.checks
+                                      if c.level == 1 and not c.passed])
+        else:
+            d.update(t1=None, dq2_dq1=None, dt=None, level=None, error=self.error)
+        return d
+
+
+def hq_grid(model, actuator, controller, machs=GRID_MACH, alts_ft=GRID_ALT_FT, t_end=10.0,
+            dt=0.002):
+    """Step responses and handling-quality levels of the frozen closed loops on a grid.
+
+    Returns
+    -------
+    list of HQPoint
+    """
+    from lpv_design.errors import DataError
+    from lpv_design.handling import handling_qualities
+
+    out = []
+    for h_ft in alts_ft:
+        for M in machs:
+            h_m = h_ft * FT
+            (A, B, C, D), _ = frozen_closed_loop(model, actuator, controller, M, h_m)
+            ev = np.linalg.eigvals(A)
+            stable = bool(ev.real.max() < 0)
+            if not stable:
+                out.append(HQPoint(M, h_m, False, np.zeros(0), np.zeros(0), None,
+                                   f"unstable closed loop (max Re eig {ev.real.max():.4g})"))
+                continue
+            t, q = step_response(A, B, C, D, t_end, dt)
+            try:
+                a = handling_qualities(t, q, M, h_m, t_step=0.0)
+                out.append(HQPoint(M, h_m, True, t, q, a))
+            except DataError as exc:
+                out.append(HQPoint(M, h_m, True, t, q, None, str(exc)))
+    return out

@@ -1,0 +1,192 @@
+"""D-K-D iteration (lpv_design/synthesis/dkd.py) and the dkd / reduce commands."""
+
+import json
+
+import numpy as np
+import pytest
+
+from lpv_design.errors import LPVError, SynthesisError
+from lpv_design.lft import Block, LFTSystem
+from lpv_design.synthesis.dfit import fit_scaling
+from lpv_design.synthesis.dkd import (common_dscales, dkd, mu_on_grid, performance_block,
+                                      scale_plant, theta_grid)
+from lpv_design.synthesis.mu import frequency_response, mu_sweep
+from lpv_design.synthesis.plant import GeneralizedPlant, open_uncertainty
+
+
+def tiny_plant(wu=0.5):
+    """1-state scheduled plant, input multiplicative complex uncertainty, 2 perf outputs.
+
+    x' = (-1 + 0.8 th) x + (u + w_D) + d ;  z_D = wu u ;  e = [x, 0.2 u] ; y = x + 0.1 n
+    channels: inputs [w_th, w_D, d, n, u], outputs [z_th, z_D, e1, e2, y]
+    """
+    A = [[-1.0]]
+    B = [[0.8, 1.0, 1.0, 0.0, 1.0]]
+    C = [[1.0], [0.0], [1.0], [0.0], [1.0]]
+    D = np.zeros((5, 5))
+    D[1, 4] = wu
+    D[3, 4] = 0.2
+    D[4, 3] = 0.1
+    blocks = (Block.scheduling("th", 0.0, 1.0), Block.uncertainty("unc", "complex_scalar", 1))
+    lft = LFTSystem(A, B, C, D, blocks, ["d", "n", "u"], ["e1", "e2", "y"])
+    return GeneralizedPlant(lft, ["d", "n"], ["u"], ["e1", "e2"], ["y"])
+
+
+W = np.logspace(-2, 3, 40)
+
+
+def _fit(order=2):
+    mag = 2.0 * np.sqrt((1 + (W / 0.5) ** 2) / (1 + (W / 5.0) ** 2))
+    return fit_scaling(W, mag, order=order)
+
+
+def test_theta_grid():
+    g = theta_grid(2, 3)
+    assert g.shape == (9, 2)
+    assert {tuple(p) for p in g} == {(a, b) for a in (-1, 0, 1) for b in (-1, 0, 1)}
+    with pytest.raises(LPVError, match="n=0"):
+        theta_grid(2, 0)
+
+
+@pytest.mark.parametrize("order", [0, 2])
+def test_scaled_plant_equals_pointwise_scaling(order):
+    gp = tiny_plant()
+    f = _fit(order)
+    sp = scale_plant(gp, {"unc": f})
+    assert sp.lft.nstates == gp.lft.nstates + 2 * order
+    assert [b.name for b in sp.lft.blocks] == ["th", "unc"]
+    for th in (-1.0, 0.3):
+        P = open_uncertainty(gp.ordered()).close({"th": th}, normalised=True)
+        S = open_uncertainty(sp.ordered()).close({"th": th}, normalised=True)
+        FP = frequency_response((P.A, P.B, P.C, P.D), W)
+        FS = frequency_response((S.A, S.B, S.C, S.D), W)
+        h = np.polyval(f.num, 1j * W) / np.polyval(f.den, 1j * W)
+        expect = FP.copy()
+        expect[:, 0, :] *= h[:, None]          # Delta output row (z_D) times h
+        expect[:, :, 0] /= h[:, None]          # Delta input column (w_D) divided by h
+        assert np.abs(FS - expect).max() <= 1e-9 * max(1.0, np.abs(expect).max())
+
+
+def test_scale_plant_rejects_unknown_block():
+    with pytest.raises(SynthesisError, match="uncertainty blocks"):
+        scale_plant(tiny_plant(), {"nope": _fit(0)})
+
+
+def _static_controller(gp, k=-2.0):
+    """u = k y, scheduled by th through a zero-gain channel (blocks must match the plant)."""
+    D = np.zeros((2, 2))
+    D[1, 1] = k
+    return LFTSystem(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), D,
+                     (gp.scheduling_blocks[0],), ["y"], ["u"])
+
+
+def test_mu_on_grid_matches_direct_sweep_and_common_d():
+    gp = tiny_plant()
+    K = _static_controller(gp)
+    g = mu_on_grid(gp, K, W, n_grid=3)
+    assert g.all_stable and g.centre == 1 and len(g.points) == 3
+    # independent: close by hand at th = -1 (x' = (-1.8 + k) x + ...) and sweep
+    k = -2.0
+    a = -1.0 - 0.8 + k
+    # inputs [w_D, d, n] -> outputs [z_D, e1, e2]; u = k (x + 0.1 n)
+    A = [[a]]
+    B = [[1.0, 1.0, 0.1 * k]]
+    C = [[0.5 * k], [1.0], [0.2 * k]]
+    D = [[0.0, 0.0, 0.5 * 0.1 * k], [0.0, 0.0, 0.0], [0.0, 0.0, 0.2 * 0.1 * k]]
+    F = frequency_response((np.array(A), np.array(B), np.array(C), np.array(D)), W)
+    r = mu_sweep(F, W, [("complex_scalar", 1), performance_block(gp)])
+    assert np.allclose(g.results[0].upper, r.upper, rtol=1e-6)
+    assert np.allclose(g.envelope.upper, np.max([x.upper for x in g.results], axis=0))
+    assert g.peak_upper == pytest.approx(max(x.peak_upper for x in g.results))
+    assert np.all(g.envelope.lower <= g.envelope.upper * (1 + 1e-9))
+    # common D over the grid >= mu; on a single point it equals the mu upper bound
+    Dc, beta = common_dscales(g, gp)
+    assert np.all(beta >= g.envelope.upper * (1 - 1e-6))
+    g1 = mu_on_grid(gp, K, W, points=[[0.5]])
+    D1, b1 = common_dscales(g1, gp)
+    assert np.allclose(b1, g1.envelope.upper, rtol=1e-4)
+
+
+def test_mu_on_grid_flags_unstable_points():
+    gp = tiny_plant()
+    K = _static_controller(gp, k=+1.5)     # x' = (-1 + 0.8 th + 1.5) x: unstable for th > -0.6
+    g = mu_on_grid(gp, K, W, n_grid=3)
+    assert not g.all_stable and g.envelope is None
+    assert list(g.stable) == [True, False, False]
+    assert np.isinf(g.peak_upper)
+
+
+def test_dkd_two_iterations_tiny():
+    gp = tiny_plant()
+    res = dkd(gp, iterations=2, omegas=W, n_grid=3, max_fit_order=1)
+    h = res.history
+    assert 1 <= len(h) <= 2
+    for it in h:
+        assert it.mu_lower <= it.mu_upper * (1 + 1e-9)
+        assert it.mu_upper <= it.gamma * (1 + 1e-3)       # mu <= LPV certificate
+        assert it.controller_order == gp.lft.nstates + 2 * sum(it.fit_orders.values())
+        assert it.times_s["total"] >= it.times_s["synthesis"] > 0
+    assert h[0].fit_orders == {}
+    assert res.best_iteration.mu_upper == min(it.mu_upper for it in h)
+    # monotone where claimed: every iteration before the last decreased mu
+    for a, b in zip(h[:-2], h[1:-1]):
+        assert b.mu_upper < a.mu_upper
+    if len(h) == 2 and "no longer decreases" not in res.stop_reason:
+        assert h[1].mu_upper < h[0].mu_upper
+    s = res.summary()
+    assert set(s) >= {"mu_history", "mu_lower_history", "gamma_history", "order", "times_s"}
+    assert len(s["mu_history"]) == len(h)
+    assert res.controller.blocks == gp.scheduling_blocks
+
+
+def test_dkd_needs_uncertainty():
+    gp = tiny_plant()
+    lft = gp.lft.close({"unc": 0.0})
+    with pytest.raises(SynthesisError, match="no uncertainty"):
+        dkd(GeneralizedPlant(lft, ["d", "n"], ["u"], ["e1", "e2"], ["y"]), iterations=1)
+    with pytest.raises(LPVError, match="iterations"):
+        dkd(gp, iterations=0)
+
+
+def test_cli_dkd_and_reduce_on_plant_file(tmp_path, capsys):
+    from lpv_design.cli import main
+    from lpv_design.io import read_lft
+    from lpv_design.synthesis.plant import write_plant
+
+    pf = tmp_path / "tiny.yaml"
+    write_plant(pf, tiny_plant())
+    kf = tmp_path / "k.yaml"
+    rc = main(["dkd", "--plant", str(pf), "--iterations", "2", "--out", str(kf),
+               "--omega-points", "30", "--max-fit-order", "1", "--figures", str(tmp_path / "f"),
+               "--json"])
+    assert rc in (0, None)
+    out = json.loads(capsys.readouterr().out)
+    assert set(out) >= {"mu_history", "mu_lower_history", "gamma_history", "order", "times_s"}
+    assert (tmp_path / "f" / "mu_iterations.png").stat().st_size > 1000
+    k = read_lft(kf)
+    assert k.kind == "controller" and k.lft.nstates == out["order"]
+    assert k.meta["mu_peak"] == pytest.approx(min(out["mu_history"]))
+    # reduce to the plant order (1 state) and report mu before/after
+    rf = tmp_path / "kr.yaml"
+    rc = main(["reduce", "--controller", str(kf), "--order", "1", "--out", str(rf),
+               "--plant", str(pf), "--omega-points", "30", "--json"])
+    assert rc in (0, None)
+    r = json.loads(capsys.readouterr().out)
+    assert r["order"] == 1 and read_lft(rf).lft.nstates == 1
+    assert r["mu_peak_before"] == pytest.approx(k.meta["mu_peak"], rel=1e-6)
+    assert np.isfinite(r["mu_peak_after"]) or not r["stable_after"]
+
+
+@pytest.mark.slow
+def test_f16_dkd_paper_model(tmp_path):
+    """Full F-16 D-K-D (several minutes): mu decreases from iteration 1."""
+    from lpv_design.problems.f16_design import design_plant
+    from lpv_design.problems.f16_pitch import paper_lpv_model
+
+    gp = design_plant(paper_lpv_model())
+    res = dkd(gp, iterations=4)
+    h = res.history
+    assert len(h) >= 2
+    assert res.best_iteration.mu_upper < h[0].mu_upper
+    for it in h:
+        assert it.mu_upper <= it.gamma * (1 + 1e-3)
