@@ -343,7 +343,8 @@ def certificate_at(prob, g, points, max_iter=200, margin=1e-9, forms=None, start
         if res.status != 0:
             raise ValidationSolverError(f"cutting-plane LP failed at g={g:.6g}: {res.message}")
         ub = -res.fun
-        if ub <= margin:
+        if ub <= 10 * margin:
+            # no multiplier reaches a margin distinguishable from rounding: no certificate
             return False, best[1], evals
         mu = res.x[:m]
         val, sg = evaluate(mu)
