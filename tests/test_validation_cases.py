@@ -19,3 +19,16 @@ def test_case_verdict(case):
         # the data are explained by an explicit witness at level <= 1 everywhere
         assert np.all(res.gamma_upper <= 1.0 + res.tol), np.max(res.gamma_upper)
         assert not res.inconclusive.any()
+
+
+_NL_RECORDS = {}
+
+
+@pytest.mark.parametrize("case", cases.NL_CASES, ids=[c["id"] for c in cases.NL_CASES])
+def test_nonlinear_plant_case_verdict(case):
+    res, _ = cases.run_nl_case(case, _NL_RECORDS)
+    assert res.invalidated == case["expect"], (case["id"], case["why"], res.gamma_max)
+    if case["expect"]:
+        assert res.gamma_max > 1.1
+    else:
+        assert np.all(res.gamma_upper <= 1.0 + res.tol)

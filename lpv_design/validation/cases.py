@@ -292,3 +292,131 @@ def write_run_bag(path, delta=None, *, seed=1, storage="mcap", alter=None, n_per
                           pitch_rate=rec["y"], elevator_cmd=elevator_trim + rec["u"])
     write_bag(path, sig, storage=storage, t_origin_ns=1_765_000_000_000_000_000)
     return rec
+
+
+# ---------------------------------------------------------------------------
+# cases on data from the nonlinear F-16 plant (sim_nodes.models.f16_sim)
+# ---------------------------------------------------------------------------
+def nonlinear_record(effectiveness=1.2, *, mach=0.6, altitude_m=ALT0_M, dt=0.01, period=1000,
+                     n_periods=6, bins=None, amplitude=np.deg2rad(0.5), noise_std=2e-4, seed=1):
+    """Multisine run of the nonlinear F-16 (RK4, 20.2 rad/s actuator with limits) from trim.
+
+    The commanded deviation from trim is multiplied by ``effectiveness``
+    (1.2 = +20 % elevator effectiveness, applied at the actuator input).
+    Sample k: command ``c_k`` (held for the step), measurement ``q_k`` taken
+    before the step, plus seeded white noise.
+
+    Returns
+    -------
+    dict
+        ``t, u`` (command deviation, rad), ``y`` (q, rad/s), ``mach``, ``altitude``,
+        ``elevator_trim``, ``trim`` (TrimPoint), ``dt``, ``period``.
+    """
+    from sim_nodes.models.f16_sim import F16Plant
+
+    bins = np.arange(1, 61) if bins is None else np.asarray(bins)
+    from lpv_design.validation.frequency import multisine
+
+    m = multisine(period, dt, bins, amplitude, seed=seed, n_periods=n_periods)
+    plant, tp = F16Plant.trimmed(mach, altitude_m, dt=dt)
+    n = m.size
+    q = np.empty(n)
+    ma = np.empty(n)
+    h = np.empty(n)
+    for k in range(n):
+        q[k] = plant.x[3]
+        ma[k] = plant.mach
+        h[k] = plant.altitude_m
+        plant.step(tp.elevator_rad + effectiveness * m[k])
+    rng = np.random.default_rng(seed + 1000)
+    return {"t": dt * np.arange(n), "u": m, "y": q + noise_std * rng.standard_normal(n),
+            "mach": ma, "altitude": h, "elevator_trim": tp.elevator_rad, "trim": tp, "dt": dt,
+            "period": period}
+
+
+def linearised_f16_model(mach=0.6, altitude_m=ALT0_M, dt=0.01, airframe=None):
+    """Discrete LFT of the linearised nonlinear F-16 + actuator, with ``elevator_eff``.
+
+    Matches the simulation's sampling: airframe ZOH-discretised with the
+    actuator deflection held over each step; actuator
+    ``d_{k+1} = a d_k + (1 - a) c_k`` with ``a = exp(-20.2 dt)``;
+    ``y_k = q_k``. The block ``elevator_eff`` multiplies the command
+    deviation (input multiplicative, normalised: delta = 0.2 is +20 %).
+
+    Parameters
+    ----------
+    airframe : (A, B_de) continuous, optional
+        Replace the linearisation (e.g. by another model: "wrong model" cases).
+    """
+    from sim_nodes.models.f16 import STATE_NAMES
+
+    if airframe is None:
+        from sim_nodes.models.f16 import F16Model
+        from sim_nodes.models.f16_trim import linearize, trim_level
+
+        model = F16Model(0.30)
+        tp = trim_level(model, mach=mach, altitude_m=altitude_m)
+        lin = linearize(model, tp)
+        A = np.asarray(lin.A)
+        B = np.asarray(lin.B)[:, [lin.input_index["elevator"]]]
+        iq = STATE_NAMES.index("q")
+        states = list(STATE_NAMES)
+    else:
+        A, B = (np.asarray(a, float) for a in airframe)
+        iq = 1
+        states = [f"s{i}" for i in range(A.shape[0])]
+    n = A.shape[0]
+    Ad, Bd = zoh(A, B, dt)
+    a = float(np.exp(-20.2 * dt))
+    nA = np.zeros((n + 1, n + 1))
+    nA[:n, :n] = Ad
+    nA[:n, n:] = Bd
+    nA[n, n] = a
+    nB = np.zeros((n + 1, 2))
+    nB[n, :] = 1 - a
+    nC = np.zeros((2, n + 1))
+    nC[1, iq] = 1.0
+    nD = np.array([[0.0, 1.0], [0.0, 0.0]])
+    return LFTSystem(nA, nB, nC, nD, (Block.uncertainty("elevator_eff", "real_scalar"),),
+                     (Signal("elevator", "rad"),), (Signal("q", "rad/s"),),
+                     tuple(states) + ("elevator_deflection",), dt)
+
+
+def paper_airframe(mach=0.6, altitude_ft=15000.0):
+    """(A, B) of the paper's short-period polynomial model (states alpha, q)."""
+    A, B, _, _ = f16_pitch.short_period_matrices(f16_pitch.paper_coefficients(mach, altitude_ft))
+    return A, B
+
+
+#: Cases on nonlinear-plant data (F-16 RK4 + actuator at M 0.6, 4572 m). ``eff``: elevator
+#: effectiveness of the data; ``model``: "lin" = linearisation of the nonlinear plant,
+#: "paper" = paper short-period polynomials (a different airframe model).
+NL_CASES = (
+    dict(id="N1", data="nonlinear, +20 % elevator eff.", eff=1.2, model="lin", gain=2.0,
+         bound=0.2, expect=False, why="true perturbation on the boundary"),
+    dict(id="N2", data="nonlinear, +20 % elevator eff.", eff=1.2, model="lin", gain=2.0,
+         bound=0.0, expect=True, why="perturbation outside the set"),
+    dict(id="N3", data="nonlinear, +20 % elevator eff.", eff=1.2, model="lin", gain=2.0,
+         bound=0.15, expect=True, why="perturbation outside the set (15 % < 20 %)"),
+    dict(id="N4", data="nonlinear, +20 % elevator eff.", eff=1.2, model="paper", gain=2.0,
+         bound=0.2, expect=True, why="altered dynamics (paper polynomial airframe)"),
+    dict(id="N5", data="nonlinear, nominal", eff=1.0, model="lin", gain=1.0, bound=0.0,
+         expect=False, why="nominal plant, linearised model, consistent noise bound"),
+    dict(id="N6", data="nonlinear, nominal", eff=1.0, model="lin", gain=0.2, bound=0.0,
+         expect=True, why="inconsistent noise bound"),
+)
+
+
+def run_nl_case(case, records=None, alpha=1e-3):
+    """Run one nonlinear-plant case (``records``: cache dict eff -> FrequencyData)."""
+    from lpv_design.validation import frequency as F
+
+    records = {} if records is None else records
+    if case["eff"] not in records:
+        rec = nonlinear_record(case["eff"])
+        records[case["eff"]] = F.frequency_data(rec["u"], rec["y"], rec["dt"], rec["period"], 1)
+    fd = records[case["eff"]]
+    airframe = paper_airframe() if case["model"] == "paper" else None
+    fm = F.frozen_model(linearised_f16_model(airframe=airframe), {})
+    ww = case["gain"] * F.noise_coverage(fd.omega.size, alpha) * F.smooth_sigma(fd.sigma_Y)
+    return F.validate(fm, fd, wdelta=case["bound"], wnoise=ww), fd
