@@ -18,13 +18,13 @@ demo: $(STAMP)
 	$(VENV)/bin/lpv-design demo
 
 test: $(STAMP)
-	$(PY) -m pytest -q
+	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q
 
 test-all: $(STAMP)
 	$(PY) -m pytest -q -m ""
 
 bench: $(STAMP)
-	$(PY) bench/run_all.py
+	OPENBLAS_NUM_THREADS=1 $(PY) bench/run_all.py
 
 clean:
 	rm -rf build
