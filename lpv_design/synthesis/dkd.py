@@ -205,7 +205,8 @@ class GridMu:
         Normalised θ of the grid points (block order of ``names``).
     names : tuple of str
     peaks_upper, peaks_lower : ndarray, shape (N,)
-        Peak μ bounds per grid point (inf when unstable).
+        Peak μ bounds per grid point over the frequency grid *and* ω = ∞ (the
+        closed-loop feed-through D, see ``inf_upper``); inf when unstable.
     stable : ndarray of bool, shape (N,)
     centre : int or None
         Index of θ = 0 in ``points`` (if on the grid).
@@ -225,6 +226,7 @@ class GridMu:
     times_s: float
     results: tuple = field(repr=False, default=())
     responses: tuple = field(repr=False, default=())
+    inf_upper: np.ndarray = field(repr=False, default=None)
 
     @property
     def peak_upper(self):
@@ -275,7 +277,7 @@ def mu_on_grid(plant: GeneralizedPlant, controller: LFTSystem, omegas=None, n_gr
     -------
     GridMu
     """
-    from lpv_design.synthesis.mu import MuResult, frequency_response, mu_sweep
+    from lpv_design.synthesis.mu import MuResult, frequency_response, mu_bounds, mu_sweep
 
     t0 = time.perf_counter()
     w = default_omegas() if omegas is None else np.asarray(omegas, float).reshape(-1)
@@ -288,23 +290,27 @@ def mu_on_grid(plant: GeneralizedPlant, controller: LFTSystem, omegas=None, n_gr
                        f"{pts.shape}")
     unc = [b for b in plant.uncertainty_blocks]
     blocks = unc + [performance_block(plant)]
-    results, pu, pl, stab, resp = [], [], [], [], []
+    results, pu, pl, stab, resp, pinf_u = [], [], [], [], [], []
     for th in pts:
         f = cl.close({nm: float(v) for nm, v in zip(names, th)}, normalised=True) if names else cl
         ev = np.linalg.eigvals(f.A) if f.nstates else np.zeros(0)
         if ev.size and ev.real.max() >= -1e-9:
             results.append(None)
             resp.append(None)
+            pinf_u.append(np.inf)
             pu.append(np.inf)
             pl.append(np.inf)
             stab.append(False)
             continue
         F = frequency_response((f.A, f.B, f.C, f.D), w)
         r = mu_sweep(F, w, blocks, lower=lower)
+        # omega -> infinity: the closed loop's feed-through (not on any finite grid)
+        pinf = mu_bounds(f.D, blocks, lower=lower)
         results.append(r)
         resp.append(F)
-        pu.append(r.peak_upper)
-        pl.append(r.peak_lower)
+        pinf_u.append(pinf.upper)
+        pu.append(max(r.peak_upper, pinf.upper))
+        pl.append(max(r.peak_lower, pinf.lower))
         stab.append(True)
     pu, pl, stab = np.array(pu), np.array(pl), np.array(stab)
     centre = None
@@ -325,7 +331,7 @@ def mu_on_grid(plant: GeneralizedPlant, controller: LFTSystem, omegas=None, n_gr
     return GridMu(envelope=env, points=pts, names=names, peaks_upper=pu, peaks_lower=pl,
                   stable=stab, centre=centre, worst=int(np.argmax(pu)),
                   times_s=time.perf_counter() - t0, results=tuple(results),
-                  responses=tuple(resp))
+                  responses=tuple(resp), inf_upper=np.array(pinf_u))
 
 
 # --------------------------------------------------------------------------- iteration
@@ -344,7 +350,7 @@ class DKDIteration:
     mu_upper_centre : float
         Peak upper bound at θ = 0 (nan if the centre is not on the grid).
     mu_peak_omega : float
-        rad/s.
+        rad/s (``inf`` when the peak is the feed-through value at ω = ∞).
     worst_theta : dict
         Normalised θ of the grid point with the largest peak.
     controller_order : int
@@ -379,7 +385,10 @@ class DKDIteration:
     def as_dict(self):
         return {"index": self.index, "gamma": self.gamma, "gamma_opt": self.gamma_opt,
                 "mu_upper": self.mu_upper, "mu_lower": self.mu_lower,
-                "mu_upper_centre": self.mu_upper_centre, "mu_peak_omega": self.mu_peak_omega,
+                "mu_upper_centre": self.mu_upper_centre,
+                # JSON has no infinity: a peak at omega = inf (feed-through) is reported as null
+                "mu_peak_omega": None if np.isinf(self.mu_peak_omega) else self.mu_peak_omega,
+                "mu_peak_at_infinity": bool(np.isinf(self.mu_peak_omega)),
                 "worst_theta": self.worst_theta, "controller_order": self.controller_order,
                 "fit_orders": dict(self.fit_orders), "fit_errors_db": dict(self.fit_errors_db),
                 "times_s": dict(self.times_s), "retries": list(self.retries)}
@@ -605,7 +614,8 @@ def dkd(plant: GeneralizedPlant, iterations=4, omegas=None, n_grid=3, fit_order=
         it_rec = DKDIteration(
             index=it, gamma=float(res.gamma), gamma_opt=float(res.gamma_opt),
             mu_upper=gmu.peak_upper, mu_lower=gmu.peak_lower,
-            mu_upper_centre=gmu.centre_peak_upper, mu_peak_omega=env.peak_omega,
+            mu_upper_centre=gmu.centre_peak_upper, mu_peak_omega=(float('inf') if gmu.inf_upper.max() > env.peak_upper
+                           else env.peak_omega),
             worst_theta=dict(zip(gmu.names, gmu.points[gmu.worst].tolist())),
             controller_order=K.nstates, fit_orders={k: f.order for k, f in fits.items()},
             fit_errors_db={k: float(f.max_err_db) for k, f in fits.items()},
