@@ -43,8 +43,10 @@ def configure(parser):
                              "SPEC.md single-gamma form (||Theta|| <= 1/gamma)")
     parser.add_argument("--method", choices=("sdp", "bisection"), default=None,
                         help="gamma minimisation (default sdp; bisection for spec)")
-    parser.add_argument("--max-pole", type=float, default=2000.0,
-                        help="largest allowed |pole| of the frozen controller, rad/s (default 2000)")
+    parser.add_argument("--max-pole", type=float, default=3000.0,
+                        help="largest allowed |pole| of the frozen controller, rad/s (default 3000, "
+                             "see docs/synthesis.md: implementable at 100-400 Hz with exact ZOH "
+                             "discretisation)")
     parser.add_argument("--grid", type=int, default=9, help="verification grid points per parameter")
     parser.add_argument("--no-verify", action="store_true", help="skip the verification")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
