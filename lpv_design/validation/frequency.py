@@ -870,13 +870,15 @@ def gamma_sdp(forms, structure=None, rtol=1e-4, reuse=True, lower=None, upper=No
     if sum(b.n_xi for b in structure) != forms.Lxi.shape[1]:
         raise ValueError("structure does not match the number of uncertainty channels")
     nf = forms.Lxi.shape[0]
-    if upper is None or witness:
-        up, deltas = (structured_witness(forms, structure) if witness
-                      else (np.full(nf, np.inf), ()))
-    else:
-        up, deltas = np.asarray(upper, float), ()
+    deltas = ()
     if upper is not None:
-        up = np.minimum(up, upper)
+        up = np.asarray(upper, float).copy()
+    elif witness:
+        # explicit witness from the projected full-block witness and zero (no random
+        # starts): a tight upper bracket for the bisection
+        up, deltas = structured_witness(forms, structure, n_starts=0)
+    else:
+        up = np.full(nf, np.inf)
     if lower is None:
         lower = np.zeros(nf)
     terms = _terms(forms, structure)
@@ -893,13 +895,42 @@ def gamma_sdp(forms, structure=None, rtol=1e-4, reuse=True, lower=None, upper=No
                                                 f"gamma^2 = {hi:.3g}; data inconsistent with any level")
         lo = float(lower[f]) ** 2 * (1 - 10 * rtol)
         gam[f] = math.sqrt(_bisect(cert, f, lo, hi, rtol))
+    if witness:
+        # random restarts only where the witness is not yet at the certified level
+        open_ = np.where(up > gam * (1 + 1e-3))[0]
+        if open_.size:
+            sub = _Forms(forms.Lxi[open_], forms.Leta[open_], forms.Lw[open_], forms.structure)
+            wl, dl = structured_witness(sub, structure, n_starts=2, target=gam[open_], seed=1)
+            deltas = list(deltas)
+            for j, f in enumerate(open_):
+                if wl[j] < up[f]:
+                    up[f] = wl[j]
+                    deltas[f] = dl[j]
+            deltas = tuple(deltas)
     name = "full-block-sdp" if (len(structure) == 1 and structure[0].kind == "complex_full") \
         else "structured-sdp"
     return GammaResult(np.asarray([]), gam, np.maximum(up, gam), name,
                        time.perf_counter() - t0, deltas, cert.n_solves, cert.n_failed)
 
 
-def structured_witness(forms, structure, n_starts=1, seed=0):
+def _projected_full_witness(forms, structure):
+    """Level of the full-block witness projected on the structure (a valid candidate)."""
+    full = gamma_full_block(forms)
+    slices = []
+    i0 = j0 = 0
+    for b in structure:
+        slices.append((b, slice(i0, i0 + b.n_xi), slice(j0, j0 + b.n_eta)))
+        i0, j0 = i0 + b.n_xi, j0 + b.n_eta
+    out = np.empty(forms.Lxi.shape[0])
+    for f in range(out.size):
+        x = np.concatenate([_full_witness_xi(forms, f, full), [1.0]])
+        x = _project_structure(forms, f, x, slices)
+        lev = _level_at(forms, f, x, slices)
+        out[f] = math.sqrt(lev) if np.isfinite(lev) else np.inf
+    return out
+
+
+def structured_witness(forms, structure, n_starts=1, seed=0, target=None):
     """Explicit structured ``(Delta, w)`` reproducing the data: an upper bound on gamma.
 
     Minimises ``max(max_k ||Delta_k||, ||w||)`` over the block values
@@ -929,8 +960,9 @@ def structured_witness(forms, structure, n_starts=1, seed=0):
     for f in range(nf):
         Le, Lw = forms.Leta[f], forms.Lw[f]
         if scalar_only:
+            tg = None if target is None else float(target[f])
             lev, x = _scalar_witness(forms, f, slices, _full_witness_xi(forms, f, full), rng,
-                                     n_starts)
+                                     n_starts, tg)
             levels[f] = math.sqrt(lev) if np.isfinite(lev) else np.inf
             deltas.append(_delta_from_x(forms, f, x, slices) if x is not None else None)
             continue
@@ -1006,7 +1038,7 @@ def structured_witness(forms, structure, n_starts=1, seed=0):
     return levels, tuple(deltas)
 
 
-def _scalar_witness(forms, f, slices, xi_full, rng, n_starts):
+def _scalar_witness(forms, f, slices, xi_full, rng, n_starts, target=None):
     """Witness over the scalar block values directly (Nelder-Mead, multi-start).
 
     Parameters are ``delta_k`` (real, or real+imag for complex scalars);
@@ -1059,11 +1091,14 @@ def _scalar_witness(forms, f, slices, xi_full, rng, n_starts):
     starts = [p0, np.zeros_like(p0)] + [scale * rng.standard_normal(p0.size)
                                         for _ in range(n_starts)]
     best_val, best_p = np.inf, None
+    goal = np.inf if target is None else (target * (1 + 1e-4)) ** 2
     for p in starts:
         res = minimize(objective, p, method="Nelder-Mead",
                        options={"xatol": 1e-9, "fatol": 1e-13, "maxiter": 1500})
         if res.fun < best_val:
             best_val, best_p = float(res.fun), res.x
+        if best_val <= goal:
+            return best_val, candidate(best_p)
     # one restart from the best point (Nelder-Mead may stall at the kink of the max)
     res = minimize(objective, best_p, method="Nelder-Mead",
                    options={"xatol": 1e-10, "fatol": 1e-14, "maxiter": 1500})
@@ -1239,7 +1274,8 @@ def validate(model, data, wdelta=1.0, wnoise=None, structure="full", tol=1e-3,
             raise ValueError(f"method must be auto, eig, sdp or sdp-naive, got {method!r}")
     elif structure == "structured":
         full = gamma_full_block(forms)
-        res = gamma_sdp(forms, rtol=rtol, reuse=method != "sdp-naive", lower=full.gamma)
+        res = gamma_sdp(forms, rtol=max(rtol, tol), reuse=method != "sdp-naive",
+                        lower=full.gamma)
         notes.append(f"structured S-procedure: certified lower bound; witness gap max "
                      f"{float(np.max(res.gap)):.3g}")
     else:
