@@ -359,3 +359,39 @@ def test_f16_synthesis_verified():
     K = controller_lft(res.controller, gp)
     rep = verify_controller(gp, K, res.gamma)
     assert rep.passed, rep.as_dict()
+
+
+# ----------------------------------------------------------------------------- CLI
+def test_cli_synth_plant_file(tmp_path, capsys):
+    import json
+    from lpv_design.cli import main
+    from lpv_design.io import read_lft
+    pd = random_scheduled(3)
+    gp = plant_from_matrices(pd)
+    pfile = write_plant(tmp_path / "p.yaml", gp)
+    out = tmp_path / "k.yaml"
+    rc = main(["synth", "--plant", str(pfile), "--out", str(out), "--grid", "3", "--json"])
+    captured = capsys.readouterr()
+    assert rc == 0, captured.err
+    res = json.loads(captured.out)          # stdout is exactly one JSON object
+    assert set(res) >= {"gamma", "order", "blocks", "solve_time_s", "status", "verified"}
+    assert res["verified"]["passed"] and res["verified"]["grid_points"] == 9
+    assert "synth:" in captured.err          # progress on stderr
+    k = read_lft(out)
+    assert k.kind == "controller" and k.meta["gamma"] == pytest.approx(res["gamma"])
+    assert [b.size for b in k.lft.blocks] == list(pd.theta_sizes)
+
+
+def test_cli_synth_errors(tmp_path, capsys):
+    from lpv_design.cli import main
+    A = np.array([[1.0]])
+    pd = PlantData(A, [[1.0, 0.0]], [[1.0], [1.0]], [[0.0, 1.0], [1.0, 0.0]], (), 1, 1, 1, 1)
+    pfile = write_plant(tmp_path / "p.yaml", plant_from_matrices(pd))
+    rc = main(["synth", "--plant", str(pfile), "--out", str(tmp_path / "k.yaml")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "infeasible" in err and err.strip().count("\n") >= 0
+    bad = tmp_path / "w.yaml"
+    bad.write_text("format: f16-weights/1\n")
+    rc = main(["synth", "--problem", "f16-paper", "--weights", str(bad), "--out",
+               str(tmp_path / "k.yaml")])
+    assert rc == 2 and "reference_model: missing" in capsys.readouterr().err
