@@ -6,7 +6,10 @@ and the scheduled controller are frozen and connected (the controller sees
 turns the command into the deflection ``elevator`` of the aircraft model;
 ``pitch_rate`` = the model's ``q``, no noise). A unit pitch-rate command step
 is simulated exactly (zero-order-hold discretisation of the continuous loop,
-which is exact for a step) and rated with :mod:`lpv_design.handling`.
+which is exact for a step) and rated with :mod:`lpv_design.handling`, with the
+steady state ``q_ss`` taken as the exact DC gain ``D - C A^-1 B`` of the loop (a slow
+closed-loop mode, e.g. from a low-frequency weight pole copied into the controller,
+need not have settled within the simulated time).
 
 Closed loop, states ``[x_aircraft, x_actuator, x_controller]``::
 
@@ -127,7 +130,7 @@ class HQPoint:
         d = {"mach": self.mach, "altitude_m": self.altitude_m, "stable": self.stable}
         if self.assessment is not None:
             m = self.assessment.metrics
-            d.update(t1=m.t1, dq2_dq1=m.dq2_dq1, dt=m.dt, level=self.assessment.level,
+            d.update(q_ss=m.q_ss, t1=m.t1, dq2_dq1=m.dq2_dq1, dt=m.dt, level=self.assessment.level,
                      vt_fps=self.assessment.vt_fps,
                      margins={f"{c.name}_{c.kind}_L{c.level}": c.margin
                               for c in self.assessment.checks if c.level == 1},
@@ -161,8 +164,10 @@ def hq_grid(model, actuator, controller, machs=GRID_MACH, alts_ft=GRID_ALT_FT, t
                                    f"unstable closed loop (max Re eig {ev.real.max():.4g})"))
                 continue
             t, q = step_response(A, B, C, D, t_end, dt)
+            # exact steady state of the stable linear loop (slow modes need not settle in t_end)
+            q_ss = float((D - C @ np.linalg.solve(A, B)).item())
             try:
-                a = handling_qualities(t, q, M, h_m, t_step=0.0)
+                a = handling_qualities(t, q, M, h_m, t_step=0.0, q_ss=q_ss)
                 out.append(HQPoint(M, h_m, True, t, q, a))
             except DataError as exc:
                 out.append(HQPoint(M, h_m, True, t, q, None, str(exc)))
