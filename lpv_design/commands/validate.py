@@ -127,7 +127,7 @@ def run(args):
                      f"{fd.omega.min():.3g}..{fd.omega.max():.3g} rad/s, {fd.n_periods} periods\n")
     res = F.validate(fm, fd, wdelta=wdelta, wnoise=wnoise, structure=args.structure, tol=args.tol)
     out = res.summary()
-    out["notes"] = list(rn.notes) + [source] + list(res.notes)
+    out["notes"] = list(rn.notes) + [source] + [n for n in res.notes if n not in rn.notes]
     out["schedule"] = rn.schedule
     out["schedule_spread"] = rn.spread
     out["period_s"] = fd.period * fd.dt
