@@ -178,15 +178,22 @@ def test_cli_dkd_and_reduce_on_plant_file(tmp_path, capsys):
 
 
 @pytest.mark.slow
-def test_f16_dkd_paper_model(tmp_path):
-    """Full F-16 D-K-D (several minutes): mu decreases from iteration 1."""
+def test_f16_dkd_paper_model():
+    """Full F-16 D-K-D (1-3 minutes): mu decreases from iteration 1; 7-state reduction keeps it."""
     from lpv_design.problems.f16_design import design_plant
     from lpv_design.problems.f16_pitch import paper_lpv_model
+    from lpv_design.synthesis.controller_reduction import reduce_controller
 
     gp = design_plant(paper_lpv_model())
     res = dkd(gp, iterations=4)
     h = res.history
     assert len(h) >= 2
-    assert res.best_iteration.mu_upper < h[0].mu_upper
+    assert res.best_iteration.mu_upper < 0.5 * h[0].mu_upper
     for it in h:
         assert it.mu_upper <= it.gamma * (1 + 1e-3)
+    K = res.controller
+    if K.nstates > 7:
+        red = reduce_controller(K, 7, "residualize")
+        g = mu_on_grid(gp, red.controller)
+        assert g.all_stable
+        assert g.peak_upper <= res.best_iteration.mu_upper * 1.02

@@ -14,6 +14,8 @@ import sys
 import time
 from pathlib import Path
 
+import numpy as np
+
 from lpv_design.errors import LPVError
 
 NAME = "dkd"
@@ -81,8 +83,11 @@ def run(args):
         p = d / "mu_iterations.png"
         import matplotlib.pyplot as plt
 
+        inf = ", ".join(f"it {it.index}: {float(np.max(it.mu.inf_upper)):.3g}"
+                        for it in (h[0], h[-1])[:len(items)])
         fig = plot_mu_iterations(items, path=str(p),
-                                 title="μ upper/lower bound (max over the frozen grid)")
+                                 title=f"μ bounds, max over {len(h[0].mu.points)} frozen points "
+                                       f"(at ω = ∞: {inf})")
         plt.close(fig)
         figures.append(str(p))
     out = {k: summary[k] for k in ("mu_history", "mu_lower_history", "gamma_history", "order",
