@@ -395,3 +395,12 @@ def test_cli_synth_errors(tmp_path, capsys):
     rc = main(["synth", "--problem", "f16-paper", "--weights", str(bad), "--out",
                str(tmp_path / "k.yaml")])
     assert rc == 2 and "reference_model: missing" in capsys.readouterr().err
+
+
+def test_spec_fixed_point_matches_bisection():
+    pd = random_scheduled(1)
+    a = minimize_gamma(pd, method="bisection", normalization="spec", rtol=1e-4)
+    b = minimize_gamma(pd, method="fixed-point", normalization="spec", rtol=1e-4)
+    assert abs(b.gamma / a.gamma - 1) < 1e-3
+    with pytest.raises(SynthesisError, match="fixed-point"):
+        minimize_gamma(pd, method="fixed-point")

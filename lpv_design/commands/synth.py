@@ -41,8 +41,9 @@ def configure(parser):
     parser.add_argument("--normalization", choices=("envelope", "spec"), default="envelope",
                         help="envelope: |theta| <= 1 covered, gain < gamma (default); spec: "
                              "SPEC.md single-gamma form (||Theta|| <= 1/gamma)")
-    parser.add_argument("--method", choices=("sdp", "bisection"), default=None,
-                        help="gamma minimisation (default sdp; bisection for spec)")
+    parser.add_argument("--method", choices=("sdp", "bisection", "fixed-point"), default=None,
+                        help="gamma minimisation (default sdp; bisection for spec; fixed-point: "
+                             "Dinkelbach-type iteration for spec)")
     parser.add_argument("--max-pole", type=float, default=3000.0,
                         help="largest allowed |pole| of the frozen controller, rad/s (default 3000, "
                              "see docs/synthesis.md: implementable at 100-400 Hz with exact ZOH "

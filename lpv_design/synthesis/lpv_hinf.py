@@ -517,6 +517,105 @@ def balance_states(pd: PlantData, iterations=20):
                      pd.theta_names), t
 
 
+def scaled_theta_plant(pd: PlantData, r):
+    """Plant with the dθ columns of B and D multiplied by ``r`` (scheduling range |θ| <= r)."""
+    B, D = pd.B.copy(), pd.D.copy()
+    B[:, :pd.rt] *= r
+    D[:, :pd.rt] *= r
+    return PlantData(pd.A, B, pd.C, D, pd.theta_sizes, pd.n_d, pd.n_u, pd.n_e, pd.n_y,
+                     pd.theta_names)
+
+
+def _spec_fixed_point(pd, margin, gamma_max, rtol, progress):
+    """SPEC-normalised γ_opt by a Dinkelbach-type iteration on direct SDPs.
+
+    The SPEC condition at γ (scaled gain of all channels < γ, ‖Θ‖ <= 1/γ) is
+    equivalent to the envelope condition at γ for the plant whose scheduling
+    range is 1/γ (dθ columns / γ, scalings L/γ). With g(γ) = γ_env(plant with
+    range 1/γ) — one SDP — γ_spec = inf{γ : g(γ) <= γ}; h(γ) = g(γ) - γ is
+    decreasing, so the root is found by the update γ <- g(γ) (Dinkelbach-type)
+    safeguarded by an Illinois regula falsi on log γ. A final SPEC
+    feasibility SDP at the returned γ provides (R, S, L3, J3).
+    """
+    say = progress or (lambda m: None)
+    t0 = time.perf_counter()
+    history = []
+    nsolve = 0
+
+    def h(gv):
+        nonlocal nsolve
+        nsolve += 1
+        try:
+            g = minimize_gamma(scaled_theta_plant(pd, 1.0 / gv), method="sdp", margin=margin,
+                               gamma_max=gamma_max, refine=False).gamma
+        except InfeasibleError:
+            g = float("inf")
+        history.append((gv, g))
+        say(f"fixed point: gamma {gv:.6g} -> envelope gamma at range 1/gamma: {g:.6g}")
+        return g - gv, g
+
+    # bracket: start at γ = 1 and follow the update
+    a = 1.0
+    ha, ga = h(a)
+    if not np.isfinite(ga):
+        b = a
+        while True:
+            b *= 4.0
+            if b > gamma_max:
+                raise InfeasibleError(f"SPEC LMIs infeasible for all gamma <= {gamma_max:g}")
+            hb, gb = h(b)
+            if np.isfinite(gb):
+                break
+        a, ha = b / 4.0, float("inf")
+    else:
+        b, (hb, gb) = ga, h(ga)
+    # make sure h(a) > 0 >= h(b) with a < b
+    if ha <= 0:          # γ = 1 already feasible: search downwards
+        b, hb = a, ha
+        a = b
+        while ha <= 0 and a > 1e-8:
+            a = a / 4.0
+            ha, _ = h(a)
+    while hb > 0:
+        a, ha = b, hb
+        b = max(gb, 1.5 * b) if np.isfinite(gb) else 4 * b
+        hb, gb = h(b)
+        if b > gamma_max:
+            raise InfeasibleError(f"SPEC LMIs infeasible for all gamma <= {gamma_max:g}")
+    # Illinois regula falsi on log γ
+    side = 0
+    while (b - a) > rtol * b and nsolve < 60:
+        la, lb = np.log(a), np.log(b)
+        if np.isfinite(ha):
+            lc = lb - hb * (lb - la) / (hb - ha)
+            lc = min(max(lc, la + 0.01 * (lb - la)), lb - 0.01 * (lb - la))
+        else:
+            lc = 0.5 * (la + lb)
+        c = float(np.exp(lc))
+        hc, _ = h(c)
+        if hc <= 0:
+            b, hb = c, hc
+            if side == -1 and np.isfinite(ha):
+                ha /= 2
+            side = -1
+        else:
+            a, ha = c, hc
+            if side == 1:
+                hb /= 2
+            side = 1
+    gamma = b * (1 + 0.5 * rtol)
+    lm = _LMIs(pd, "spec", (1e-7 * _scale(pd)) if margin is None else float(margin))
+    prob = cp.Problem(cp.Minimize(0), lm.constraints(gamma))
+    nsolve += 1
+    status = _solve(prob, f"spec feasibility at gamma={gamma:.6g}", tol=0.5 * lm.margin)
+    if status not in _OK:
+        raise SynthesisError(f"fixed point: SPEC feasibility at the final gamma={gamma:.6g} "
+                             f"returned status {status!r}")
+    R, S, L3, J3 = lm.values()
+    return GammaResult(gamma, R, S, L3, J3, "fixed-point", "spec", time.perf_counter() - t0,
+                       nsolve, tuple(history), status)
+
+
 def _contragredient(R, S):
     """T with T R T' = T^-T S T^-1 = Σ (diagonal), for x_new = T x."""
     Ls = np.linalg.cholesky(_sym(S))
@@ -532,9 +631,11 @@ def minimize_gamma(pd: PlantData, method="sdp", normalization="envelope", margin
     Parameters
     ----------
     pd : PlantData
-    method : {'sdp', 'bisection'}
+    method : {'sdp', 'bisection', 'fixed-point'}
         'sdp' minimises γ directly (``normalization='envelope'`` only);
-        'bisection' bisects on feasibility SDPs (both normalisations).
+        'bisection' bisects on feasibility SDPs (both normalisations);
+        'fixed-point' (``normalization='spec'``): Dinkelbach-type iteration on
+        direct envelope SDPs (see :func:`_spec_fixed_point`).
     normalization : {'envelope', 'spec'}
     margin : float, optional
         Strictness margin ε (LMI <= -ε I); default 1e-7 times the plant scale.
@@ -563,8 +664,13 @@ def minimize_gamma(pd: PlantData, method="sdp", normalization="envelope", margin
     """
     if normalization not in ("envelope", "spec"):
         raise SynthesisError(f"normalization must be 'envelope' or 'spec', got {normalization!r}")
-    if method not in ("sdp", "bisection"):
-        raise SynthesisError(f"method must be 'sdp' or 'bisection', got {method!r}")
+    if method not in ("sdp", "bisection", "fixed-point"):
+        raise SynthesisError(f"method must be 'sdp', 'bisection' or 'fixed-point', got {method!r}")
+    if method == "fixed-point":
+        if normalization != "spec":
+            raise SynthesisError("method='fixed-point' is for normalization='spec' "
+                                 "(use method='sdp' for 'envelope')")
+        return _spec_fixed_point(pd, margin, gamma_max, rtol, progress)
     if method == "sdp" and normalization != "envelope":
         raise SynthesisError("method='sdp' needs normalization='envelope' (γ enters the 'spec' "
                              "form bilinearly); use method='bisection'")
