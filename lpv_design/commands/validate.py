@@ -118,9 +118,10 @@ def run(args):
             raise LPVError(f"--noise-gain={args.noise_gain} must be > 0")
         c = F.noise_coverage(fd.omega.size, args.alpha, fd.Y.shape[1])
         wdelta = args.delta_bound
-        wnoise = args.noise_gain * c * F.smooth_sigma(fd.sigma_Y)
+        wnoise = args.noise_gain * c * F.smooth_sigma(F.noise_sigma(fm, fd))
         source = (f"|W_Delta| = {args.delta_bound:g}; noise bound = {args.noise_gain:g} x "
-                  f"{c:.3f} (coverage alpha {args.alpha:g}) x estimated noise std")
+                  f"{c:.3f} (coverage alpha {args.alpha:g}) x noise std estimated from the "
+                  f"period-to-period scatter of the nominal-model residual")
     if not np.isfinite(np.asarray(wnoise, float)).all():
         raise DataError("noise level not estimable (fewer than 2 averaged periods)")
     sys.stderr.write(f"validate: {fd.omega.size} frequencies "

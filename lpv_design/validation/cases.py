@@ -334,7 +334,8 @@ def nonlinear_record(effectiveness=1.2, *, mach=0.6, altitude_m=ALT0_M, dt=0.01,
             "period": period}
 
 
-def linearised_f16_model(mach=0.6, altitude_m=ALT0_M, dt=0.01, airframe=None):
+def linearised_f16_model(mach=0.6, altitude_m=ALT0_M, dt=0.01, airframe=None,
+                         sensor_corner=None):
     """Discrete LFT of the linearised nonlinear F-16 + actuator, with ``elevator_eff``.
 
     Matches the simulation's sampling: airframe ZOH-discretised with the
@@ -347,6 +348,11 @@ def linearised_f16_model(mach=0.6, altitude_m=ALT0_M, dt=0.01, airframe=None):
     ----------
     airframe : (A, B_de) continuous, optional
         Replace the linearisation (e.g. by another model: "wrong model" cases).
+    sensor_corner : float, optional
+        Pitch-rate gyro filter corner [rad/s] as stepped by
+        :class:`sim_nodes.models.sensors.FirstOrderSensor`:
+        ``s_{k+1} = s_k + g (q_{k+1} - s_k)``, ``g = 1 - exp(-corner dt)``,
+        ``y_k = s_k`` (``plant_node``'s default is 100 rad/s). ``None``: no filter.
     """
     from sim_nodes.models.f16 import STATE_NAMES
 
@@ -377,9 +383,23 @@ def linearised_f16_model(mach=0.6, altitude_m=ALT0_M, dt=0.01, airframe=None):
     nC = np.zeros((2, n + 1))
     nC[1, iq] = 1.0
     nD = np.array([[0.0, 1.0], [0.0, 0.0]])
+    names = tuple(states) + ("elevator_deflection",)
+    if sensor_corner is not None:
+        g = -float(np.expm1(-sensor_corner * dt))
+        # s_{k+1} = (1 - g) s_k + g q_{k+1},  q_{k+1} = Cq (A x_k + B u_k)
+        cq = nC[1]
+        m = n + 1
+        A2 = np.zeros((m + 1, m + 1))
+        A2[:m, :m] = nA
+        A2[m, :m] = g * cq @ nA
+        A2[m, m] = 1 - g
+        B2 = np.vstack([nB, g * cq @ nB])
+        C2 = np.zeros((2, m + 1))
+        C2[1, m] = 1.0
+        nA, nB, nC = A2, B2, C2
+        names = names + ("gyro",)
     return LFTSystem(nA, nB, nC, nD, (Block.uncertainty("elevator_eff", "real_scalar"),),
-                     (Signal("elevator", "rad"),), (Signal("q", "rad/s"),),
-                     tuple(states) + ("elevator_deflection",), dt)
+                     (Signal("elevator", "rad"),), (Signal("q", "rad/s"),), names, dt)
 
 
 def paper_airframe(mach=0.6, altitude_ft=15000.0):

@@ -243,6 +243,28 @@ class FrequencyData:
     n_discarded: int
     bins: np.ndarray
     notes: tuple = field(default=())
+    Up: np.ndarray | None = None
+    Yp: np.ndarray | None = None
+
+
+def noise_sigma(model, data):
+    """Per-bin noise std of the averaged output coefficients, shape (nf, ny).
+
+    From the period-to-period scatter of the nominal-model residual
+    ``E_p = Y_p - M22 U_p`` when the per-period spectra are kept (closed-loop
+    data: the input varies from period to period with the fed-back noise,
+    and the scatter of ``Y_p`` alone would count that plant response as
+    noise); otherwise ``data.sigma_Y``. Open loop (``U_p`` all equal) both
+    agree.
+    """
+    if data.Up is None or data.Yp is None or data.n_periods < 2:
+        return data.sigma_Y
+    md = model.discretize(data.dt)
+    M = md.response(data.omega)
+    M22 = M[:, md.n_eta:, md.n_xi:]
+    E = data.Yp - np.einsum("fij,pfj->pfi", M22, data.Up)
+    P = data.n_periods
+    return np.sqrt(np.sum(np.abs(E - E.mean(axis=0)) ** 2, axis=0) / (P - 1) / P)
 
 
 def multisine(period, dt, bins, amplitude=1.0, seed=0, n_periods=1):
@@ -350,7 +372,7 @@ def frequency_data(u, y, dt, period, n_transient=1, bins=None, rel_threshold=1e-
         sig = np.full((bins.size, y.shape[1]), np.nan)
     omega = 2 * np.pi * bins / (period * dt)
     return FrequencyData(omega, Um[bins], Ym[bins], sig, float(dt), period, used,
-                         int(n_transient), bins, tuple(notes))
+                         int(n_transient), bins, tuple(notes), Fu[:, bins], Fy[:, bins])
 
 
 def noise_coverage(n_freq, alpha=1e-3, ny=1):
@@ -1255,11 +1277,12 @@ def validate(model, data, wdelta=1.0, wnoise=None, structure="full", tol=1e-3,
     t0 = time.perf_counter()
     notes = list(data.notes)
     if wnoise is None:
-        if not np.isfinite(data.sigma_Y).all():
+        sig = noise_sigma(model, data)
+        if not np.isfinite(sig).all():
             raise DataError("noise level cannot be estimated from fewer than 2 periods; "
                             "give the noise weight explicitly")
         c = noise_coverage(data.omega.size, coverage_alpha, data.Y.shape[1])
-        wnoise = c * smooth_sigma(data.sigma_Y)
+        wnoise = c * smooth_sigma(sig)
         notes.append(f"noise bound = {c:.3f} x estimated per-bin noise std (coverage "
                      f"alpha={coverage_alpha:g} over {data.omega.size} bins)")
     forms = build_forms(model, data, wdelta, wnoise)

@@ -57,11 +57,12 @@ class MinimalWeights:
     noise_gain: float = 1.0
 
 
-def _noise_bound(fd, alpha, gain):
+def _noise_bound(fd, alpha, gain, model=None):
     c = F.noise_coverage(fd.omega.size, alpha, fd.Y.shape[1])
-    if not np.isfinite(fd.sigma_Y).all():
+    sig = fd.sigma_Y if model is None else F.noise_sigma(model, fd)
+    if not np.isfinite(sig).all():
         raise DataError("weight design needs >= 2 averaged periods per run to estimate the noise")
-    return gain * c * F.smooth_sigma(fd.sigma_Y)
+    return gain * c * F.smooth_sigma(sig)
 
 
 def required_delta_weight(model, fd, wnoise, hi=1e4, rtol=1e-6):
@@ -124,7 +125,7 @@ def minimal_weights(model, runs, mode="delta", coverage_alpha=1e-3, noise_gain=1
         raise DataError("weight design needs at least one run")
     per_w, per_om, per_sig = [], [], []
     for fd in runs:
-        wn = _noise_bound(fd, coverage_alpha, noise_gain)
+        wn = _noise_bound(fd, coverage_alpha, noise_gain, model)
         if mode == "delta":
             req = required_delta_weight(model, fd, wn)
         elif mode == "scale":
