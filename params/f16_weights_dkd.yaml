@@ -1,30 +1,27 @@
-# F-16 pitch-rate weights for the D-K-D runs (issue 5 acceptance exploration, docs/dkd.md).
-# Same format and meaning as params/f16_weights.yaml (owned by the synthesis helper); only the
-# choices below differ, each because the measured LPV gamma / mu says so (numbers in docs/dkd.md).
+# F-16 pitch-rate weights used for the D-K-D exploration (issue 5, docs/dkd.md "F-16 results").
+# Same format as params/f16_weights.yaml (owned by the synthesis helper). Only Wp differs.
+# Measured: on the FULL design envelope no weight set that still forces pitch-rate tracking gave
+# mu < 1 (the envelope-wide LPV certificate for arbitrarily fast (M, h) is the bottleneck); with
+# these weights on HALF the envelope (M 0.5..0.7, h 10000..20000 ft) D-K-D reaches mu 0.514 with a
+# 7-state controller, Level 2 everywhere (dt too long by 0.15..0.31 s). See docs/dkd.md.
 format: f16-weights/1
 
-# unchanged: the paper's reference model (Level 1 over the envelope)
+# unchanged: the paper's reference model (Level 1 itself: t1 0.095 s, dq2/dq1 0.16, dt 0.46 s)
 reference_model: {num: [16.0], den: [1.0, 4.0, 16.0]}
 
 # unchanged: the paper's first-order servo
 actuator: {num: [20.2], den: [1.0, 20.2]}
 
-# Wu = (0.5 s + 2)/(s + 20): 10 % at low frequency, |Wu| = 0.5 above ~20 rad/s (was 20 % / 200 %).
-# With 200 % high-frequency uncertainty the LPV certificate over the fast-varying envelope cannot
-# go below gamma 2.5 for any constant D (robust stability alone: gamma 1.56 > 1); with 50 % it can.
-uncertainty_weight: {num: [0.5, 2.0], den: [1.0, 20.0]}
+# unchanged: 20 % at low frequency, 200 % at high frequency
+uncertainty_weight: {num: [2.0, 4.0], den: [1.0, 20.0]}
 
-# Wp = (0.1 s + 0.06)/(s + 0.02): DC gain 3 (steady model-matching error <= 33 % of the
-# normalised command in the worst case), 0.1 at high frequency (was DC 10). With DC 10 the
-# envelope-wide LPV gamma stays >= 1.7 even with the softer Wu.
-performance_weight: {num: [0.1, 0.06], den: [1.0, 0.02]}
+# Wp = (0.5 s + 3)/(s + 0.3): DC gain 10 as before, but |Wp| = 1.56 at 2 rad/s and 0.5 at high
+# frequency (was 0.1): the model-matching error is penalised in the 1..4 rad/s band where the
+# handling-quality criteria live. With the original Wp (|Wp| = 1 at 0.2 rad/s) the mu < 1
+# controllers track in steady state but respond slowly (dt 1.6..2.2 s vs <= 0.66..0.96 s).
+performance_weight: {num: [0.5, 3.0], den: [1.0, 0.3]}
 
-# unchanged: 0.2 rad/s normalised pilot command
+# unchanged
 command_gain: 0.2
-
-# Wn = 0.005 rad/s: 2.5 % of the design command (was 5 %); the noise -> elevator-rate path is
-# what the scheduling-loop stabilisation amplifies (gamma 1.49 -> 1.37 from 0.01 -> 0.005 at E1).
-noise_gain: 0.005
-
-# unchanged: 70 deg/s servo rate limit (paper)
+noise_gain: 0.01
 rate_limit_deg_s: 70.0
