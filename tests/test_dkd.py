@@ -197,3 +197,20 @@ def test_f16_dkd_paper_model():
         g = mu_on_grid(gp, red.controller)
         assert g.all_stable
         assert g.peak_upper <= res.best_iteration.mu_upper * 1.02
+
+
+def test_shrink_envelope_same_frozen_models():
+    from lpv_design.problems.f16_pitch import paper_lpv_model
+    from lpv_design.synthesis.dkd_io import shrink_envelope
+
+    m = paper_lpv_model()
+    s = shrink_envelope(m, 0.5)
+    assert [b.half_range for b in s.blocks] == [0.5 * b.half_range for b in m.blocks]
+    for p in ({"mach": 0.55, "altitude": 4000.0}, {"mach": 0.7, "altitude": 6096.0}):
+        a, b = m.evaluate(p), s.evaluate(p)
+        for x, y in ((a.A, b.A), (a.B, b.B), (a.C, b.C), (a.D, b.D)):
+            assert np.allclose(x, y, rtol=1e-12, atol=1e-12)
+    # normalised theta' = +-1 is the shrunk edge: M = 0.6 +- 0.1
+    assert s.block("mach").physical(1.0) == pytest.approx(0.7)
+    with pytest.raises(LPVError, match="envelope-fraction"):
+        shrink_envelope(m, 0.0)

@@ -32,6 +32,9 @@ def configure(parser):
                              "paper polynomials")
     parser.add_argument("--weights", metavar="FILE",
                         help="weights file: actuator and μ weights (default params/f16_weights.yaml)")
+    parser.add_argument("--envelope-fraction", type=float, default=1.0, metavar="C",
+                        help="grid and model over the envelope shrunk to C times the half "
+                             "ranges (for controllers designed with dkd --envelope-fraction C)")
     parser.add_argument("--figures", metavar="DIR", help="write step_grid.png there")
     parser.add_argument("--t-end", type=float, default=10.0, help="simulated time, s (default 10)")
     parser.add_argument("--dt", type=float, default=0.002, help="sample time, s (default 0.002)")
@@ -60,8 +63,15 @@ def run(args):
         from lpv_design.problems.f16_pitch import paper_lpv_model
 
         model = paper_lpv_model()
+    from lpv_design.synthesis.dkd_io import shrink_envelope
+
+    c = args.envelope_fraction
+    model = shrink_envelope(model, c)
+    grid_m = tuple(0.6 + (m - 0.6) * c for m in GRID_MACH)
+    grid_h = tuple(15000.0 + (h - 15000.0) * c for h in GRID_ALT_FT)
     say("analyze", f"frozen closed loops on {len(GRID_MACH)}x{len(GRID_ALT_FT)} grid")
-    pts = hq_grid(model, weights.actuator, K, t_end=args.t_end, dt=args.dt)
+    pts = hq_grid(model, weights.actuator, K, machs=grid_m, alts_ft=grid_h, t_end=args.t_end,
+                  dt=args.dt)
     hq = [p.as_dict() for p in pts]
     stable = all(p.stable for p in pts)
     misses = []
@@ -76,8 +86,8 @@ def run(args):
         names = [b.name for b in plant.scheduling_blocks]
         blk = {b.name: b for b in plant.scheduling_blocks}
         grid = []
-        for h_ft in GRID_ALT_FT:
-            for M in GRID_MACH:
+        for h_ft in grid_h:
+            for M in grid_m:
                 phys = {"mach": M, "altitude": h_ft * FT}
                 grid.append([float(blk[n].normalize(phys[n])) for n in names])
         say("analyze", "μ on the same frozen points")
@@ -99,7 +109,7 @@ def run(args):
             fig = plot_step_grid(cases, path=str(path))
             plt.close(fig)
             figures.append(str(path))
-    return {"hq": hq, "mu_peak": mu_peak, "mu_peak_at": mu_where, "stable_everywhere": stable,
+    return {"hq": hq, "envelope_fraction": c, "mu_peak": mu_peak, "mu_peak_at": mu_where, "stable_everywhere": stable,
             "level1_everywhere": not misses, "misses": misses, "controller": args.controller,
             "controller_order": K.nstates, "figures": figures,
             "total_time_s": time.perf_counter() - t0}

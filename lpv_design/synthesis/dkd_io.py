@@ -17,7 +17,8 @@ import sys
 
 from lpv_design.errors import LPVError, ModelFileError
 
-__all__ = ["add_problem_arguments", "load_problem", "controller_trim", "read_controller", "say"]
+__all__ = ["add_problem_arguments", "load_problem", "controller_trim", "read_controller", "say",
+           "shrink_envelope"]
 
 PROBLEMS = ("f16-paper",)
 #: plant-side trim names that map onto a controller output (F-16 elevator)
@@ -40,6 +41,41 @@ def add_problem_arguments(parser, required=True, default_problem=None):
                              "instead of the paper polynomials")
     parser.add_argument("--weights", metavar="FILE",
                         help="weights file (default params/f16_weights.yaml)")
+    parser.add_argument("--envelope-fraction", type=float, default=1.0, metavar="C",
+                        help="with --problem: design for the scheduling ranges shrunk to C times "
+                             "their half ranges around the centre (exploration; default 1)")
+
+
+def shrink_envelope(model, fraction):
+    """Same LPV model, scheduling half ranges multiplied by ``fraction`` (0 < fraction <= 1).
+
+    The block input columns of ``B``/``D`` are scaled by ``fraction`` so that the normalised
+    ``|theta'| <= 1`` covers ``center ± fraction * half_range``; frozen evaluations at the same
+    physical values are unchanged (tested).
+    """
+    from dataclasses import replace
+
+    import numpy as np
+
+    from lpv_design.lft import LFTSystem
+
+    if not (0 < fraction <= 1):
+        raise LPVError(f"--envelope-fraction must be in (0, 1], got {fraction!r}")
+    if fraction == 1:
+        return model
+    sl = model.block_slices()
+    B, D = model.B.copy(), model.D.copy()
+    blocks = []
+    for b in model.blocks:
+        if b.is_scheduling:
+            cols = sl[b.name][0]
+            B[:, cols] *= fraction
+            D[:, cols] *= fraction
+            blocks.append(replace(b, half_range=b.half_range * fraction))
+        else:
+            blocks.append(b)
+    return LFTSystem(model.A, B, model.C, D, tuple(blocks), model.inputs, model.outputs,
+                     model.states, model.dt)
 
 
 def load_problem(args):
@@ -51,7 +87,10 @@ def load_problem(args):
     from lpv_design.io import read_lft
     from lpv_design.synthesis.plant import read_plant
 
+    frac = getattr(args, "envelope_fraction", 1.0)
     if getattr(args, "plant", None):
+        if frac != 1.0:
+            raise LPVError("--envelope-fraction applies to --problem only")
         if args.model or args.weights:
             raise LPVError("--model/--weights apply to --problem only (a plant file already "
                            "contains its weights)")
@@ -68,8 +107,10 @@ def load_problem(args):
         from lpv_design.problems.f16_pitch import paper_lpv_model
 
         model, src = paper_lpv_model(), "paper polynomials (lpv_design.problems.f16_pitch)"
+    model = shrink_envelope(model, frac)
     return (design_plant(model, weights), model, weights,
-            {"problem": args.problem or "f16-paper", "model": src, "weights": weights.source}, trim)
+            {"problem": args.problem or "f16-paper", "model": src, "weights": weights.source,
+             "envelope_fraction": frac}, trim)
 
 
 def controller_trim(trim, controller):
