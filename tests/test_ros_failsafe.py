@@ -67,9 +67,19 @@ def _n(h):
 
 
 def _wait_diag(h, pred, timeout=5.0, what="diagnostics"):
-    h.wait_for(lambda r: any(d[1].startswith("scheduler_node") and pred(d)
-                             for d in r.diagnostics[-3:]), timeout, what)
-    return h.latest_diag("scheduler_node")
+    """First scheduler diagnostics message arriving *after this call* that satisfies ``pred``."""
+    start = len(h.rec.diagnostics)
+    found = []
+
+    def check(r):
+        for d in r.diagnostics[start:]:
+            if d[1].startswith("scheduler_node") and pred(d):
+                found.append(d)
+                return True
+        return False
+
+    h.wait_for(check, timeout, what)
+    return found[0]
 
 
 def test_stale_input_holds_trim_then_resumes_bumplessly(ctrl):
