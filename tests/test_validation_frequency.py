@@ -168,3 +168,38 @@ def test_bad_inputs_raise(model, fdata):
         F.frozen_model(model, {"mach": 0.6})
     with pytest.raises(ValueError, match="W_delta"):
         F.build_forms(fm, fdata, np.ones(3), 1.0)
+
+
+from hypothesis import given, settings, strategies as st  # noqa: E402
+
+
+def _forms_siso(G, U, Y, wd, ww):
+    """Forms of y = G (u + wd xi) + ww w, eta = u, built by hand (no model)."""
+    nf = G.size
+    Lxi = np.zeros((nf, 1, 2), complex)
+    Lxi[:, 0, 0] = 1
+    Leta = np.zeros((nf, 1, 2), complex)
+    Leta[:, 0, 1] = U
+    Lw = np.zeros((nf, 1, 2), complex)
+    Lw[:, 0, 0] = -G * wd / ww
+    Lw[:, 0, 1] = (Y - G * U) / ww
+    return F._Forms(Lxi, Leta, Lw, (F.BlockSpec("d", "complex_full", 1, 1),))
+
+
+cplx = st.tuples(st.floats(-10, 10), st.floats(-10, 10)).map(lambda p: complex(*p))
+
+
+@settings(max_examples=60, deadline=None)
+@given(G=cplx, U=cplx, Y=cplx, wd=st.floats(1e-3, 10), ww=st.floats(1e-3, 10))
+def test_property_closed_form_and_monotone(G, U, Y, wd, ww):
+    if abs(U) < 1e-3 or abs(Y - G * U) < 1e-6:
+        return
+    arr = [np.array([v]) for v in (G, U, Y)]
+    g = F.gamma_full_block(_forms_siso(*arr, wd, ww)).gamma[0]
+    closed = abs(Y - G * U) / (abs(G) * wd * abs(U) + ww)
+    assert g == pytest.approx(closed, rel=1e-6)
+    # larger weights can only lower the level; scaling data and noise weight together: same level
+    g2 = F.gamma_full_block(_forms_siso(*arr, 2 * wd, 1.5 * ww)).gamma[0]
+    assert g2 <= g * (1 + 1e-9)
+    g3 = F.gamma_full_block(_forms_siso(arr[0], 3 * arr[1], 3 * arr[2], wd, 3 * ww)).gamma[0]
+    assert g3 == pytest.approx(g, rel=1e-6)
