@@ -21,12 +21,13 @@ actuator: {num: [20.2], den: [1.0, 20.2]}
 uncertainty_weight: {num: [2.0, 4.0], den: [1.0, 20.0]}
 
 # Wp on the model-matching error q - q_ref (low-pass; values not printed in the
-# paper, chosen here): (0.1 s + 0.2)/(s + 0.02). DC gain 10 (steady error <= 10 %
-# of the command), |Wp| = 1 near 0.2 rad/s, 0.1 at high frequency. Raising the
-# high-frequency gain or the corner raises gamma quickly at Mach 0.8 / 5000 ft,
-# where the (unscaled) uncertainty input w_Delta drives q hardest; D-K-D scaling
-# of that channel is what buys performance back (paper: mu 1.48 -> 0.973).
-performance_weight: {num: [0.1, 0.2], den: [1.0, 0.02]}
+# paper, chosen here): (s + 20)/(s + 0.02). DC gain 1000 (near-integral action:
+# steady error <= 0.1 % of the command), 10 at 2 rad/s, falls to 1 at high
+# frequency (no demand above the reference model's 4 rad/s bandwidth).
+# Checked: the frozen LTI design at Mach 0.6 / 15000 ft tracks the reference
+# model within 0.05 (unit step); a weaker Wp (DC gain 10) let the optimiser
+# trade tracking away entirely (q(5 s) = 0.07 for a unit step).
+performance_weight: {num: [1.0, 20.0], den: [1.0, 0.02]}
 
 # Pilot command scaling: the normalised command input (|r~| <= 1) is
 # r = 0.2 rad/s (11.5 deg/s), a pitch-rate demand the 70 deg/s servo can follow.

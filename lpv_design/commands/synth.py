@@ -36,16 +36,17 @@ def configure(parser):
                         help="weights file (default params/f16_weights.yaml)")
     parser.add_argument("--out", required=True, metavar="FILE", help="controller file to write")
     parser.add_argument("--save-plant", metavar="FILE", help="also write the generalised plant")
-    parser.add_argument("--delta", type=float, default=0.03,
-                        help="back-off: reconstruct at gamma = (1 + delta) gamma_opt (default 0.03)")
+    parser.add_argument("--delta", type=float, default=0.1,
+                        help="back-off: reconstruct at gamma = (1 + delta) gamma_opt (default 0.1; "
+                             "larger values lower the fastest controller pole)")
     parser.add_argument("--normalization", choices=("envelope", "spec"), default="envelope",
                         help="envelope: |theta| <= 1 covered, gain < gamma (default); spec: "
                              "SPEC.md single-gamma form (||Theta|| <= 1/gamma)")
     parser.add_argument("--method", choices=("sdp", "bisection", "fixed-point"), default=None,
                         help="gamma minimisation (default sdp; bisection for spec; fixed-point: "
                              "Dinkelbach-type iteration for spec)")
-    parser.add_argument("--max-pole", type=float, default=3000.0,
-                        help="largest allowed |pole| of the frozen controller, rad/s (default 3000, "
+    parser.add_argument("--max-pole", type=float, default=4000.0,
+                        help="largest allowed |pole| of the frozen controller, rad/s (default 4000, "
                              "see docs/synthesis.md: implementable at 100-400 Hz with exact ZOH "
                              "discretisation)")
     parser.add_argument("--grid", type=int, default=9, help="verification grid points per parameter")
