@@ -49,6 +49,7 @@ from __future__ import annotations
 
 import math
 import time
+import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -806,7 +807,10 @@ class _CertificateSDP:
             for p, v in zip(self.params, mats):
                 p.value = v
             try:
-                self.prob.solve(solver=cp.CLARABEL)
+                with warnings.catch_warnings():
+                    # "solution may be inaccurate": the status is checked and counted below
+                    warnings.filterwarnings("ignore", message="Solution may be inaccurate")
+                    self.prob.solve(solver=cp.CLARABEL)
             except cp.error.SolverError:
                 # CLARABEL stops with "insufficient progress" on nearly degenerate
                 # instances (close to the level): restart once from the norm
