@@ -30,8 +30,9 @@ TOPICS = {"q": "/flight/pitch_rate", "q_cmd": "/pilot/pitch_rate_cmd",
 
 
 def default_domain_id(offset=0):
-    """A ROS domain id derived from the pid (1..200), so parallel runs do not collide."""
-    return 1 + (os.getpid() + offset) % 200
+    """A ROS domain id derived from the pid (1..100: Fast DDS default ports stay below 32768),
+    so parallel runs do not collide; ``offset`` separates harnesses of one process."""
+    return 1 + (os.getpid() + offset) % 100
 
 
 @dataclass
