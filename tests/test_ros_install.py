@@ -127,3 +127,24 @@ def test_ros2_run_style_execution_with_params_files(tmp_path):
             outputs[name] = (p.returncode, out)
     for name, (rc, out) in outputs.items():
         assert rc == 0, f"{name} exit code {rc}:\n{out[-2000:]}"
+
+
+@pytest.mark.slow
+def test_real_wheel_keeps_executable_bits(tmp_path):
+    """Build a wheel with pip (isolated build: needs the index or a cache), install it into a
+    scratch prefix with ``--ignore-installed`` (never touches this environment's install), and
+    resolve the executables from there."""
+    wheel_dir = tmp_path / "wheel"
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "-w",
+                    str(wheel_dir), str(ROOT)], check=True, timeout=900)
+    whl = next(wheel_dir.glob("*.whl"))
+    prefix = tmp_path / "prefix"
+    subprocess.run([sys.executable, "-m", "pip", "install", "-q", "--no-deps",
+                    "--ignore-installed", "--prefix", str(prefix), str(whl)], check=True,
+                   timeout=600)
+    env = {"AMENT_PREFIX_PATH": str(prefix)}
+    for pkg, exes in ros_layout.EXECUTABLES.items():
+        assert (prefix / MARKER / pkg).is_file()
+        for exe in exes:
+            path = ros_layout.resolve(pkg, exe, env=env)
+            assert path.stat().st_mode & 0o777 == 0o755, (path, oct(path.stat().st_mode))
