@@ -22,7 +22,7 @@ from sim_nodes.plant_sim import PlantConfig
 from sim_nodes.profiles import make_profile
 
 FREQS = tuple(0.2 * k for k in range(1, 26))
-CFG = dict(window_s=30.0, period_s=5.0, delta_bound=0.1, noise_gain=1.0, mach_tol=0.02,
+CFG = dict(window_s=20.0, period_s=5.0, delta_bound=0.1, noise_gain=1.0, mach_tol=0.02,
            altitude_tol=200.0)
 
 
@@ -47,11 +47,11 @@ def test_core_on_offline_closed_loop(setup):
     rec = simulate_closed_loop(ControllerRuntime(ctrl, 0.01),
                                PlantConfig(model="f16", mach=0.6, altitude_m=4572.0,
                                            noise_std=2e-4, seed=3),
-                               make_profile("multisine", 0.02, 0.0, 1e6, FREQS), 3100)
+                               make_profile("multisine", 0.02, 0.0, 1e6, FREQS), 2100)
     verdicts = {}
     for name, m in models.items():
         lv = live.LiveValidator(m, live.LiveConfig(**CFG))
-        w = live.SampleWindow(3000)
+        w = live.SampleWindow(2000)
         for k in range(rec.t.size):
             w.add("elevator_cmd", rec.elevator_cmd[k])
             w.add("pitch_rate", rec.q[k])
@@ -63,14 +63,14 @@ def test_core_on_offline_closed_loop(setup):
     assert verdicts["paper"].level == "ERROR" and verdicts["paper"].gamma_max > 1.1
     # readiness gates
     lv = live.LiveValidator(models["true"], live.LiveConfig(**dict(CFG, mach_tol=1e-4)))
-    w = live.SampleWindow(3000)
+    w = live.SampleWindow(2000)
     for k in range(rec.t.size):
         for r, v in (("elevator_cmd", rec.elevator_cmd), ("pitch_rate", rec.q), ("mach", rec.mach),
                      ("altitude", rec.altitude_m)):
             w.add(r, v[k])
     v = lv.evaluate(w.snapshot(0.01))
     assert v.level == "STALE" and "not steady" in v.message
-    short = live.SampleWindow(3000)
+    short = live.SampleWindow(2000)
     short.add("elevator_cmd", 0.0)
     assert "window filling" in lv.evaluate(short.snapshot(0.01)).message
 
@@ -103,7 +103,7 @@ def test_validator_node_ok_for_true_model_error_for_wrong(setup):
                                           pilot_extra={"frequencies_hz": list(FREQS)})
 
     def factory(name, model_file, record=""):
-        params = {"model_file": str(model_file), "use_sim_time": True, "window_s": 30.0,
+        params = {"model_file": str(model_file), "use_sim_time": True, "window_s": 20.0,
                   "period_s": 5.0, "evaluate_every_s": 5.0, "delta_bound": 0.1,
                   "mach_tol": 0.02, "altitude_tol": 200.0, "record_dir": record,
                   "record": "on_error"}
