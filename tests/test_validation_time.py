@@ -74,3 +74,29 @@ def test_bad_schedule_raises():
         TD.horizon_problem(m, u, y, {"mach": sched["mach"]}, DT)
     with pytest.raises(ValueError, match="wnoise"):
         TD.horizon_problem(m, u, y, sched, DT, wnoise=0.0)
+
+
+def test_scheduled_manoeuvre_from_plant_sim():
+    # independent simulator: PlantSim(f16_paper_lpv) accelerating M 0.5 -> 0.65 in 3 s,
+    # +20 % elevator effectiveness; model = exact sampled structure with measured theta(t)
+    T, noise = 300, 2e-5
+    rec = cases.paper_lpv_sim_record(1.2, T=T, mach=0.5, mach_rate=0.05, noise_std=noise,
+                                     amplitude=np.deg2rad(1.0))
+    wn = 2 * noise * np.sqrt(T)
+    steps = cases.paper_lpv_sim_steps(rec["mach"], rec["altitude"])
+    z = np.zeros(4)                                   # replica reproduces the noise-free sim
+    yy = []
+    for k in range(T):
+        A, B, C, _, _, _ = steps[k]
+        yy.append((C @ z)[1])
+        z = A @ z + B[:, 1] * 1.2 * rec["u"][k]
+    assert np.max(np.abs(np.array(yy) - rec["y"])) < 6 * noise
+
+    def level(st, wd):
+        return TD.validate_time_domain(TD.horizon_problem_discrete(st, rec["u"], rec["y"], 0.01,
+                                                                   wd, wn), n_points=6)
+    good = level(steps, 0.2)
+    assert not good.invalidated
+    assert level(steps, 0.15).invalidated                 # 15 % cannot explain +20 %
+    frozen = cases.paper_lpv_sim_steps(np.full(T, rec["mach"].mean()), rec["altitude"])
+    assert level(frozen, 0.2).invalidated                 # ignoring theta(t) is wrong

@@ -440,3 +440,76 @@ def run_nl_case(case, records=None, alpha=1e-3):
     fm = F.frozen_model(linearised_f16_model(airframe=airframe), {})
     ww = case["gain"] * F.noise_coverage(fd.omega.size, alpha) * F.smooth_sigma(fd.sigma_Y)
     return F.validate(fm, fd, wdelta=case["bound"], wnoise=ww), fd
+
+
+def paper_lpv_sim_steps(mach, altitude, dt=0.01, actuator=20.2, sensor_corner=100.0):
+    """Per-sample discrete models matching ``PlantSim(model="f16_paper_lpv")`` exactly.
+
+    ``x_{k+1} = Phi(M_k, h_k) x_k + Gamma(M_k, h_k) d_k`` (paper LPV airframe
+    ZOH-stepped with the deflection held), ``d_{k+1} = a d_k + (1 - a) c_k``
+    (actuator), ``s_{k+1} = s_k + g (q_{k+1} - s_k)`` (gyro), ``y_k = s_k``;
+    block ``elevator_eff`` multiplies the command ``c_k`` (lpv trim "zero").
+
+    Parameters
+    ----------
+    mach, altitude : ndarray (T,)
+        Measured scheduling per sample (Mach, m).
+
+    Returns
+    -------
+    list of (Ad, Bd, C, D, n_xi=1, n_eta=1)
+    """
+    lpv = f16_pitch.paper_lpv_model()
+    a = float(np.exp(-actuator * dt))
+    g = -float(np.expm1(-sensor_corner * dt))
+    cache = {}
+    out = []
+    for m, h in zip(np.asarray(mach, float), np.asarray(altitude, float)):
+        key = (float(m), float(h))
+        if key not in cache:
+            sys = lpv.close({"mach": m, "altitude": h})
+            Phi, Gam = zoh(np.asarray(sys.A, float), np.asarray(sys.B, float), dt)
+            iq = list(sys.states).index("q") if sys.states else 1
+            A = np.zeros((4, 4))
+            A[:2, :2] = Phi
+            A[:2, 2] = Gam[:, 0]
+            A[2, 2] = a
+            A[3, :2] = g * Phi[iq]
+            A[3, 2] = g * Gam[iq, 0]
+            A[3, 3] = 1 - g
+            B = np.zeros((4, 2))
+            B[2, :] = 1 - a                      # xi (block) and c act alike
+            C = np.zeros((2, 4))
+            C[1, 3] = 1.0                        # y = s ; eta = c (through D)
+            D = np.array([[0.0, 1.0], [0.0, 0.0]])
+            cache[key] = (A, B, C, D, 1, 1)
+        out.append(cache[key])
+    return out
+
+
+def paper_lpv_sim_record(effectiveness=1.2, *, T=300, mach=0.55, mach_rate=0.05, dt=0.01,
+                         amplitude=np.deg2rad(0.5), noise_std=2e-4, seed=1):
+    """Open-loop multisine run of ``PlantSim(f16_paper_lpv)`` accelerating at ``mach_rate``.
+
+    The command is ``effectiveness * multisine`` (lpv trim "zero").
+
+    Returns
+    -------
+    dict ``u`` (command, rad), ``y`` (measured q), ``mach``, ``altitude`` (per sample).
+    """
+    from sim_nodes.plant_sim import PlantConfig, PlantSim
+
+    from lpv_design.validation.frequency import multisine
+
+    m = multisine(T, dt, np.arange(1, min(T // 2 - 1, 15)), amplitude, seed=seed)
+    sim = PlantSim(PlantConfig(model="f16_paper_lpv", mach=mach, altitude_m=ALT0_M,
+                               mach_rate=mach_rate, noise_std=noise_std, seed=seed,
+                               sensor_corner=100.0, lpv_trim="zero"))
+    out = sim.output()
+    y, ma, h = [], [], []
+    for k in range(T):
+        y.append(out.pitch_rate)
+        ma.append(out.mach)
+        h.append(out.altitude_m)
+        out = sim.step(effectiveness * m[k])
+    return {"u": m, "y": np.array(y), "mach": np.array(ma), "altitude": np.array(h), "dt": dt}

@@ -147,6 +147,34 @@ def horizon_problem(lft, u, y, schedule, dt, wdelta=1.0, wnoise=1.0):
                           sys.n_block_in, sys.n_block_out)
         return cache[key]
 
+    return horizon_problem_discrete([frozen(t) for t in range(T)], u, y, dt, wdelta, wnoise)
+
+
+def horizon_problem_discrete(steps, u, y, dt, wdelta=1.0, wnoise=1.0):
+    """Finite-horizon problem from per-sample discrete matrices.
+
+    Parameters
+    ----------
+    steps : sequence of (Ad, Bd, C, D, n_xi, n_eta)
+        Discrete model of sample ``t`` (block channels first), e.g. the exact
+        sampled structure of a simulator (see
+        :func:`lpv_design.validation.cases.paper_lpv_sim_steps`).
+    u, y, dt, wdelta, wnoise
+        As :func:`horizon_problem`.
+    """
+    u = np.asarray(u, float)
+    y = np.asarray(y, float)
+    u = u[:, None] if u.ndim == 1 else u
+    y = y[:, None] if y.ndim == 1 else y
+    T = u.shape[0]
+    if len(steps) != T or y.shape[0] != T:
+        raise DataError(f"{len(steps)} models, {T} inputs and {y.shape[0]} outputs: lengths differ")
+    if not (wnoise > 0 and np.isfinite(wnoise)):
+        raise ValueError(f"wnoise must be > 0, got {wnoise!r}")
+
+    def frozen(t):
+        return steps[t]
+
     A0 = frozen(0)
     n, nxi, neta = A0[0].shape[0], A0[4], A0[5]
     ny = A0[2].shape[0] - neta
