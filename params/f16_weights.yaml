@@ -26,7 +26,9 @@ uncertainty_weight: {num: [2.0, 4.0], den: [1.0, 20.0]}
 # frequency (no demand above the reference model's 4 rad/s bandwidth).
 # Checked: the frozen LTI design at Mach 0.6 / 15000 ft tracks the reference
 # model within 0.05 (unit step); a weaker Wp (DC gain 10) let the optimiser
-# trade tracking away entirely (q(5 s) = 0.07 for a unit step).
+# trade tracking away entirely (q(5 s) = 0.07 for a unit step), DC gain 100
+# left a 10-25 % steady error in the LPV design. Cost: Wp(0) * noise_gain = 10
+# is a floor on gamma (at DC sensor noise and pitch rate are indistinguishable).
 performance_weight: {num: [1.0, 20.0], den: [1.0, 0.02]}
 
 # Pilot command scaling: the normalised command input (|r~| <= 1) is
