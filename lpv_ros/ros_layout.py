@@ -29,7 +29,8 @@ from pathlib import Path
 DATA_FILES = {
     "share/ament_index/resource_index/packages": ["ros/resource/lpv_ros",
                                                   "ros/resource/sim_nodes"],
-    "share/lpv_ros": ["ros/lpv_ros/package.xml", "params/scheduler_node.yaml"],
+    "share/lpv_ros": ["ros/lpv_ros/package.xml", "params/scheduler_node.yaml",
+                      "params/validator_node.yaml"],
     "share/sim_nodes": ["ros/sim_nodes/package.xml", "params/plant_node.yaml",
                         "params/pilot_node.yaml"],
     "lib/lpv_ros": ["ros/lib/lpv_ros/scheduler_node", "ros/lib/lpv_ros/validator_node"],
