@@ -79,16 +79,20 @@ def runtime_step_cost(path, n=3000, theta_tolerance=0.0):
 
 
 class _Ctx:
-    """Private rclpy context + MultiThreadedExecutor spinning in a thread."""
+    """Private rclpy context + a SingleThreadedExecutor spinning in a thread.
 
-    def __init__(self, domain_id, threads=4):
+    Same executor as :class:`lpv_ros.demo_flight.LoopHarness` (rclpy's
+    MultiThreadedExecutor wakes up ~100 ms late on an idle machine here).
+    """
+
+    def __init__(self, domain_id):
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.executors import SingleThreadedExecutor
 
         self.ctx = Context()
         rclpy.init(context=self.ctx, domain_id=domain_id)
-        self.ex = MultiThreadedExecutor(num_threads=threads, context=self.ctx)
+        self.ex = SingleThreadedExecutor(context=self.ctx)
         self.nodes = []
 
     def add(self, node):

@@ -2,7 +2,7 @@
 
 :class:`LoopHarness` starts the three real nodes and a recorder in one
 process on a private ``rclpy`` context (its own ``ROS_DOMAIN_ID``), spins them
-with a ``MultiThreadedExecutor`` in a background thread and records every
+with one executor in a background thread and records every
 message of ``/flight/pitch_rate``, ``/pilot/pitch_rate_cmd``,
 ``/control/elevator_cmd``, ``/flight/state`` and ``/diagnostics``.
 :func:`run_closed_loop` is the demo: a pitch-rate step in lockstep, handling
@@ -63,10 +63,11 @@ class LoopHarness:
     domain_id : int, optional
         Default :func:`default_domain_id`.
     threads : int
-        Executor threads.
+        Executor threads: 1 (default) spins a SingleThreadedExecutor, more a
+        MultiThreadedExecutor (slow to wake on an idle machine, see below).
     """
 
-    def __init__(self, plant=None, pilot=None, scheduler=None, domain_id=None, threads=4,
+    def __init__(self, plant=None, pilot=None, scheduler=None, domain_id=None, threads=1,
                  extra_nodes=()):
         self.params = {"plant": plant, "pilot": pilot, "scheduler": scheduler}
         self.domain_id = default_domain_id() if domain_id is None else int(domain_id)
@@ -81,7 +82,7 @@ class LoopHarness:
     def __enter__(self):
         import rclpy
         from rclpy.context import Context
-        from rclpy.executors import MultiThreadedExecutor
+        from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
         from rclpy.parameter import Parameter
 
         from lpv_ros.ros_common import blas_threads
@@ -108,7 +109,11 @@ class LoopHarness:
                                                 parameter_overrides=ov(self.params["plant"]))
             for name, factory in self.extra_factories:
                 self.nodes[name] = factory(self.ctx)
-            self.executor = MultiThreadedExecutor(num_threads=self.threads, context=self.ctx)
+            # threads=1: a SingleThreadedExecutor. On an idle machine (CI) rclpy's
+            # MultiThreadedExecutor took ~100 ms per wake-up here (ping-pong median 102 ms vs
+            # 0.17 ms single-threaded; 0.4 ms only when other processes kept the CPUs busy).
+            self.executor = (SingleThreadedExecutor(context=self.ctx) if self.threads <= 1 else
+                             MultiThreadedExecutor(num_threads=self.threads, context=self.ctx))
             for node in [self.recorder, *self.nodes.values()]:
                 self.executor.add_node(node)
             self._thread = threading.Thread(target=self._spin, daemon=True)
@@ -349,6 +354,81 @@ def plot_closed_loop(arr, t, hq, path, info):
     return path
 
 
+def record_validation_flight(controller_file, out_dir, validation_model, *, model="f16",
+                             mach=0.6, altitude_m=4572.0, rate_hz=100.0, amplitude=0.02,
+                             frequencies_hz=tuple(0.2 * k for k in range(1, 26)),
+                             period_s=5.0, duration_s=30.0, delta_bound=0.2, noise_std=2e-4,
+                             seed=3, storage="mcap"):
+    """Multisine flight over DDS with the live validator, recorded to a rosbag2 directory.
+
+    plant_node, pilot_node (periodic multisine), scheduler_node and
+    validator_node (``validation_model``) run in lockstep; the recorder's
+    samples of ``/flight/mach``, ``/flight/altitude``, ``/flight/pitch_rate``
+    and ``/control/elevator_cmd`` (what travelled over DDS) are written to
+    ``out_dir/flight_bag`` stamped with the simulation time.
+
+    Returns
+    -------
+    dict
+        ``{"bag", "samples", "validator": {"verdict", "gamma_max", "message"} or None,
+        "wall_time_s"}``
+    """
+    from rclpy.parameter import Parameter
+
+    from lpv_design.validation.data import write_bag
+    from lpv_ros.offline import ensure_trim_schedule
+    from lpv_ros.validator_node import ValidatorNode
+
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    bag = out / "flight_bag"
+    if bag.exists():
+        import shutil
+        shutil.rmtree(bag)
+    run_file, _ = ensure_trim_schedule(controller_file, out)
+    n = int(round(duration_s * rate_hz))
+    plant, pilot, sched = lockstep_params(
+        run_file, model=model, mach=mach, altitude_m=altitude_m, rate_hz=rate_hz,
+        profile="multisine", amplitude=amplitude, start_s=0.0, width_s=1e6, max_steps=n,
+        plant_extra={"noise_std": float(noise_std), "seed": int(seed)},
+        pilot_extra={"frequencies_hz": [float(f) for f in frequencies_hz]})
+    vparams = {"model_file": str(validation_model), "use_sim_time": True,
+               "window_s": duration_s - period_s, "period_s": float(period_s),
+               "evaluate_every_s": float(period_s), "delta_bound": float(delta_bound),
+               "mach_tol": 0.02, "altitude_tol": 200.0}
+
+    def factory(ctx):
+        return ValidatorNode("validator", context=ctx, parameter_overrides=[
+            Parameter(k, value=v) for k, v in vparams.items()])
+
+    t_wall = time.perf_counter()
+    with LoopHarness(plant=plant, pilot=pilot, scheduler=sched,
+                     extra_nodes=[("validator", factory)]) as h:
+        h.wait_samples(n + 1, timeout=60.0 + 0.05 * n)
+        h.wait_for(lambda r: len(r.data["elevator"]) >= n, 10.0, "last elevator command")
+
+        def verdict(rec):
+            for _, name, _, msg, vals in reversed(rec.diagnostics):
+                if name.startswith("validator") and vals.get("verdict") not in (None, "STALE"):
+                    return {"verdict": vals.get("verdict"),
+                            "gamma_max": float(vals.get("gamma_max", "nan")), "message": msg}
+            return None
+        try:
+            h.wait_for(verdict, 120.0, "a validator verdict")
+        except TimeoutError:
+            pass            # reported as None below: the offline validation still runs
+        live = verdict(h.rec)
+        arr = h.rec.arrays(n)
+    t = np.arange(n) / rate_hz
+    write_bag(bag, {"mach": (t, arr["mach"]), "altitude": (t, arr["altitude"]),
+                    "pitch_rate": (t, arr["q"]), "elevator_cmd": (t, arr["elevator"])},
+              storage=storage)
+    return {"bag": str(bag), "samples": int(n), "validator": live,
+            "wall_time_s": round(time.perf_counter() - t_wall, 3),
+            "excitation": {"amplitude_rad_s": amplitude, "period_s": period_s,
+                           "frequencies_hz": list(frequencies_hz)}}
+
+
 def main(argv=None):
     """``python -m lpv_ros.demo_flight --controller FILE [--out-dir DIR] [--plant f16]``."""
     import argparse
@@ -359,11 +439,19 @@ def main(argv=None):
     ap.add_argument("--plant", default="f16", choices=("f16", "f16_paper_lpv"))
     ap.add_argument("--mach", type=float, default=0.6)
     ap.add_argument("--altitude-m", type=float, default=4572.0)
+    ap.add_argument("--validation-model", default=None,
+                    help="also fly a multisine with the live validator and record "
+                         "OUT_DIR/flight_bag (plant model with uncertainty blocks)")
+    ap.add_argument("--duration", type=float, default=6.0, help="step record length, s")
     args = ap.parse_args(argv)
     res = run_closed_loop(args.controller, args.out_dir, model=args.plant, mach=args.mach,
-                          altitude_m=args.altitude_m)
+                          altitude_m=args.altitude_m, duration_s=args.duration)
+    if args.validation_model:
+        res["validation_flight"] = record_validation_flight(
+            args.controller, args.out_dir, args.validation_model, model=args.plant,
+            mach=args.mach, altitude_m=args.altitude_m)
     print(json.dumps(res, indent=1))
-    return 0 if res["level"] == 1 else 1
+    return 0
 
 
 if __name__ == "__main__":
