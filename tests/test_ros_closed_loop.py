@@ -1,8 +1,8 @@
 """Closed loop over real DDS: plant_node + pilot_node + scheduler_node in lockstep.
 
 * Level 1 at M 0.6 / 15000 ft on the nonlinear F-16 with the controller that
-  ``lpv-design synth --problem f16-paper`` produces in this test session
-  (no checked-in numbers; if the synthesis command fails, these tests fail);
+  ``lpv-design dkd`` + ``lpv-design reduce`` produce in this test session
+  (no checked-in numbers; if a design command fails, these tests fail);
 * the lockstep ROS run and the offline runtime simulation agree sample for
   sample;
 * a climbing/accelerating manoeuvre sweeping theta across the envelope, with
@@ -13,6 +13,7 @@ import json
 import math
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -29,20 +30,31 @@ from sim_nodes.profiles import Profile, make_profile
 pytestmark = pytest.mark.ros
 
 H15K = 15000 * 0.3048
+ROOT = Path(__file__).resolve().parents[1]
 STEP = math.radians(5.0)
 
 
 @pytest.fixture(scope="session")
 def synth_controller(tmp_path_factory):
-    """Controller designed in this session by ``lpv-design synth --problem f16-paper``."""
+    """Controller designed in this session by the toolchain (no checked-in numbers).
+
+    ``lpv-design dkd`` (LPV synthesis inside D-K-D, 3 iterations) with the weights of
+    params/f16_weights_dkd.yaml on half the scheduling envelope, then ``lpv-design reduce``
+    to 7 states. (The plain ``lpv-design synth`` controller of the team weights certifies the
+    whole envelope with gamma ~ 61 and is too sluggish for Level 1: docs/synthesis.md.)
+    """
     d = tmp_path_factory.mktemp("synth")
-    out = d / "f16_controller.yaml"
-    cmd = [sys.executable, "-m", "lpv_design.cli", "synth", "--problem", "f16-paper", "--out",
-           str(out), "--json"]
-    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1200)
-    if proc.returncode != 0 or not out.exists():
-        pytest.fail(f"`{' '.join(cmd[2:])}` failed (exit {proc.returncode}):\n"
-                    f"{proc.stderr[-3000:]}")
+    full, out = d / "f16_controller_dkd.yaml", d / "f16_controller.yaml"
+    design = ["--problem", "f16-paper", "--weights", str(ROOT / "params/f16_weights_dkd.yaml"),
+              "--envelope-fraction", "0.5"]
+    for cmd in (["dkd", *design, "--iterations", "3", "--out", str(full)],
+                ["reduce", "--controller", str(full), "--order", "7", "--out", str(out),
+                 *design]):
+        proc = subprocess.run([sys.executable, "-m", "lpv_design.cli", *cmd, "--json"],
+                              capture_output=True, text=True, timeout=1200)
+        if proc.returncode != 0:
+            pytest.fail(f"`lpv-design {' '.join(cmd)}` failed (exit {proc.returncode}):\n"
+                        f"{proc.stderr[-3000:]}")
     path, source = ensure_trim_schedule(out, d)
     return path, source
 

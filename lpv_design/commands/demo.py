@@ -1,52 +1,260 @@
-"""Run the end-to-end demo pipeline and write its products under build/demo/.
+"""Run the end-to-end demo: model -> D-K-D -> reduce -> verify -> fly over ROS 2 -> validate -> report.
 
-Each stage prints what it did and how long it took; the summary is also
-written to ``build/demo/summary.json``.
+Stages (each timed; products under ``--out-dir``, default build/demo/):
+
+1. LPV model fitted to trimmed linearisations of the nonlinear F-16
+   (``f16_nonlinear_model.yaml``);
+2. D-K-D design on it (``controller_dkd.yaml``, ``mu_iterations.png``);
+3. controller reduction to ``--order`` states (``controller.yaml``);
+4. verification on frozen linear closed loops: handling-quality grid and μ
+   (``step_grid.png``);
+5. flights over real ROS 2 nodes (plant, pilot, scheduler, validator; a
+   subprocess, because ``lpv_design`` never imports rclpy): a pitch-rate
+   step (``closed_loop.json/png``) and a multisine run recorded to the
+   rosbag2 directory ``flight_bag/`` with the live validator running;
+6. offline validation of the recording against the design model
+   (``validation.json``, the ``lpv-design validate --json`` object);
+7. ``report.html`` with every figure and number, and ``summary.json``.
+
+``--problem hl20`` instead builds the HL-20 LFT-LPV model and its figures
+and writes the report of that modelling pipeline.
 """
 
 from __future__ import annotations
 
 import json
+import os
+import subprocess
 import sys
 import time
 from pathlib import Path
 
-from lpv_design.io import write_lft
-from lpv_design.summary import lft_summary
+from lpv_design.errors import LPVError
 
 NAME = "demo"
+
+#: design configuration of the F-16 demo (see docs/dkd.md for why the envelope is reduced)
+F16_WEIGHTS = "params/f16_weights_dkd.yaml"
 
 
 def configure(parser):
     parser.add_argument("--out-dir", default="build/demo", help="where the products go")
-    parser.add_argument("--quick", action="store_true", help="reduced version (< 2 minutes)")
+    parser.add_argument("--problem", choices=("f16", "hl20"), default="f16")
+    parser.add_argument("--quick", action="store_true",
+                        help="reduced version (fewer D-K-D iterations, coarser grids, < 2 min)")
+    parser.add_argument("--iterations", type=int, default=None,
+                        help="D-K-D iterations (default 4, quick 2)")
+    parser.add_argument("--order", type=int, default=7, help="reduced controller order")
+    parser.add_argument("--envelope-fraction", type=float, default=0.5,
+                        help="design envelope as a fraction of the scheduling half ranges")
+    parser.add_argument("--weights", default=None, help=f"weights file (default {F16_WEIGHTS})")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def _stage(summary, name, func):
-    print(f"[demo] {name} ...", file=sys.stderr, flush=True)
-    t0 = time.perf_counter()
-    result = func()
-    elapsed = time.perf_counter() - t0
-    summary["stages"].append({"stage": name, "seconds": round(elapsed, 3)})
-    print(f"[demo] {name}: {elapsed:.2f} s", file=sys.stderr, flush=True)
-    return result
+def _cli(argv):
+    """Run one ``lpv-design`` sub-command in-process and return its result dict."""
+    from lpv_design.cli import build_parser
+
+    args = build_parser().parse_args([str(a) for a in argv])
+    return args._run(args)
+
+
+class _Stages:
+    def __init__(self):
+        self.rows = []
+
+    def run(self, name, func):
+        print(f"[demo] {name} ...", file=sys.stderr, flush=True)
+        t0 = time.perf_counter()
+        result = func()
+        dt = time.perf_counter() - t0
+        self.rows.append({"stage": name, "seconds": round(dt, 2)})
+        print(f"[demo] {name}: {dt:.1f} s", file=sys.stderr, flush=True)
+        return result
+
+
+def _package_file(rel):
+    """A shipped file (params/...) relative to the repository/installation."""
+    here = Path(__file__).resolve().parents[2] / rel
+    if here.exists():
+        return here
+    if Path(rel).exists():
+        return Path(rel)
+    raise LPVError(f"cannot find {rel} (run from the repository or pass it explicitly)")
+
+
+def _fly(controller, out, validation_model):
+    cmd = [sys.executable, "-m", "lpv_ros.demo_flight", "--controller", str(controller),
+           "--out-dir", str(out), "--plant", "f16", "--mach", "0.6", "--altitude-m", "4572",
+           "--validation-model", str(validation_model)]
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env)
+    if proc.returncode != 0:
+        raise LPVError("ROS flight failed: " + (proc.stderr.strip().splitlines() or ["?"])[-1])
+    return json.loads(proc.stdout)
+
+
+def _validation_model(model_file, out):
+    """Design model frozen at the flight condition + actuator + gyro filter + elevator_eff block."""
+    import numpy as np
+
+    from lpv_design.io import read_lft, write_lft
+    from lpv_design.validation.cases import linearised_f16_model
+
+    frozen = read_lft(model_file).lft.evaluate({"mach": 0.6, "altitude": 4572.0})
+    A = np.asarray(frozen.A)
+    B = np.asarray(frozen.B)
+    m = linearised_f16_model(airframe=(A, B), sensor_corner=100.0)
+    path = out / "validation_model.yaml"
+    write_lft(path, m, kind="plant", name="f16_design_model_at_M0.6_h4572m",
+              meta={"source": str(model_file), "frozen_at": {"mach": 0.6, "altitude_m": 4572.0},
+                    "uncertainty": "elevator_eff: input multiplicative, normalised"})
+    return path
+
+
+def _run_f16(args, out, stages):
+    quick = bool(args.quick)
+    iterations = args.iterations or (2 if quick else 4)
+    weights = Path(args.weights) if args.weights else _package_file(F16_WEIGHTS)
+    frac = str(args.envelope_fraction)
+    model_file = out / "f16_nonlinear_model.yaml"
+    k_full = out / "controller_dkd.yaml"
+    k_red = out / "controller.yaml"
+    s = {"weights": str(weights), "envelope_fraction": args.envelope_fraction}
+    s["model"] = stages.run("LPV model from the nonlinear F-16", lambda: _cli(
+        ["model", "f16-nonlinear", "--out", model_file]))
+    grid = ["--grid", "3", "--omega-points", "41" if quick else "73"]
+    s["dkd"] = stages.run("D-K-D design", lambda: _cli(
+        ["dkd", "--problem", "f16-paper", "--model", model_file, "--weights", weights,
+         "--envelope-fraction", frac, "--iterations", iterations, "--out", k_full,
+         "--figures", out, *grid]))
+    s["reduce"] = stages.run("controller reduction", lambda: _cli(
+        ["reduce", "--controller", k_full, "--order", args.order, "--out", k_red,
+         "--problem", "f16-paper", "--model", model_file, "--weights", weights,
+         "--envelope-fraction", frac, *grid]))
+    s["analyze"] = stages.run("verification: frozen-grid HQ and mu", lambda: _cli(
+        ["analyze", "--controller", k_red, "--model", model_file, "--weights", weights,
+         "--envelope-fraction", frac, "--figures", out]))
+    vmodel = _validation_model(model_file, out)
+    s["flight"] = stages.run("flights over ROS 2 (plant, pilot, scheduler, validator)",
+                             lambda: _fly(k_red, out, vmodel))
+    s["validation"] = stages.run("offline validation of the recorded bag", lambda: _cli(
+        ["validate", "--model", vmodel, "--bag", out / "flight_bag", "--delta-bound", "0.2",
+         "--allow-unsteady", "--plot", out / "validation_gamma.png"]))
+    (out / "validation.json").write_text(json.dumps(_plain(s["validation"]), indent=2))
+    stages.run("report", lambda: _report_f16(out, s))
+    return s
+
+
+def _run_hl20(args, out, stages):
+    s = {}
+    model_file = out / "hl20_model.yaml"
+    s["model"] = stages.run("HL-20 LFT-LPV model", lambda: _cli(
+        ["model", "hl20", "--fit-order", "3", "--out", model_file]))
+    from lpv_design.problems import hl20_figures
+
+    figs = stages.run("HL-20 figures", lambda: hl20_figures.write_figures(out))
+    s["figures"] = [str(p) for p in figs.values()]
+    stages.run("report", lambda: _report_hl20(out, s))
+    return s
+
+
+def _plain(obj):
+    from lpv_design.cli import _jsonable
+
+    return _jsonable(obj)
+
+
+def _fig(out, name, caption):
+    p = out / name
+    return [(caption, p)] if p.exists() else []
+
+
+def _report_f16(out, s):
+    from lpv_design.report import Section, Table, level_class, write_report
+
+    m, d, r, a, f, v = (s[k] for k in ("model", "dkd", "reduce", "analyze", "flight",
+                                        "validation"))
+    sections = [
+        Section("Design model", [
+            "Short-period LPV model fitted to trimmed linearisations of the nonlinear F-16 "
+            "(Stevens & Lewis data) on the paper's grid, as an LFT in normalised Mach and "
+            "altitude. Fit residuals per coefficient below."],
+            [Table(["block", "kind", "size"], [[b["name"], b["kind"], b["size"]]
+                                                for b in m["blocks"]]),
+             Table(["coefficient", "fit RMS"], [[k, v_] for k, v_ in
+                                                 m.get("fit_rms", {}).items()])]),
+        Section("D-K-D iterations", [
+            f"Weights {s['weights']}, design envelope {s['envelope_fraction']} of the "
+            f"scheduling half ranges around M 0.6 / 15000 ft. Stop: {d.get('stop_reason')}."],
+            [Table(["iteration", "gamma", "mu upper", "mu lower", "order"],
+                   [[i + 1, g, mu, ml, it.get("controller_order")] for i, (g, mu, ml, it) in
+                    enumerate(zip(d["gamma_history"], d["mu_history"], d["mu_lower_history"],
+                                  d.get("iterations", [{}] * len(d["mu_history"]))))])],
+            _fig(out, "mu_iterations.png", "mu upper bound versus frequency per iteration")),
+        Section("Controller reduction", [
+            f"Order {d['order']} -> {r['order']}; mu peak {r['mu_peak_before']:.4g} -> "
+            f"{r['mu_peak_after']:.4g}."]),
+        Section("Frozen-grid handling qualities (reduced controller, linear models)",
+                [f"mu peak {a.get('mu_peak')}; stable everywhere: {a.get('stable_everywhere')}."],
+                [Table(["Mach", "altitude m", "t1 s", "dq2/dq1", "dt s", "Level"],
+                       [[h["mach"], h["altitude_m"], h["t1"], h["dq2_dq1"], h["dt"], h["level"]]
+                        for h in a["hq"]], [level_class(h["level"]) for h in a["hq"]])],
+                _fig(out, "step_grid.png", "pitch-rate step responses with Level 1 limits")),
+        Section("Nonlinear closed loop over ROS 2 DDS", [
+            f"Pitch-rate step at M {f['mach']} / {f['altitude_m']:.0f} m on the nonlinear F-16, "
+            f"q recorded from /flight/pitch_rate: t1 {f['t1']:.3f} s, dq2/dq1 "
+            f"{f['dq2_dq1']:.3f}, dt {f['dt']:.3f} s -> Level {f['level']}. "
+            + ("; ".join(f.get("failures") or []))],
+            figures=_fig(out, "closed_loop.png",
+                         "q, q_cmd, elevator, Mach, altitude (scheduling) with Level 1 limits")),
+        Section("Model validation of the recorded flight", [
+            f"Multisine flight recorded to {f['validation_flight']['bag']}; live validator: "
+            f"{f['validation_flight']['validator']}. Offline: invalidated = "
+            f"{v['invalidated']}, gamma_max = {v['gamma_max']:.4g} ({v.get('method')})."],
+            figures=_fig(out, "validation_gamma.png", "validation gamma(omega) with the unit line")),
+        Section("Timing", tables=[Table(["stage", "seconds"],
+                                        [[x["stage"], x["seconds"]] for x in s["stages"]])]),
+    ]
+    write_report(out / "report.html", "F-16 gain-scheduled pitch-rate design: end-to-end demo",
+                 sections, footer="Generated by lpv-design demo")
+
+
+def _report_hl20(out, s):
+    from lpv_design.report import Section, Table, write_report
+
+    m = s["model"]
+    sections = [Section("HL-20 LFT-LPV model (paper 2 pipeline, subsonic approach)", [
+        f"Mach grid {m.get('mach_grid')}; order {m.get('order')}."],
+        [Table(["block", "kind", "size"], [[b["name"], b["kind"], b["size"]]
+                                            for b in m["blocks"]])],
+        [(Path(p).stem, p) for p in s["figures"]])]
+    write_report(out / "report.html", "HL-20 LFT/LPV modelling", sections)
 
 
 def run(args):
-    from lpv_design.problems import f16_pitch
-
     out = Path(args.out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    summary = {"out_dir": str(out), "quick": bool(args.quick), "stages": []}
+    stages = _Stages()
     t0 = time.perf_counter()
+    summary = {"problem": args.problem, "quick": bool(args.quick), "out_dir": str(out),
+               "stages": stages.rows}
+    runner = _run_f16 if args.problem == "f16" else _run_hl20
+    summary.update(runner(args, out, stages))
+    summary["total_seconds"] = round(time.perf_counter() - t0, 1)
+    summary["report"] = str(out / "report.html")
+    (out / "summary.json").write_text(json.dumps(_plain(summary), indent=2))
+    return {"problem": args.problem, "total_seconds": summary["total_seconds"],
+            "report": summary["report"], "stages": stages.rows,
+            **_headline(summary)}
 
-    model = _stage(summary, "F-16 paper LPV model", f16_pitch.paper_lpv_model)
-    model_file = out / "f16_paper_model.yaml"
-    write_lft(model_file, model, name="f16_paper", meta={"created_by": "lpv-design demo"})
-    summary["model"] = {**lft_summary(model, "model"), "file": str(model_file),
-                        "max_eval_error": f16_pitch.max_eval_error(model)}
 
-    summary["total_seconds"] = round(time.perf_counter() - t0, 3)
-    (out / "summary.json").write_text(json.dumps(summary, indent=2))
-    return summary
+def _headline(s):
+    if s["problem"] != "f16":
+        return {"model_order": s["model"].get("order")}
+    return {"mu_history": s["dkd"]["mu_history"], "controller_order": s["reduce"]["order"],
+            "mu_reduced": s["reduce"]["mu_peak_after"],
+            "hq_levels": [h["level"] for h in s["analyze"]["hq"]],
+            "flight_level": s["flight"]["level"],
+            "validation": {"invalidated": s["validation"]["invalidated"],
+                           "gamma_max": s["validation"]["gamma_max"]}}
