@@ -357,7 +357,7 @@ def plot_closed_loop(arr, t, hq, path, info):
 def record_validation_flight(controller_file, out_dir, validation_model, *, model="f16",
                              mach=0.6, altitude_m=4572.0, rate_hz=100.0, amplitude=0.02,
                              frequencies_hz=tuple(0.2 * k for k in range(1, 26)),
-                             period_s=5.0, duration_s=30.0, delta_bound=0.2, noise_std=2e-4,
+                             period_s=5.0, duration_s=40.0, delta_bound=0.2, noise_std=2e-4,
                              seed=3, storage="mcap"):
     """Multisine flight over DDS with the live validator, recorded to a rosbag2 directory.
 
@@ -393,7 +393,7 @@ def record_validation_flight(controller_file, out_dir, validation_model, *, mode
         plant_extra={"noise_std": float(noise_std), "seed": int(seed)},
         pilot_extra={"frequencies_hz": [float(f) for f in frequencies_hz]})
     vparams = {"model_file": str(validation_model), "use_sim_time": True,
-               "window_s": duration_s - period_s, "period_s": float(period_s),
+               "window_s": duration_s - 2 * period_s, "period_s": float(period_s),
                "evaluate_every_s": float(period_s), "delta_bound": float(delta_bound),
                "mach_tol": 0.02, "altitude_tol": 200.0}
 
@@ -407,17 +407,18 @@ def record_validation_flight(controller_file, out_dir, validation_model, *, mode
         h.wait_samples(n + 1, timeout=60.0 + 0.05 * n)
         h.wait_for(lambda r: len(r.data["elevator"]) >= n, 10.0, "last elevator command")
 
-        def verdict(rec):
+        def verdict(rec, final=False):
             for _, name, _, msg, vals in reversed(rec.diagnostics):
-                if name.startswith("validator") and vals.get("verdict") not in (None, "STALE"):
+                if name.startswith("validator") and (final or vals.get("verdict") not in
+                                                     (None, "STALE")):
                     return {"verdict": vals.get("verdict"),
                             "gamma_max": float(vals.get("gamma_max", "nan")), "message": msg}
             return None
-        try:
-            h.wait_for(verdict, 120.0, "a validator verdict")
+        try:   # the solver runs off the executor thread; its last window ends with the run
+            h.wait_for(verdict, 20.0, "a validator verdict")
         except TimeoutError:
-            pass            # reported as None below: the offline validation still runs
-        live = verdict(h.rec)
+            pass            # the last diagnostic (e.g. STALE and why) is reported instead
+        live = verdict(h.rec) or verdict(h.rec, final=True)
         arr = h.rec.arrays(n)
     t = np.arange(n) / rate_hz
     write_bag(bag, {"mach": (t, arr["mach"]), "altitude": (t, arr["altitude"]),

@@ -136,12 +136,17 @@ def _run_f16(args, out, stages):
         ["analyze", "--controller", k_red, "--model", model_file, "--weights", weights,
          "--envelope-fraction", frac, "--figures", out]))
     vmodel = _validation_model(model_file, out)
+
+    def s_period():
+        return s["flight"]["validation_flight"]["excitation"]["period_s"]
+
     s["flight"] = stages.run("flights over ROS 2 (plant, pilot, scheduler, validator)",
                              lambda: _fly(k_red, out, vmodel))
     s["validation"] = stages.run("offline validation of the recorded bag", lambda: _cli(
         ["validate", "--model", vmodel, "--bag", out / "flight_bag", "--delta-bound", "0.2",
-         "--allow-unsteady", "--plot", out / "validation_gamma.png"]))
+         "--period", s_period(), "--allow-unsteady", "--plot", out / "validation_gamma.png"]))
     (out / "validation.json").write_text(json.dumps(_plain(s["validation"]), indent=2))
+    s["stages"] = stages.rows
     stages.run("report", lambda: _report_f16(out, s))
     return s
 
@@ -240,7 +245,7 @@ def run(args):
     summary = {"problem": args.problem, "quick": bool(args.quick), "out_dir": str(out),
                "stages": stages.rows}
     runner = _run_f16 if args.problem == "f16" else _run_hl20
-    summary.update(runner(args, out, stages))
+    summary.update({k: v for k, v in runner(args, out, stages).items() if k != "stages"})
     summary["total_seconds"] = round(time.perf_counter() - t0, 1)
     summary["report"] = str(out / "report.html")
     (out / "summary.json").write_text(json.dumps(_plain(summary), indent=2))
