@@ -1,0 +1,61 @@
+"""End-to-end in the default suite: `lpv-design demo --quick` from design to validated flight."""
+
+import json
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+
+import pytest
+
+pytestmark = pytest.mark.ros
+
+
+@pytest.fixture(scope="module")
+def demo(tmp_path_factory):
+    out = tmp_path_factory.mktemp("demo")
+    proc = subprocess.run([sys.executable, "-m", "lpv_design.cli", "demo", "--quick",
+                           "--out-dir", str(out), "--json"], capture_output=True, text=True,
+                          timeout=900)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return out, json.loads(proc.stdout)
+
+
+def test_demo_products_and_numbers(demo):
+    out, res = demo
+    for name in ("f16_nonlinear_model.yaml", "controller_dkd.yaml", "controller.yaml",
+                 "closed_loop.json", "closed_loop.png", "validation.json", "report.html",
+                 "mu_iterations.png", "step_grid.png", "summary.json"):
+        assert (out / name).exists(), name
+    assert (out / "flight_bag" / "metadata.yaml").exists()
+    assert res["controller_order"] == 7
+    assert len(res["mu_history"]) == 2 and res["mu_history"][1] < res["mu_history"][0]
+    flight = json.loads((out / "closed_loop.json").read_text())
+    assert flight["samples"] == 600 and flight["plant"] == "f16"
+    assert flight["level"] == 1, flight["failures"]
+    val = json.loads((out / "validation.json").read_text())
+    assert {"invalidated", "gamma_max", "frequencies", "gamma", "method",
+            "solve_time_s"} <= set(val)
+    assert len(val["frequencies"]) == len(val["gamma"]) > 10
+
+
+CHROMIUM = shutil.which("chromium")
+
+
+@pytest.mark.skipif(CHROMIUM is None, reason="Debian chromium not installed (.ci/run installs it)")
+def test_demo_report_renders_with_all_images(demo):
+    out, _ = demo
+    html = (out / "report.html").read_text()
+    n_img = html.count("<img ")
+    assert n_img >= 5
+    profile = tempfile.mkdtemp()
+    proc = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
+                           "--disable-quic", "--no-first-run", "--disable-background-networking",
+                           "--disable-component-update", "--disable-sync",
+                           f"--user-data-dir={profile}", "--virtual-time-budget=5000",
+                           "--dump-dom", (out / "report.html").as_uri()],
+                          capture_output=True, text=True, timeout=120)
+    shutil.rmtree(profile, ignore_errors=True)
+    decoded = re.search(r'data-images-decoded="(\d+)"', proc.stdout)
+    assert decoded and int(decoded.group(1)) == n_img
