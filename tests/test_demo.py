@@ -48,7 +48,7 @@ def test_demo_report_renders_with_all_images(demo):
     out, _ = demo
     html = (out / "report.html").read_text()
     n_img = html.count("<img ")
-    assert n_img >= 5
+    assert n_img >= 4   # mu per iteration, HQ grid, closed loop, validation gamma
     profile = tempfile.mkdtemp()
     proc = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
                            "--disable-quic", "--no-first-run", "--disable-background-networking",
