@@ -86,14 +86,19 @@ def _print_human(result, indent=""):
             print(f"{indent}{key}: {value}")
 
 
+def _one_line(exc):
+    return " ".join(str(exc).split()) or type(exc).__name__
+
+
 def main(argv=None):
     """Run the CLI; returns the process exit status."""
     parser = build_parser()
     args = parser.parse_args(argv)
     try:
         result = args._run(args)
-    except LPVError as exc:
-        sys.stderr.write(f"lpv-design {args.command}: error: {exc}\n")
+    except (LPVError, ValueError) as exc:
+        # ValueError: invalid argument values caught by the numerical code (e.g. xcg=nan)
+        sys.stderr.write(f"lpv-design {args.command}: error: {_one_line(exc)}\n")
         return EXIT_USAGE
     except (OSError, KeyboardInterrupt) as exc:
         sys.stderr.write(f"lpv-design {args.command}: error: {exc}\n")

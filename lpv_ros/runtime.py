@@ -470,6 +470,11 @@ class ControllerRuntime:
         total = self._limit(trim + delta_lin)
         delta = total - trim
         x_next = Phi @ self.x + Gam @ u
+        if not (math.isfinite(delta_lin) and np.all(np.isfinite(x_next))):
+            # finite but absurd inputs (e.g. q = 1e308 rad/s) overflow the linear part:
+            # reject the sample, keep the state (the node then holds trim and says so)
+            raise ValueError(f"controller output/state not finite for pitch_rate_cmd="
+                             f"{pitch_rate_cmd!r}, pitch_rate={pitch_rate!r}")
         limited = delta != delta_lin
         if limited and self.antiwindup and self.ctrl.nstates:
             L = self._aw_gain(theta, Phi, C)
