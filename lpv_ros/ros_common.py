@@ -125,3 +125,38 @@ def restore_blas_threads(prev):
         if put is not None:
             put.argtypes = [ctypes.c_int]
             put(int(n))
+
+
+def run_node(node_class, args=None):
+    """The ``main()`` of every node: init, spin, clean shutdown (Jazzy: no context manager).
+
+    BLAS is limited to one thread first (small matrices: threads only contend,
+    docs/nodes.md). A configuration error raised while constructing the node
+    (:class:`~lpv_design.errors.LPVError`, e.g. a bad model file) is printed
+    as one line and gives exit status 2; Ctrl-C and external shutdown end the
+    spin normally.
+    """
+    import sys
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException
+
+    from lpv_design.errors import LPVError
+
+    blas_threads(1)
+    rclpy.init(args=args)
+    node = None
+    status = 0
+    try:
+        node = node_class()
+        rclpy.spin(node)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    except LPVError as exc:
+        sys.stderr.write(f"{node_class.__name__}: {exc}\n")
+        status = 2
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()
+    return status

@@ -27,17 +27,15 @@ from __future__ import annotations
 import math
 import threading
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException
 from rclpy.lifecycle import Node, TransitionCallbackReturn
 from std_msgs.msg import Float64
 from std_srvs.srv import Trigger
 
 from lpv_design.errors import LPVError, ModelFileError
-from lpv_ros.ros_common import DATA_QOS, check_choices, declare, kv
+from lpv_ros.ros_common import DATA_QOS, check_choices, declare, kv, run_node
 from lpv_ros.runtime import ControllerRuntime, Limits
 
 INPUT_KEYS = ("mach", "altitude", "pitch_rate", "pitch_rate_cmd")
@@ -391,21 +389,11 @@ class SchedulerNode(Node):
 
 
 def main(args=None):
-    from lpv_ros.ros_common import blas_threads
-
-    blas_threads(1)     # small matrices: BLAS threads only contend (docs/nodes.md)
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SchedulerNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """Entry point (``ros2 run`` and the console script)."""
+    return run_node(SchedulerNode, args)
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    sys.exit(main())

@@ -29,15 +29,13 @@ import threading
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from std_msgs.msg import Float64
 
 from lpv_design.errors import LPVError
-from lpv_ros.ros_common import DATA_QOS, check_choices, declare, kv
+from lpv_ros.ros_common import DATA_QOS, check_choices, declare, kv, run_node
 
 STRUCTURES = ("full", "structured")
 RECORD = ("never", "always", "on_error")
@@ -233,24 +231,11 @@ class ValidatorNode(Node):
 
 
 def main(args=None):
-    from lpv_ros.ros_common import blas_threads
-
-    blas_threads(1)     # small matrices: BLAS threads only contend (docs/nodes.md)
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = ValidatorNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    except LPVError as exc:
-        import sys
-        sys.stderr.write(f"validator_node: {exc}\n")
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """Entry point (``ros2 run`` and the console script)."""
+    return run_node(ValidatorNode, args)
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    sys.exit(main())

@@ -10,15 +10,13 @@ The profile math is :mod:`sim_nodes.profiles` (ROS-free). Modes:
 
 from __future__ import annotations
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 
-from lpv_ros.ros_common import DATA_QOS, check_choices, declare, kv, time_to_ns
+from lpv_ros.ros_common import DATA_QOS, check_choices, declare, kv, run_node, time_to_ns
 from sim_nodes.profiles import KINDS, make_profile
 
 MODES = ("timer", "clock")
@@ -87,21 +85,11 @@ class PilotNode(Node):
 
 
 def main(args=None):
-    from lpv_ros.ros_common import blas_threads
-
-    blas_threads(1)     # small matrices: BLAS threads only contend (docs/nodes.md)
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PilotNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """Entry point (``ros2 run`` and the console script)."""
+    return run_node(PilotNode, args)
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    sys.exit(main())

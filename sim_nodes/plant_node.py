@@ -27,18 +27,15 @@ import math
 import threading
 import time
 
-import rclpy
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
-from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from lpv_design.errors import LPVError
-from lpv_ros.ros_common import DATA_QOS, check_choices, declare, kv
+from lpv_ros.ros_common import DATA_QOS, check_choices, declare, kv, run_node
 from sim_nodes.plant_sim import LPV_TRIMS, MODELS, STATE_LAYOUT, PlantConfig, PlantSim
 
 MODES = ("realtime", "lockstep")
@@ -255,21 +252,11 @@ class PlantNode(Node):
 
 
 def main(args=None):
-    from lpv_ros.ros_common import blas_threads
-
-    blas_threads(1)     # small matrices: BLAS threads only contend (docs/nodes.md)
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = PlantNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    """Entry point (``ros2 run`` and the console script)."""
+    return run_node(PlantNode, args)
 
 
 if __name__ == "__main__":
-    main()
+    import sys
+
+    sys.exit(main())
