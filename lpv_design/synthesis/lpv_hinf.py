@@ -477,6 +477,42 @@ class _LMIs:
         return (R, S, tuple(_sym(v.value) for v in self.L3), tuple(_sym(v.value) for v in self.J3))
 
 
+def balance_matrices(A, B, C, iterations=20, max_log2=16):
+    """Diagonal state scaling ``x = T x_b`` (powers of 2) equalising row/column norms.
+
+    Off-diagonal row norms of ``[A B]`` and column norms of ``[A; C]`` are
+    equalised state by state; each scale stays within ``2**+-max_log2``.
+
+    Returns
+    -------
+    (A_b, B_b, C_b, t)
+        Balanced matrices and the diagonal ``t`` of ``T``.
+    """
+    A, B, C = A.copy(), B.copy(), C.copy()
+    n = A.shape[0]
+    t = np.ones(n)
+    for _ in range(iterations):
+        changed = False
+        for i in range(n):
+            r = np.linalg.norm(np.r_[np.delete(A[i], i), B[i]])
+            c = np.linalg.norm(np.r_[np.delete(A[:, i], i), C[:, i]])
+            if r == 0 or c == 0:
+                continue
+            f = 2.0 ** np.round(0.5 * np.log2(r / c))
+            f = float(np.clip(f * t[i], 2.0 ** -max_log2, 2.0 ** max_log2) / t[i])
+            if f != 1.0:
+                # x_i = f x_b,i: row i of A, B divided by f, column i of A, C times f
+                A[i] /= f
+                B[i] /= f
+                A[:, i] *= f
+                C[:, i] *= f
+                t[i] *= f
+                changed = True
+        if not changed:
+            break
+    return A, B, C, t
+
+
 def balance_states(pd: PlantData, iterations=20):
     """Diagonal state scaling x = T x_b (powers of 2) equalising row/column norms of [A B; C].
 
@@ -489,30 +525,9 @@ def balance_states(pd: PlantData, iterations=20):
     (PlantData, ndarray)
         The balanced plant and the diagonal of T.
     """
-    n = pd.n
-    t = np.ones(n)
-    if n == 0:
-        return pd, t
-    A, B, C = pd.A.copy(), pd.B.copy(), pd.C.copy()
-    for _ in range(iterations):
-        changed = False
-        for i in range(n):
-            r = np.linalg.norm(np.r_[np.delete(A[i], i), B[i]])
-            c = np.linalg.norm(np.r_[np.delete(A[:, i], i), C[:, i]])
-            if r == 0 or c == 0:
-                continue
-            f = 2.0 ** np.round(0.5 * np.log2(r / c))
-            f = float(np.clip(f * t[i], 2.0 ** -16, 2.0 ** 16) / t[i])
-            if f != 1.0:
-                # x_i = f x_b,i: row i of A, B divided by f, column i of A, C times f
-                A[i] /= f
-                B[i] /= f
-                A[:, i] *= f
-                C[:, i] *= f
-                t[i] *= f
-                changed = True
-        if not changed:
-            break
+    if pd.n == 0:
+        return pd, np.ones(0)
+    A, B, C, t = balance_matrices(pd.A, pd.B, pd.C, iterations)
     return PlantData(A, B, C, pd.D, pd.theta_sizes, pd.n_d, pd.n_u, pd.n_e, pd.n_y,
                      pd.theta_names), t
 

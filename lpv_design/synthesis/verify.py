@@ -28,7 +28,7 @@ import scipy.linalg as sla
 
 from lpv_design.errors import SynthesisError
 from lpv_design.lft import LFTSystem
-from lpv_design.synthesis.lpv_hinf import close_upper, theta_matrix
+from lpv_design.synthesis.lpv_hinf import balance_matrices, close_upper, theta_matrix
 from lpv_design.synthesis.plant import GeneralizedPlant, closed_loop, open_uncertainty
 from lpv_design.synthesis.riccati import hinf_norm
 
@@ -184,32 +184,6 @@ def _analysis_matrix(A, B, C, D, sizes, X, Ls, gamma, nd, ne):
     return cp.bmat(rows)
 
 
-def _balance(A, B, C, iterations=20):
-    """Diagonal state scaling (powers of 2) equalising off-diagonal row/column norms."""
-    A, B, C = A.copy(), B.copy(), C.copy()
-    n = A.shape[0]
-    t = np.ones(n)
-    for _ in range(iterations):
-        changed = False
-        for i in range(n):
-            r = np.linalg.norm(np.r_[np.delete(A[i], i), B[i]])
-            c = np.linalg.norm(np.r_[np.delete(A[:, i], i), C[:, i]])
-            if r == 0 or c == 0:
-                continue
-            f = 2.0 ** np.round(0.5 * np.log2(r / c))
-            f = float(np.clip(f * t[i], 2.0 ** -20, 2.0 ** 20) / t[i])
-            if f != 1.0:
-                A[i] /= f
-                B[i] /= f
-                A[:, i] *= f
-                C[:, i] *= f
-                t[i] *= f
-                changed = True
-        if not changed:
-            break
-    return A, B, C, t
-
-
 def _coordinates(A, B, C):
     """State transform T (x = T x_b) for the analysis SDP: square-root balanced realisation
     of (A, B, C) when A is Hurwitz and the Gramians are definite, else diagonal balancing."""
@@ -227,7 +201,7 @@ def _coordinates(A, B, C):
                 return Ti @ A @ T, Ti @ B, C @ T, T
         except np.linalg.LinAlgError:
             pass
-    Ab, Bb, Cb, t = _balance(A, B, C)
+    Ab, Bb, Cb, t = balance_matrices(A, B, C, max_log2=20)
     return Ab, Bb, Cb, np.diag(t)
 
 
