@@ -2,9 +2,7 @@
 
 import time
 
-import pytest
-
-rclpy = pytest.importorskip("rclpy", reason="rclpy is a hard dependency; install the project")
+import rclpy  # a hard dependency: a missing or broken install must fail here, not skip
 
 
 def test_two_nodes_exchange_float64_over_dds():
