@@ -23,6 +23,7 @@ is meant to be added here as another class with the same ``reset``/``step``
 from __future__ import annotations
 
 import math
+from abc import ABC, abstractmethod
 from collections import deque
 
 import control
@@ -115,8 +116,8 @@ class SampleDelay:
         return self._buf.popleft()
 
 
-class Actuator:
-    """Interface of the discrete actuator models (documentation base class).
+class Actuator(ABC):
+    """Interface of the discrete actuator models (abstract base class).
 
     Subclasses implement ``reset(value)``, ``step(cmd, dt) -> float`` and the
     ``position`` property, and ``linear_model()`` returning the unlimited,
@@ -125,14 +126,17 @@ class Actuator:
 
     position: float
 
-    def reset(self, value=0.0):  # pragma: no cover - interface
-        raise NotImplementedError
+    @abstractmethod
+    def reset(self, value=0.0):
+        """Put the actuator at rest at ``value``."""
 
-    def step(self, cmd, dt):  # pragma: no cover - interface
-        raise NotImplementedError
+    @abstractmethod
+    def step(self, cmd, dt):
+        """Advance by ``dt`` s with command ``cmd``; returns the new position."""
 
-    def linear_model(self):  # pragma: no cover - interface
-        raise NotImplementedError
+    @abstractmethod
+    def linear_model(self):
+        """Unlimited, undelayed dynamics as a ``control.TransferFunction``."""
 
 
 class FirstOrderActuator(Actuator):
