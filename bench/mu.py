@@ -11,7 +11,7 @@ import time
 
 import numpy as np
 
-from lpv_design.synthesis.mu import as_blocks, frequency_response, mu_sweep
+from lpv_design.synthesis.mu import frequency_response, mu_sweep
 
 NW = 200
 BLOCKS = [("complex_scalar", 1), ("complex_full", (2, 3))]
@@ -72,7 +72,7 @@ def rows(repeats: int = 9, mixed_repeats: int = 2) -> list[dict]:
         res = mu_sweep(F, w, BLOCKS, warm_start=True, lower=True)
         t_ours.append(time.perf_counter() - t0)
         t0 = time.perf_counter()
-        res_u = mu_sweep(F, w, BLOCKS, warm_start=True, lower=False)
+        mu_sweep(F, w, BLOCKS, warm_start=True, lower=False)
         t_up.append(time.perf_counter() - t0)
         ref_c, dt = _bare_ab13md(F, warm=False)
         t_cold.append(dt)
@@ -105,7 +105,7 @@ def rows(repeats: int = 9, mixed_repeats: int = 2) -> list[dict]:
          "ratio": res.peak_lower / res.peak_upper},
         {"what": f"mixed (real 1x1 + 2x3 full): bare ab13md warm vs cold, {NW} freq", "ours": min(tm_w),
          "baseline": min(tm_c), "ratio": min(tm_w) / min(tm_c)},
-        {"what": f"mixed: mu sweep upper+D+G+lower (ours, warm) vs bare ab13md cold", "ours": min(tm_o),
+        {"what": "mixed: mu sweep upper+D+G+lower (ours, warm) vs bare ab13md cold", "ours": min(tm_o),
          "baseline": min(tm_c), "ratio": min(tm_o) / min(tm_c)},
         {"what": "mixed: peak upper | peak lower; max rel. gap in last col", "ours": res_m.peak_upper,
          "baseline": res_m.peak_lower, "ratio": float(np.max(res_m.relative_gap))},

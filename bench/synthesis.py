@@ -40,7 +40,7 @@ def _slycot(A, B, C, D, nmeas, ncon):
 
 
 def f16_rows():
-    from lpv_design.synthesis.lpv_hinf import PlantData, lpv_hinf, minimize_gamma, balance_states
+    from lpv_design.synthesis.lpv_hinf import lpv_hinf, minimize_gamma, balance_states
     from lpv_design.synthesis.riccati import hinf_norm
 
     gp = _f16_plant()

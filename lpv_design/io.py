@@ -157,8 +157,8 @@ class _Checker:
         if key not in data:
             self.fail(where, "missing")
         value = data[key]
-        if not isinstance(value, types) or isinstance(value, bool) and bool not in (
-                types if isinstance(types, tuple) else (types,)):
+        # bool is an int subclass: `true` is not a valid size or number
+        if not isinstance(value, types) or isinstance(value, bool):
             self.fail(where, f"expected {_typename(types)}, got {type(value).__name__} "
                              f"{_short(value)}")
         return value

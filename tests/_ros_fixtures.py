@@ -14,7 +14,7 @@ from __future__ import annotations
 import numpy as np
 
 from lpv_design.io import write_lft
-from lpv_design.lft import Block, LFTSystem, Signal
+from lpv_design.lft import LFTSystem, Signal
 from lpv_design.problems.f16_pitch import scheduling_blocks
 
 INPUTS = (Signal("pitch_rate_cmd", "rad/s"), Signal("pitch_rate", "rad/s"))

@@ -27,10 +27,6 @@ def random_lft(rng, nstates, nin, nout, blocks, scale=0.3):
                      [f"y{k}" for k in range(nout)])
 
 
-def freq(ss, w=1.3):
-    return np.asarray(ss(1j * w) if ss.nstates or True else ss.D)
-
-
 def test_fu_fl_analytic_scalar():
     M = np.array([[0.5, 2.0], [3.0, 4.0]])
     # Fu = M22 + M21 N M12 / (1 - M11 N)
@@ -54,10 +50,6 @@ def test_evaluate_matches_direct_formula():
     theta = 0.35
     ss = lft.evaluate({"mach": MACH.physical(theta)})
     # direct: close w = theta z on the first two channels
-    M = lft.system_matrix()
-    n = 3
-    Mn = M[np.ix_([*range(n), 5, 6], [*range(n), 5, 6])]
-    del Mn
     A, B, C, D = lft.A, lft.B, lft.C, lft.D
     Th = theta * np.eye(2)
     W = np.linalg.inv(np.eye(2) - D[:2, :2] @ Th)
@@ -84,9 +76,7 @@ def test_well_posedness_check_names_point():
 
 
 def test_connect_builds_feedback_like_control():
-    rng = np.random.default_rng(5)
-    g = from_statespace(control.rss(3, 1, 1, strictly_proper=True) if False else
-                        (np.array([[-1.0, 2.0], [0.0, -3.0]]), np.array([[0.0], [1.0]]),
+    g = from_statespace((np.array([[-1.0, 2.0], [0.0, -3.0]]), np.array([[0.0], [1.0]]),
                          np.array([[1.0, 0.0]]), np.zeros((1, 1))), inputs=["u"], outputs=["y"])
     k = from_matrix([[2.0]], inputs=["e"], outputs=["u_k"])
     err = from_matrix([[1.0, -1.0]], inputs=["r", "y_fb"], outputs=["e_out"])
@@ -94,7 +84,6 @@ def test_connect_builds_feedback_like_control():
     ref = control.feedback(2.0 * g.evaluate({}), 1)
     np.testing.assert_allclose(np.sort_complex(cl.evaluate({}).poles()),
                                np.sort_complex(ref.poles()), atol=1e-10)
-    del rng
 
 
 def test_merge_blocks_by_name_adds_repetitions():

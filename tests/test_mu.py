@@ -2,12 +2,10 @@
 
 import numpy as np
 import pytest
-import scipy.linalg as sla
 import slycot
 from hypothesis import given, settings, strategies as st
 
 from lpv_design.errors import LPVError
-from lpv_design.synthesis import mu as mumod
 from lpv_design.synthesis.mu import (MuBlock, as_blocks, certified_upper, frequency_response, mu_bounds,
                                      mu_sweep, scaling_matrices)
 

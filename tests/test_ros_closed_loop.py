@@ -25,7 +25,7 @@ from lpv_ros.demo_flight import run_closed_loop, run_lockstep
 from lpv_ros.offline import ensure_trim_schedule, simulate_closed_loop
 from lpv_ros.runtime import ControllerRuntime
 from sim_nodes.plant_sim import PlantConfig
-from sim_nodes.profiles import Profile, make_profile
+from sim_nodes.profiles import make_profile
 
 pytestmark = pytest.mark.ros
 

@@ -118,7 +118,7 @@ def test_nan_and_inf_inputs_rejected_counted_warned(ctrl):
         for v in (math.nan, math.inf, -math.inf):
             h.publish("q", v)
         h.publish("mach", math.nan)
-        d = _wait_diag(h, lambda d: int(d[4]["rejected_pitch_rate"]) == 3
+        _wait_diag(h, lambda d: int(d[4]["rejected_pitch_rate"]) == 3
                        and int(d[4]["rejected_mach"]) == 1, what="rejections counted")
         assert all(math.isfinite(v) for v in h.rec.data["elevator"])
         levels = [x[2] for x in h.rec.diagnostics if x[1].startswith("scheduler_node")

@@ -16,9 +16,8 @@ import sys
 import time
 
 import cvxpy as cp
-import numpy as np
 
-from lpv_design.errors import LPVError, SynthesisError
+from lpv_design.errors import SynthesisError
 
 NAME = "synth"
 PROBLEMS = ("f16-paper",)

@@ -18,7 +18,7 @@ central differences (the ISA atmosphere is evaluated on real altitudes).
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from typing import Mapping, Sequence
 
 import numpy as np

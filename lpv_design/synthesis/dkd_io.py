@@ -55,7 +55,6 @@ def shrink_envelope(model, fraction):
     """
     from dataclasses import replace
 
-    import numpy as np
 
     from lpv_design.lft import LFTSystem
 
