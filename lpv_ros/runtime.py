@@ -50,6 +50,7 @@ import scipy.linalg
 
 from lpv_design.errors import LPVError, ModelFileError, WellPosednessError
 from lpv_design.io import LFTFile, read_lft
+from lpv_design.discretize import zoh
 from lpv_design.lft import ILL_POSED_COND
 
 #: physical input names of a pitch-rate controller file, and its output
@@ -289,19 +290,6 @@ def frozen_matrices(ctrl: LoadedController, theta):
     QC, QD = rhs[:, :n], rhs[:, n:]
     return (ctrl.A + ctrl.Bb @ QC, ctrl.Bu + ctrl.Bb @ QD,
             ctrl.Cy + ctrl.Dyb @ QC, ctrl.Dyu + ctrl.Dyb @ QD)
-
-
-def zoh(A, B, dt):
-    """Zero-order-hold discretisation ``(Phi, Gamma)`` via one matrix exponential.
-
-    ``expm([[A, B], [0, 0]] dt) = [[Phi, Gamma], [0, I]]``.
-    """
-    n, m = B.shape
-    M = np.zeros((n + m, n + m))
-    M[:n, :n] = A * dt
-    M[:n, n:] = B * dt
-    E = scipy.linalg.expm(M)
-    return E[:n, :n], E[:n, n:]
 
 
 def antiwindup_gain(Phi, C, r=1.0):

@@ -18,8 +18,8 @@ zero-order-hold input at ``dt``, plus seeded white measurement noise.
 from __future__ import annotations
 
 import numpy as np
-import scipy.linalg
 
+from lpv_design.discretize import zoh
 from lpv_design.lft import Block, LFTSystem, Signal
 from lpv_design.problems import f16_pitch
 
@@ -67,16 +67,6 @@ def f16_uncertain_model(m_alpha_scale=None):
                                    Block.uncertainty("m_alpha", "real_scalar"))
     return LFTSystem(base.A, nB, nC, nD, blocks, base.inputs, (Signal("q", "rad/s"),),
                      base.states, base.dt)
-
-
-def zoh(A, B, dt):
-    """Zero-order-hold discretisation ``(Ad, Bd)`` of ``(A, B)`` at ``dt`` [s]."""
-    n, m = B.shape
-    big = np.zeros((n + m, n + m))
-    big[:n, :n] = A
-    big[:n, n:] = B
-    ex = scipy.linalg.expm(big * dt)
-    return ex[:n, :n], ex[:n, n:]
 
 
 def simulate_lti(A, B, C, D, u, dt, x0=None):

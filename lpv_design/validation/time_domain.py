@@ -52,6 +52,7 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.linalg
 
+from lpv_design.discretize import zoh
 from lpv_design.errors import DataError
 from lpv_design.validation.frequency import ValidationSolverError, _pencil_level
 
@@ -84,15 +85,6 @@ class HorizonProblem:
     @property
     def N(self):
         return self.Lxi.shape[2]
-
-
-def _zoh(A, B, dt):
-    n, m = B.shape
-    big = np.zeros((n + m, n + m))
-    big[:n, :n] = A
-    big[:n, n:] = B
-    ex = scipy.linalg.expm(big * dt)
-    return ex[:n, :n], ex[:n, n:]
 
 
 def horizon_problem(lft, u, y, schedule, dt, wdelta=1.0, wnoise=1.0):
@@ -142,7 +134,7 @@ def horizon_problem(lft, u, y, schedule, dt, wdelta=1.0, wnoise=1.0):
         key = tuple(round(float(sched[k][t]), 9) for k in sorted(sched))
         if key not in cache:
             sys = lft.close({k: sched[k][t] for k in sched}) if sched else lft
-            Ad, Bd = _zoh(np.asarray(sys.A, float), np.asarray(sys.B, float), dt)
+            Ad, Bd = zoh(np.asarray(sys.A, float), np.asarray(sys.B, float), dt)
             cache[key] = (Ad, Bd, np.asarray(sys.C, float), np.asarray(sys.D, float),
                           sys.n_block_in, sys.n_block_out)
         return cache[key]
