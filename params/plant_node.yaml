@@ -2,7 +2,7 @@
 #   ros2 run sim_nodes plant_node --ros-args --params-file params/plant_node.yaml
 plant_node:
   ros__parameters:
-    model: "f16"                    # f16 | f16_paper_lpv
+    model: "f16"                    # f16 | f16_paper_lpv | hl20 (HL-20 glide at mach; altitude from its trajectory)
     mach: 0.6                       # initial trim Mach
     altitude_m: 4572.0              # initial trim altitude, m (15000 ft)
     xcg: 0.30                       # centre of gravity, chord fraction

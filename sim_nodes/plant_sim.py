@@ -1,6 +1,6 @@
 """ROS-free fixed-step plant simulation shared by ``plant_node`` and offline runs.
 
-Two plant models (``PlantConfig.model``):
+Three plant models (``PlantConfig.model``):
 
 ``f16``
     The nonlinear Stevens & Lewis F-16 longitudinal model
@@ -18,6 +18,14 @@ Two plant models (``PlantConfig.model``):
     (``lpv_trim="f16"``: exact at a fixed condition, bilinear in a trim table
     when Mach/altitude move). Mach and altitude follow prescribed ramps
     ``mach_rate`` [1/s] and ``climb_rate`` [m/s] (a scheduled manoeuvre).
+``hl20``
+    The nonlinear HL-20 lifting body (:class:`sim_nodes.models.hl20_sim.
+    HL20Simulator`: spherical-Earth longitudinal equations, TM-4302
+    aerodynamics, control mixer, 2nd-order actuators with rate limits and
+    Padé delay, coloured-noise sensors), started in the equilibrium glide of
+    the reference trajectory at ``mach`` (its altitude follows from the
+    trajectory; ``altitude_m`` is not used). ``noise_std`` is the pitch-rate
+    noise standard deviation per 0.01 s sample.
 
 Timing: sample ``k`` is at ``t_k = k dt_ns`` ns (integer nanoseconds, so the
 ROS ``/clock`` carries it exactly). :meth:`PlantSim.output` is the
@@ -30,7 +38,8 @@ command received at ``t_k`` (the order used by
 altitude [m], vt [m/s], alpha [rad], theta [rad], q [rad/s] (true),
 elevator [rad] (actuator deflection), elevator_cmd [rad] (last command),
 q_meas [rad/s]``; for ``f16_paper_lpv`` alpha, theta, q are deviations from
-trim and vt is Mach times the book speed of sound.
+trim and vt is Mach times the book speed of sound; for ``hl20`` theta is
+alpha + gamma and elevator the wing-flap deflection.
 """
 
 from __future__ import annotations
@@ -40,11 +49,10 @@ import math
 from dataclasses import dataclass, replace
 
 import numpy as np
-import scipy.linalg
 
 from lpv_design.errors import TrimError
 
-MODELS = ("f16", "f16_paper_lpv")
+MODELS = ("f16", "f16_paper_lpv", "hl20")
 LPV_TRIMS = ("zero", "f16")
 STATE_LAYOUT = ("t", "mach", "altitude_m", "vt_mps", "alpha_rad", "theta_rad", "q_rad_s",
                 "elevator_rad", "elevator_cmd_rad", "q_meas_rad_s")
@@ -118,7 +126,7 @@ class PlantConfig:
             raise ValueError(f"dt={self.dt!r} s must be a whole number of nanoseconds")
         if self.throttle is not None and not (0.0 <= self.throttle <= 1.0):
             raise ValueError(f"throttle must be in [0, 1] or None, got {self.throttle!r}")
-        if self.model == "f16" and (self.mach_rate or self.climb_rate):
+        if self.model != "f16_paper_lpv" and (self.mach_rate or self.climb_rate):
             raise ValueError("mach_rate/climb_rate prescribe the scheduling trajectory of the "
                              "f16_paper_lpv plant only; the nonlinear f16 flies its own")
 
@@ -209,6 +217,8 @@ class PlantSim:
         self.last_cmd = None
         if c.model == "f16":
             self._init_f16()
+        elif c.model == "hl20":
+            self._init_hl20()
         else:
             self._init_lpv()
         self.sensor.reset(self._true_q())
@@ -229,6 +239,22 @@ class PlantSim:
         self._s = [x[0] / FT, x[1], x[2], x[3], x[4] / FT, x[5] / FT, x[6]]
         self.trim_elevator = self.trim.elevator_rad
         self.actuator.reset(self.trim_elevator)
+
+    # ------------------------------------------------------------------ hl20
+    def _init_hl20(self):
+        from sim_nodes.models.hl20_sim import HL20Simulator
+
+        c = self.config
+        noise = {"q": c.noise_std ** 2 * 0.01} if c.noise_std else {}
+        self.hl20, self.trim = HL20Simulator.trimmed(c.mach, noise_power=noise, seed=c.seed)
+        self.trim_elevator = float(self.trim.u[0])
+        self.hl20.measured = dict(zip(self._hl20_outputs(), self.hl20.true_outputs()))
+
+    @staticmethod
+    def _hl20_outputs():
+        from sim_nodes.models.hl20 import OUTPUTS
+
+        return OUTPUTS
 
     # ------------------------------------------------------------------ lpv
     def _init_lpv(self):
@@ -264,24 +290,27 @@ class PlantSim:
         return _bilinear(TRIM_TABLE_MACH, TRIM_TABLE_ALT_M, tab, mach, alt)
 
     def _lpv_matrices(self, mach, alt):
+        from lpv_design.discretize import zoh
+
         key = (mach, alt)
         if self._frozen_at != key:
             sys = self.lpv.close({"mach": mach, "altitude": alt})
-            n, m = sys.A.shape[0], sys.B.shape[1]
-            M = np.zeros((n + m, n + m))
-            M[:n, :n] = sys.A * self._dt
-            M[:n, n:] = sys.B * self._dt
-            E = scipy.linalg.expm(M)
-            self._frozen = (E[:n, :n], E[:n, n:])
+            self._frozen = zoh(sys.A, sys.B, self._dt)
             self._frozen_at = key
         return self._frozen
 
     # ------------------------------------------------------------------ common
     def _true_q(self):
+        if self.config.model == "hl20":
+            return float(self.hl20.x[0])
         return self._s[3] if self.config.model == "f16" else float(self._x[1])
 
     def _flight(self):
         """(mach, altitude_m, vt, alpha, theta, q) now."""
+        if self.config.model == "hl20":
+            y = dict(zip(self._hl20_outputs(), self.hl20.true_outputs()))
+            q, alpha, v, gamma, _ = (float(v_) for v_ in self.hl20.x)
+            return y["mach"], y["h"], v, alpha, alpha + gamma, q
         if self.config.model == "f16":
             s = self._s
             vt, h = s[0] * self._FT, s[4] * self._FT
@@ -295,9 +324,11 @@ class PlantSim:
     def output(self) -> PlantOutput:
         """The measurement at the current sample."""
         mach, h, vt, al, th, q = self._flight()
-        cmd = self.actuator.position if self.last_cmd is None else self.last_cmd
+        position = (self.hl20.surface_deflections()[0] if self.config.model == "hl20"
+                    else self.actuator.position)
+        cmd = position if self.last_cmd is None else self.last_cmd
         t_ns = self.k * self.config.dt_ns
-        state = (t_ns / 1e9, mach, h, vt, al, th, q, self.actuator.position, cmd, self._q_meas)
+        state = (t_ns / 1e9, mach, h, vt, al, th, q, position, cmd, self._q_meas)
         return PlantOutput(self.k, t_ns, float(mach), float(h), float(self._q_meas), state)
 
     def step(self, elevator_cmd) -> PlantOutput:
@@ -306,6 +337,14 @@ class PlantSim:
         if not math.isfinite(cmd):
             raise ValueError(f"elevator_cmd must be finite, got {elevator_cmd!r}")
         dt = self._dt
+        if self.config.model == "hl20":
+            meas = self.hl20.step(cmd, dt)
+            if not np.all(np.isfinite(self.hl20.x)):
+                raise FloatingPointError(f"hl20 state diverged at k={self.k}: {self.hl20.x}")
+            self.last_cmd = cmd
+            self._q_meas = float(meas["q"])
+            self.k += 1
+            return self.output()
         deflection = self.actuator.position
         if self.config.model == "f16":
             from sim_nodes.models.f16 import RTOD

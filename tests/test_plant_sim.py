@@ -119,3 +119,29 @@ def test_csv_profile(tmp_path):
         read_csv_table(tmp_path / "missing.csv")
     with pytest.raises(ValueError, match="kind"):
         Profile("sawtooth")
+
+
+def test_hl20_plant_holds_trim_and_answers_the_elevator():
+    import math
+
+    from sim_nodes.plant_sim import PlantConfig, PlantSim
+
+    p = PlantSim(PlantConfig(model="hl20", mach=0.45))
+    out = p.output()
+    assert out.mach == pytest.approx(0.45) and out.altitude_m > 0
+    q = [p.step(p.trim_elevator).state[6] for _ in range(100)]
+    assert max(abs(v) for v in q) < 1e-3          # equilibrium glide: q stays ~0 rad/s
+    q = [p.step(p.trim_elevator - math.radians(1.0)).state[6] for _ in range(100)]
+    assert q[-1] > 0.01                           # trailing edge up: nose up
+    with pytest.raises(ValueError, match="mach_rate"):
+        PlantConfig(model="hl20", mach=0.45, mach_rate=0.01)
+
+
+def test_hl20_plant_noise_is_seeded():
+    from sim_nodes.plant_sim import PlantConfig, PlantSim
+
+    runs = []
+    for seed in (4, 4, 5):
+        p = PlantSim(PlantConfig(model="hl20", mach=0.45, noise_std=1e-3, seed=seed))
+        runs.append([p.step(p.trim_elevator).pitch_rate for _ in range(20)])
+    assert runs[0] == runs[1] and runs[0] != runs[2]

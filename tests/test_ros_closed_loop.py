@@ -153,3 +153,17 @@ def test_climbing_accelerating_manoeuvre_sweeps_theta(synth_controller, tmp_path
     # for the faster true airspeed (Level 2, by 0.04-0.07 s at M 0.65-0.71): a known miss.
     assert all(lv <= 2 for lv in levels), [r for r in report if r["level"] > 2]
     assert all(r["level"] == 1 for r in report if r["mach"] <= 0.62), report
+
+
+def test_plant_node_flies_the_hl20_over_dds(tmp_path):
+    ctrl, _ = ensure_trim_schedule(write_pi_controller(tmp_path / "pi.yaml", kp=0.0, ki=0.0),
+                                   tmp_path)
+    n = 100
+    arr, _ = run_lockstep(ctrl, n, model="hl20", mach=0.45, altitude_m=0.0, profile="step",
+                          amplitude=0.0)
+    rec = simulate_closed_loop(ControllerRuntime(ctrl, 0.01),
+                               PlantConfig(model="hl20", mach=0.45, altitude_m=0.0),
+                               make_profile("step", 0.0, 1.0, 1.0), n)
+    assert arr["q"].shape == (n,) and np.all(np.isfinite(arr["q"]))
+    assert np.max(np.abs(arr["q"] - rec.q)) < 1e-9
+    assert np.all(np.abs(arr["mach"] - 0.45) < 0.01) and np.all(arr["altitude"] > 1000.0)
