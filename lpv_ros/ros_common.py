@@ -152,15 +152,15 @@ def run_node(node_class, args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except LPVError as exc:
+        sys.stderr.write(f"{node_class.__name__}: {exc}\n")
+        status = 2
     except RuntimeError:
         # rclpy race at SIGINT: a take in flight while the signal handler shuts the context
         # down raises "Unable to convert call argument" instead of ExternalShutdownException
         # (seen once in CI). Only swallowed when shutdown really is under way.
         if rclpy.ok():
             raise
-    except LPVError as exc:
-        sys.stderr.write(f"{node_class.__name__}: {exc}\n")
-        status = 2
     finally:
         if node is not None:
             node.destroy_node()
