@@ -32,13 +32,7 @@ def plot_gamma(result, path, title="Uncertainty validation", label=None):
     ax.axhline(1.0, color="k", lw=1.2, label="invalidation level 1")
     ax.set_xlabel("frequency [rad/s]")
     ax.set_ylabel(r"$\gamma(\omega)$")
-    ax.set_title(title)
-    ax.grid(True, which="both", alpha=0.3)
-    ax.legend(fontsize=8)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return _finish(plt, fig, ax, title, path)
 
 
 def plot_weights(minimal, weight, path, title="Weight estimation"):
@@ -55,6 +49,11 @@ def plot_weights(minimal, weight, path, title="Weight estimation"):
     ax.loglog(om, weight.magnitude(om), "-", label=f"fitted order {weight.order} (over-bound)")
     ax.set_xlabel("frequency [rad/s]")
     ax.set_ylabel("|W_Delta|")
+    return _finish(plt, fig, ax, title, path)
+
+
+def _finish(plt, fig, ax, title, path):
+    """Title, grid, legend; save the figure to ``path`` and close it."""
     ax.set_title(title)
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
