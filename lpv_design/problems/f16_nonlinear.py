@@ -32,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lpv_design.errors import LPVError
 from lpv_design.lft import LFTSystem
 from lpv_design.modeling.polynomial import evaluate_polynomial, lft_from_polynomial, naive_order
 from lpv_design.problems import f16_pitch as P
@@ -112,6 +113,20 @@ class CoefficientFit:
     def __call__(self, mach, altitude_ft):
         dm, dh = normalised(mach, altitude_ft)
         return sum(c * dm ** a * dh ** b for (a, b), c in zip(self.monomials, self.coefficients))
+
+
+def tensor_forms(max_mach_degree, max_altitude_degree):
+    """Forms using every monomial ``dM^a dh^b``, ``a <= max_mach_degree``, ``b <= max_altitude_degree``.
+
+    The paper grid (6 Machs x 4 altitudes) determines at most degree 5 x 3 (which interpolates it).
+    """
+    a_max, b_max = int(max_mach_degree), int(max_altitude_degree)
+    if not (0 <= a_max < len(GRID_MACH) and 0 <= b_max < len(GRID_ALT_FT)):
+        raise LPVError(f"degrees must satisfy 0 <= Mach degree <= {len(GRID_MACH) - 1} and "
+                       f"0 <= altitude degree <= {len(GRID_ALT_FT) - 1} on the paper grid, "
+                       f"got {max_mach_degree!r}, {max_altitude_degree!r}")
+    mons = tuple((a, b) for a in range(a_max + 1) for b in range(b_max + 1))
+    return {name: mons for name in COEFFICIENTS}
 
 
 def fit_coefficients(points, forms=None):
@@ -287,18 +302,29 @@ def build_model(args):
     Parameters
     ----------
     args : argparse.Namespace
-        Uses ``args.xcg`` (default 0.30).
+        Uses ``args.xcg`` (default 0.30) and ``args.degrees`` (``(A, B)`` for
+        :func:`tensor_forms`, default None = :data:`PAPER_FORMS`).
 
     Returns
     -------
     (LFTSystem, extra, meta)
     """
+    from lpv_design.problems.f16_breakpoints import breakpoint_crossings
+
     xcg = float(getattr(args, "xcg", 0.30))
-    model = build(xcg)
+    degrees = getattr(args, "degrees", None)
+    forms = None if degrees is None else tensor_forms(*degrees)
+    model = build(xcg, forms)
     extra = report(model)
+    worst = max(breakpoint_crossings(xcg=xcg), key=lambda c: c.bound, default=None)
+    extra["eig_error_lower_bound_continuous"] = worst.bound if worst else 0.0
+    extra["eig_error_lower_bound_at"] = ([worst.mach, worst.altitude_ft, worst.variable,
+                                          worst.breakpoint_deg] if worst else None)
     meta = {"source": "Stevens & Lewis F-16 (sim_nodes/data/f16_stevens_lewis.json): level trim + "
-                      "central-difference linearisation on the paper grid, paper polynomial forms "
-                      "(Z_q fitted instead of fixed to 1)",
+                      "central-difference linearisation on the paper grid, "
+                      + ("paper polynomial forms" if degrees is None else
+                         f"all monomials dM^a dh^b with a <= {degrees[0]}, b <= {degrees[1]}")
+                      + " (Z_q fitted instead of fixed to 1)",
             "xcg": xcg,
             "grid_mach": list(GRID_MACH), "grid_altitude_ft": list(GRID_ALT_FT),
             "forms": {k: [list(e) for e in f.monomials] for k, f in model.fits.items()},
@@ -397,7 +423,41 @@ def coefficient_table_markdown(model):
               f"({', '.join(f'{b.name} x{b.size}' for b in model.lft.blocks)}); "
               f"LFT vs polynomial max |error| {rep['max_eval_error']:.1e}",
               ""]
+    lines += _breakpoint_section(model.xcg) + _order_section(model)
     return "\n".join(lines)
+
+
+def _breakpoint_section(xcg):
+    from lpv_design.problems.f16_breakpoints import breakpoint_crossings, crossings_markdown
+
+    return ["## Where the direct eigenvalues jump (trim crosses a table breakpoint)", "",
+            "Constant-Mach lines M 0.40, 0.45, ..., 0.80 scanned over 5000-25000 ft; eigenvalues "
+            "2 ft below/above each crossing. The last column is a lower bound on the worst "
+            "eigenvalue error of every model whose eigenvalues are continuous in (M, h), "
+            "i.e. every LFT (`lpv_design.problems.f16_breakpoints`).", "",
+            crossings_markdown(breakpoint_crossings(xcg=xcg)), ""]
+
+
+#: (Mach degree, altitude degree) of the tensor forms compared in the generated table
+ORDER_STUDY = ((2, 1), (2, 2), (3, 2), (3, 3), (4, 2), (4, 3), (5, 3))
+
+
+def _order_section(model):
+    lines = ["## Eigenvalue error against fit order", "",
+             "`lpv-design model f16-nonlinear --degrees A,B` (all monomials dM^a dh^b, a <= A, "
+             "b <= B); off-grid = the same 7 x 7 envelope grid.", "",
+             "| forms | LFT order | grid max | grid max in envelope | off-grid median | "
+             "off-grid max | off-grid within 2 % |", "|---|---|---|---|---|---|---|"]
+    cases = [("paper", None)] + [(f"{a},{b}", tensor_forms(a, b)) for a, b in ORDER_STUDY]
+    for label, forms in cases:
+        lft = fitted_lft(fit_coefficients(model.grid, forms))
+        ge = np.array([eigenvalue_error(lft, p) for p in model.grid])
+        ie = np.array([e for p, e in zip(model.grid, ge) if in_envelope(p)])
+        oe = np.array([eigenvalue_error(lft, p) for p in model.offgrid])
+        lines.append(f"| {label} | {lft.order} | {100 * ge.max():.1f} % | {100 * ie.max():.1f} % | "
+                     f"{100 * np.median(oe):.1f} % | {100 * oe.max():.1f} % | "
+                     f"{100 * np.mean(oe <= 0.02):.0f} % |")
+    return lines + [""]
 
 
 def _main(argv=None):
