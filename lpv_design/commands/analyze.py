@@ -32,15 +32,26 @@ def configure(parser):
                              "paper polynomials")
     parser.add_argument("--weights", metavar="FILE",
                         help="weights file: actuator and μ weights (default params/f16_weights.yaml)")
-    parser.add_argument("--envelope-fraction", type=float, default=1.0, metavar="C",
-                        help="grid and model over the envelope shrunk to C times the half "
-                             "ranges (for controllers designed with dkd --envelope-fraction C)")
+    from lpv_design.synthesis.dkd_io import add_envelope_arguments
+
+    add_envelope_arguments(parser, "grid and model over (for controllers designed with the same "
+                                   "dkd option) ")
     parser.add_argument("--figures", metavar="DIR", help="write step_grid.png there")
     parser.add_argument("--t-end", type=float, default=10.0, help="simulated time, s (default 10)")
     parser.add_argument("--dt", type=float, default=0.002, help="sample time, s (default 0.002)")
     parser.add_argument("--omega-points", type=int, default=73, help="frequencies for μ")
     parser.add_argument("--no-mu", action="store_true", help="skip the μ evaluation")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def box_grid(model, n=5):
+    """``n`` x ``n`` grid (Mach, altitude in ft) spanning the model's scheduling ranges."""
+    from lpv_design.synthesis.closed_loop_hq import FT
+
+    bm, bh = model.block("mach"), model.block("altitude")
+    grid_m = tuple(float(v) for v in bm.physical(np.linspace(-1.0, 1.0, n)))
+    grid_h = tuple(float(v) / FT for v in bh.physical(np.linspace(-1.0, 1.0, n)))
+    return grid_m, grid_h
 
 
 def run(args):
@@ -63,12 +74,15 @@ def run(args):
         from lpv_design.problems.f16_pitch import paper_lpv_model
 
         model = paper_lpv_model()
-    from lpv_design.synthesis.dkd_io import shrink_envelope
+    from lpv_design.synthesis.dkd_io import apply_envelope
 
     c = args.envelope_fraction
-    model = shrink_envelope(model, c)
-    grid_m = tuple(0.6 + (m - 0.6) * c for m in GRID_MACH)
-    grid_h = tuple(15000.0 + (h - 15000.0) * c for h in GRID_ALT_FT)
+    model, box = apply_envelope(model, c, getattr(args, "envelope_box", None))
+    if box is None:
+        grid_m = tuple(0.6 + (m - 0.6) * c for m in GRID_MACH)
+        grid_h = tuple(15000.0 + (h - 15000.0) * c for h in GRID_ALT_FT)
+    else:
+        grid_m, grid_h = box_grid(model)
     say("analyze", f"frozen closed loops on {len(GRID_MACH)}x{len(GRID_ALT_FT)} grid")
     pts = hq_grid(model, weights.actuator, K, machs=grid_m, alts_ft=grid_h, t_end=args.t_end,
                   dt=args.dt)
@@ -109,7 +123,9 @@ def run(args):
             fig = plot_step_grid(cases, path=str(path))
             plt.close(fig)
             figures.append(str(path))
-    return {"hq": hq, "envelope_fraction": c, "mu_peak": mu_peak, "mu_peak_at": mu_where, "stable_everywhere": stable,
+    return {"hq": hq, "envelope_fraction": c,
+            "envelope_box": None if box is None else {k: list(v) for k, v in box.items()},
+            "mu_peak": mu_peak, "mu_peak_at": mu_where, "stable_everywhere": stable,
             "level1_everywhere": not misses, "misses": misses, "controller": args.controller,
             "controller_order": K.nstates, "figures": figures,
             "total_time_s": time.perf_counter() - t0}

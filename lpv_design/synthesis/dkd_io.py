@@ -18,7 +18,7 @@ import sys
 from lpv_design.errors import LPVError, ModelFileError
 
 __all__ = ["add_problem_arguments", "load_problem", "controller_trim", "read_controller", "say",
-           "shrink_envelope"]
+           "shrink_envelope", "box_envelope", "parse_envelope_box", "apply_envelope"]
 
 PROBLEMS = ("f16-paper",)
 #: plant-side trim names that map onto a controller output (F-16 elevator)
@@ -41,40 +41,189 @@ def add_problem_arguments(parser, required=True, default_problem=None):
                              "instead of the paper polynomials")
     parser.add_argument("--weights", metavar="FILE",
                         help="weights file (default params/f16_weights.yaml)")
-    parser.add_argument("--envelope-fraction", type=float, default=1.0, metavar="C",
-                        help="with --problem: design for the scheduling ranges shrunk to C times "
-                             "their half ranges around the centre (exploration; default 1)")
+    add_envelope_arguments(parser, "with --problem: design for ")
+
+
+def add_envelope_arguments(parser, what="design for "):
+    """``--envelope-fraction C`` | ``--envelope-box mach=LO:HI,altitude=LO:HI`` (exclusive)."""
+    env = parser.add_mutually_exclusive_group()
+    env.add_argument("--envelope-fraction", type=float, default=1.0, metavar="C",
+                     help=what + "the scheduling ranges shrunk to C times their half ranges "
+                          "around the centre (exploration; default 1)")
+    env.add_argument("--envelope-box", metavar="NAME=LO:HI,...", default=None,
+                     help=what + "a sub-box of the scheduling ranges in physical units (Mach, "
+                          "metres), e.g. mach=0.4:0.62,altitude=1524:4389; unnamed blocks keep "
+                          "their range")
+
+
+def apply_envelope(model, fraction=1.0, box=None):
+    """The model for ``--envelope-fraction`` or ``--envelope-box`` (text or mapping).
+
+    Returns ``(model, box_dict_or_None)``; both options at once raise LPVError.
+    """
+    frac = 1.0 if fraction is None else fraction
+    if box is not None:
+        if frac != 1.0:
+            raise LPVError(f"--envelope-fraction ({frac}) and --envelope-box ({box}) are "
+                           f"mutually exclusive")
+        bx = parse_envelope_box(box) if isinstance(box, str) else dict(box)
+        return box_envelope(model, bx), bx
+    return shrink_envelope(model, frac), None
 
 
 def shrink_envelope(model, fraction):
     """Same LPV model, scheduling half ranges multiplied by ``fraction`` (0 < fraction <= 1).
 
-    The block input columns of ``B``/``D`` are scaled by ``fraction`` so that the normalised
-    ``|theta'| <= 1`` covers ``center ± fraction * half_range``; frozen evaluations at the same
-    physical values are unchanged (tested).
+    The centred special case of :func:`box_envelope`: the block input columns of
+    ``B``/``D`` are scaled by ``fraction`` so that the normalised ``|theta'| <= 1``
+    covers ``center ± fraction * half_range``; frozen evaluations at the same physical
+    values are unchanged (tested).
     """
-    from dataclasses import replace
-
-
-    from lpv_design.lft import LFTSystem
-
     if not (0 < fraction <= 1):
         raise LPVError(f"--envelope-fraction must be in (0, 1], got {fraction!r}")
     if fraction == 1:
         return model
+    return _reparametrise(model, {b.name: (b.center, b.half_range * fraction)
+                                  for b in model.scheduling_blocks})
+
+
+def parse_envelope_box(text):
+    """``"mach=0.4:0.62,altitude=1524:4000"`` -> ``{"mach": (0.4, 0.62), "altitude": (1524.0, 4000.0)}``.
+
+    Raises
+    ------
+    LPVError
+        Naming the malformed item (``--envelope-box``).
+    """
+    import math
+
+    out = {}
+    items = [t.strip() for t in str(text).split(",")]
+    for item in items:
+        name, eq, rng = item.partition("=")
+        lo, colon, hi = rng.partition(":")
+        name = name.strip()
+        if not (name and eq and colon):
+            raise LPVError(f"--envelope-box: expected NAME=LO:HI items separated by commas, got "
+                           f"{item!r} in {text!r}")
+        try:
+            lo_v, hi_v = float(lo), float(hi)
+        except ValueError:
+            raise LPVError(f"--envelope-box: {name}: LO and HI must be numbers, got "
+                           f"{rng!r}") from None
+        if not (math.isfinite(lo_v) and math.isfinite(hi_v)) or not lo_v < hi_v:
+            raise LPVError(f"--envelope-box: {name}: need finite LO < HI, got {rng!r}")
+        if name in out:
+            raise LPVError(f"--envelope-box: {name} given twice in {text!r}")
+        out[name] = (lo_v, hi_v)
+    return out
+
+
+def box_envelope(model, box, tol=1e-9):
+    """Same LPV model re-normalised to a sub-box of its scheduling range.
+
+    For each scheduling block named in ``box`` the normalised parameter is
+    substituted exactly: ``theta = c + s theta'`` with ``c = (center' - center) /
+    half_range`` and ``s = half_range' / half_range``, so that ``|theta'| <= 1`` is
+    ``[lo, hi]``. The constant part is absorbed into the matrices through
+    ``(I - D_bb C)^-1`` (an affine map is an LFT); frozen evaluations at the same
+    physical point are unchanged (tested to 1e-10).
+
+    Parameters
+    ----------
+    model : LFTSystem
+    box : mapping
+        Scheduling block name -> ``(lo, hi)`` in the block's physical units (Mach,
+        metres); blocks not named keep their range.
+    tol : float
+        Relative tolerance (of the half range) for "inside the model's range".
+
+    Returns
+    -------
+    LFTSystem
+
+    Raises
+    ------
+    LPVError
+        Unknown block, ``lo >= hi`` or a box outside the model's range (names the
+        block and the values).
+    """
+    sched = {b.name: b for b in model.scheduling_blocks}
+    new = {}
+    for name, rng in box.items():
+        if name not in sched:
+            raise LPVError(f"--envelope-box: {name!r} is not a scheduling block of the model "
+                           f"({sorted(sched)})")
+        lo, hi = float(rng[0]), float(rng[1])
+        b = sched[name]
+        blo, bhi = b.center - b.half_range, b.center + b.half_range
+        if not lo < hi:
+            raise LPVError(f"--envelope-box: {name}: need LO < HI, got {lo}:{hi}")
+        if lo < blo - tol * b.half_range or hi > bhi + tol * b.half_range:
+            raise LPVError(f"--envelope-box: {name}={lo}:{hi} [{b.units}] is outside the model's "
+                           f"range {blo:.6g}:{bhi:.6g}")
+        new[name] = (0.5 * (lo + hi), 0.5 * (hi - lo))
+    return _reparametrise(model, new)
+
+
+def _reparametrise(model, new):
+    """``model`` with scheduling blocks ``name`` re-centred/scaled to ``new[name] = (center, half)``."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from lpv_design.lft import LFTSystem
+
+    if not new:
+        return model
     sl = model.block_slices()
-    B, D = model.B.copy(), model.D.copy()
+    nbi, nbo = model.n_block_in, model.n_block_out
+    cvec_in = np.zeros(nbi)   # c per block input (w) channel
+    svec_in = np.ones(nbi)
     blocks = []
     for b in model.blocks:
-        if b.is_scheduling:
-            cols = sl[b.name][0]
-            B[:, cols] *= fraction
-            D[:, cols] *= fraction
-            blocks.append(replace(b, half_range=b.half_range * fraction))
+        if b.is_scheduling and b.name in new:
+            centre, half = new[b.name]
+            rows = sl[b.name][0]
+            cvec_in[rows] = (centre - b.center) / b.half_range
+            svec_in[rows] = half / b.half_range
+            blocks.append(replace(b, center=centre, half_range=half))
         else:
             blocks.append(b)
-    return LFTSystem(model.A, B, model.C, D, tuple(blocks), model.inputs, model.outputs,
-                     model.states, model.dt)
+    # Delta = Cm + Sm Delta'  with Cm = diag(c) (nbi x nbo: scheduling blocks are square theta*I)
+    Cm = np.zeros((nbi, nbo))
+    for b in model.blocks:
+        if b.is_scheduling:
+            i_sl, o_sl = sl[b.name]
+            Cm[i_sl, o_sl] = np.diag(cvec_in[i_sl])
+    Sm = np.diag(svec_in)
+    A, B, C, D = model.A, model.B, model.C, model.D
+    Bb, Bu = B[:, :nbi], B[:, nbi:]
+    Cb, Cy = C[:nbo], C[nbo:]
+    Dbb, Dbu = D[:nbo, :nbi], D[:nbo, nbi:]
+    Dyb, Dyu = D[nbo:, :nbi], D[nbo:, nbi:]
+    M = np.eye(nbo) - Dbb @ Cm
+    cond = np.linalg.cond(M)
+    if not np.isfinite(cond) or cond > 1e12:
+        from lpv_design.errors import WellPosednessError
+
+        raise WellPosednessError(f"I - D_bb*C is singular (cond={cond:.3g}) at the new centre "
+                                 f"{ {k: v[0] for k, v in new.items()} }")
+    Q = np.linalg.inv(M)
+    G = Cm @ Q                        # w = G (Cb x + Dbb Sm w' + Dbu u) + Sm w'
+    Wb = G @ Dbb @ Sm + Sm
+    A2 = A + Bb @ G @ Cb
+    Bb2 = Bb @ Wb
+    Bu2 = Bu + Bb @ G @ Dbu
+    Cb2 = Q @ Cb
+    Dbb2 = Q @ Dbb @ Sm
+    Dbu2 = Q @ Dbu
+    Cy2 = Cy + Dyb @ G @ Cb
+    Dyb2 = Dyb @ Wb
+    Dyu2 = Dyu + Dyb @ G @ Dbu
+    return LFTSystem(A2, np.hstack([Bb2, Bu2]), np.vstack([Cb2, Cy2]),
+                     np.block([[Dbb2, Dbu2], [Dyb2, Dyu2]]), tuple(blocks), model.inputs,
+                     model.outputs, model.states, model.dt)
 
 
 def load_problem(args):
@@ -87,9 +236,11 @@ def load_problem(args):
     from lpv_design.synthesis.plant import read_plant
 
     frac = getattr(args, "envelope_fraction", 1.0)
+    frac = 1.0 if frac is None else frac
+    box = getattr(args, "envelope_box", None)
     if getattr(args, "plant", None):
-        if frac != 1.0:
-            raise LPVError("--envelope-fraction applies to --problem only")
+        if frac != 1.0 or box is not None:
+            raise LPVError("--envelope-fraction/--envelope-box apply to --problem only")
         if args.model or args.weights:
             raise LPVError("--model/--weights apply to --problem only (a plant file already "
                            "contains its weights)")
@@ -106,10 +257,12 @@ def load_problem(args):
         from lpv_design.problems.f16_pitch import paper_lpv_model
 
         model, src = paper_lpv_model(), "paper polynomials (lpv_design.problems.f16_pitch)"
-    model = shrink_envelope(model, frac)
-    return (design_plant(model, weights), model, weights,
-            {"problem": args.problem or "f16-paper", "model": src, "weights": weights.source,
-             "envelope_fraction": frac}, trim)
+    model, bx = apply_envelope(model, frac, box)
+    source = {"problem": args.problem or "f16-paper", "model": src, "weights": weights.source,
+              "envelope_fraction": frac}
+    if bx is not None:
+        source["envelope_box"] = {k: [float(v[0]), float(v[1])] for k, v in bx.items()}
+    return design_plant(model, weights), model, weights, source, trim
 
 
 def controller_trim(trim, controller):
