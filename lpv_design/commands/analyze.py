@@ -24,7 +24,9 @@ NAME = "analyze"
 
 
 def configure(parser):
-    parser.add_argument("--controller", required=True, metavar="FILE", help="controller file")
+    parser.add_argument("--controller", required=True, metavar="FILE",
+                        help="controller file, or an lpv-bank/1 bank file (each grid point uses "
+                             "the patch the switching rule selects there)")
     parser.add_argument("--problem", choices=("f16-paper",), default="f16-paper",
                      help="aircraft model and weights (default f16-paper)")
     parser.add_argument("--model", metavar="FILE",
@@ -63,6 +65,10 @@ def run(args):
     if not (args.t_end > 0 and args.dt > 0 and args.dt < args.t_end):
         raise LPVError(f"need 0 < --dt ({args.dt}) < --t-end ({args.t_end})")
     t0 = time.perf_counter()
+    from lpv_design.bank import is_bank_file
+
+    if is_bank_file(args.controller):
+        return _run_bank(args, t0)
     cf = read_controller(args.controller)
     K = cf.lft
     weights = load_weights(args.weights)
@@ -129,3 +135,81 @@ def run(args):
             "level1_everywhere": not misses, "misses": misses, "controller": args.controller,
             "controller_order": K.nstates, "figures": figures,
             "total_time_s": time.perf_counter() - t0}
+
+
+def _load_model(args):
+    if args.model:
+        from lpv_design.io import read_lft
+
+        return read_lft(args.model).lft
+    from lpv_design.problems.f16_pitch import paper_lpv_model
+
+    return paper_lpv_model()
+
+
+def _run_bank(args, t0):
+    """``analyze --controller BANK.yaml``: full grid, each point with its selected patch."""
+    from lpv_design.bank import read_bank
+    from lpv_design.problems.f16_design import load_weights
+    from lpv_design.synthesis.bank_design import bank_grid_analysis
+    from lpv_design.synthesis.closed_loop_hq import GRID_ALT_FT, GRID_MACH
+    from lpv_design.synthesis.dkd import default_omegas
+    from lpv_design.synthesis.dkd_io import say
+
+    if args.envelope_fraction != 1.0 or getattr(args, "envelope_box", None):
+        raise LPVError("--envelope-fraction/--envelope-box do not apply to a bank file (its "
+                       "patch controllers define their boxes)")
+    bank = read_bank(args.controller)
+    weights = load_weights(args.weights)
+    model = _load_model(args)
+    say("analyze", f"bank of {len(bank.patches)} patches; frozen closed loops on "
+        f"{len(GRID_MACH)}x{len(GRID_ALT_FT)} grid")
+    res = bank_grid_analysis(bank, model, weights, GRID_MACH, GRID_ALT_FT, t_end=args.t_end,
+                             dt=args.dt, mu=not args.no_mu,
+                             omegas=default_omegas(args.omega_points))
+    hq, misses = [], []
+    for p, i in res["points"]:
+        d = p.as_dict()
+        d["patch"] = bank.patches[i].name
+        hq.append(d)
+        if d.get("level") != 1:
+            misses.append({"mach": p.mach, "altitude_m": p.altitude_m, "patch": d["patch"],
+                           "level": d.get("level"),
+                           "why": d.get("level1_failures") or d.get("error")})
+    stable = all(p.stable for p, _ in res["points"])
+    mu_peak = mu_where = None
+    per_patch = {}
+    if res["mu"]:
+        for name, m in res["mu"].items():
+            per_patch[name] = {"mu_peak": m["peak"], "mu_peak_at": m["peak_at"],
+                               "points": len(m["points"]), "stable": m["stable"]}
+        worst = max(res["mu"], key=lambda n: res["mu"][n]["peak"])
+        mu_peak, mu_where = res["mu"][worst]["peak"], dict(res["mu"][worst]["peak_at"],
+                                                            patch=worst)
+    counts = {str(lv): sum(1 for d in hq if d.get("level") == lv) for lv in (1, 2, 3)}
+    counts["none"] = sum(1 for d in hq if d.get("level") is None)
+    return {"hq": hq, "bank": args.controller, "patches": [p.name for p in bank.patches],
+            "mu_peak": mu_peak, "mu_peak_at": mu_where, "mu_per_patch": per_patch,
+            "stable_everywhere": stable, "level1_everywhere": not misses,
+            "level_counts": counts, "misses": misses, "controller": args.controller,
+            "controller_order": max(p.lft.nstates for p in bank.patches), "figures":
+            _bank_figures(args, res), "total_time_s": time.perf_counter() - t0}
+
+
+def _bank_figures(args, res):
+    if not args.figures:
+        return []
+    import matplotlib.pyplot as plt
+
+    from lpv_design.handling_plots import plot_step_grid
+
+    d = Path(args.figures)
+    d.mkdir(parents=True, exist_ok=True)
+    cases = [{"mach": p.mach, "altitude_m": p.altitude_m, "t": p.t, "q": p.q,
+              "assessment": p.assessment} for p, _ in res["points"] if p.assessment is not None]
+    if not cases:
+        return []
+    path = d / "step_grid.png"
+    fig = plot_step_grid(cases, path=str(path))
+    plt.close(fig)
+    return [str(path)]

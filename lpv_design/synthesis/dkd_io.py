@@ -18,7 +18,8 @@ import sys
 from lpv_design.errors import LPVError, ModelFileError
 
 __all__ = ["add_problem_arguments", "load_problem", "controller_trim", "read_controller", "say",
-           "shrink_envelope", "box_envelope", "parse_envelope_box", "apply_envelope"]
+           "shrink_envelope", "box_envelope", "parse_envelope_box", "apply_envelope",
+           "match_envelope"]
 
 PROBLEMS = ("f16-paper",)
 #: plant-side trim names that map onto a controller output (F-16 elevator)
@@ -163,6 +164,31 @@ def box_envelope(model, box, tol=1e-9):
             raise LPVError(f"--envelope-box: {name}={lo}:{hi} [{b.units}] is outside the model's "
                            f"range {blo:.6g}:{bhi:.6g}")
         new[name] = (0.5 * (lo + hi), 0.5 * (hi - lo))
+    return _reparametrise(model, new)
+
+
+def match_envelope(model, controller, tol=1e-9):
+    """``model`` re-normalised to exactly the controller's scheduling ranges (center, half_range).
+
+    Same substitution as :func:`box_envelope`, but the controller's ``center`` and
+    ``half_range`` are copied bit for bit (a box ``center ∓ half_range`` recomputed
+    in floating point need not give back the same numbers, and plant/controller
+    blocks merge only when they are equal). Raises LPVError for a block the model
+    lacks or a range outside the model's.
+    """
+    sched = {b.name: b for b in model.scheduling_blocks}
+    new = {}
+    for b in controller.scheduling_blocks:
+        m = sched.get(b.name)
+        if m is None:
+            raise LPVError(f"controller scheduling block {b.name!r} is not a block of the model "
+                           f"({sorted(sched)})")
+        lo, hi = b.center - b.half_range, b.center + b.half_range
+        if lo < m.center - m.half_range * (1 + tol) or hi > m.center + m.half_range * (1 + tol):
+            raise LPVError(f"controller block {b.name!r} range {lo:.6g}:{hi:.6g} [{b.units}] is "
+                           f"outside the model's {m.center - m.half_range:.6g}:"
+                           f"{m.center + m.half_range:.6g}")
+        new[b.name] = (b.center, b.half_range)
     return _reparametrise(model, new)
 
 

@@ -1,0 +1,86 @@
+"""Design a controller bank: one D-K-D + reduced LPV controller per overlapping envelope patch.
+
+The (Mach, altitude) ranges of the aircraft model are split into
+``--patches NxM`` cells (Mach x altitude), each enlarged by ``--overlap``
+(normalised units of the full envelope) on both sides. For every patch in turn
+the model is re-normalised to the patch box (exact, as ``dkd --envelope-box``),
+D-K-D runs ``--iterations`` times, the best controller is reduced to
+``--order`` states and μ is re-evaluated. Writes DIR/<patch>.yaml (reduced,
+with the trim schedule), DIR/<patch>.full.yaml (D-K-D order) and
+DIR/bank.yaml (lpv-bank/1, docs/bank.md). Progress on stderr.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+from lpv_design.errors import LPVError
+
+NAME = "bank"
+
+
+def configure(parser):
+    src = parser.add_mutually_exclusive_group(required=True)
+    src.add_argument("--problem", choices=("f16-paper",),
+                     help="F-16 pitch-rate design problem with the paper polynomials")
+    src.add_argument("--model", metavar="FILE",
+                     help="LPV aircraft model file (input elevator, output q, blocks mach and "
+                          "altitude) instead of the paper polynomials")
+    parser.add_argument("--weights", metavar="FILE",
+                        help="weights file (default params/f16_weights.yaml)")
+    parser.add_argument("--patches", default="2x2", metavar="NxM",
+                        help="Mach x altitude splits (default 2x2)")
+    parser.add_argument("--overlap", type=float, default=0.1,
+                        help="normalised overlap beyond each cell (default 0.1: 2 splits give "
+                             "[-1, 0.1] and [-0.1, 1])")
+    parser.add_argument("--iterations", type=int, default=3, help="D-K-D iterations (default 3)")
+    parser.add_argument("--order", type=int, default=7, help="reduced controller states "
+                                                             "(default 7)")
+    parser.add_argument("--method", choices=("best", "residualize", "truncate"), default="best",
+                        help="reduction: balanced residualisation, truncation, or best = both and "
+                             "keep the lower μ (default)")
+    parser.add_argument("--grid", type=int, default=3,
+                        help="frozen points per parameter for μ in each patch (default 3)")
+    parser.add_argument("--omega-points", type=int, default=73,
+                        help="frequencies, log-spaced 1e-2..1e4 rad/s (default 73)")
+    parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def run(args):
+    from lpv_design.io import read_lft
+    from lpv_design.problems.f16_design import load_weights
+    from lpv_design.synthesis.bank_design import design_bank, parse_patches
+    from lpv_design.synthesis.dkd import default_omegas
+    from lpv_design.synthesis.dkd_io import say
+
+    nm, nh = parse_patches(args.patches)
+    if args.iterations < 1:
+        raise LPVError(f"--iterations={args.iterations} must be >= 1")
+    if args.order < 1:
+        raise LPVError(f"--order={args.order} must be >= 1")
+    if args.grid < 1:
+        raise LPVError(f"--grid={args.grid} must be >= 1")
+    if args.omega_points < 8:
+        raise LPVError(f"--omega-points={args.omega_points} must be >= 8")
+    t0 = time.perf_counter()
+    weights = load_weights(args.weights)
+    trim = None
+    if args.model:
+        f = read_lft(args.model)
+        model, src, trim = f.lft, args.model, f.trim
+    else:
+        from lpv_design.problems.f16_pitch import paper_lpv_model
+
+        model, src = paper_lpv_model(), "paper polynomials (lpv_design.problems.f16_pitch)"
+    source = {"problem": "f16-paper", "model": src, "weights": weights.source}
+    designs, path = design_bank(
+        model, weights, args.out, n_mach=nm, n_alt=nh, overlap=args.overlap,
+        iterations=args.iterations, order=args.order, n_grid=args.grid,
+        omegas=default_omegas(args.omega_points), method=args.method, trim=trim, source=source,
+        progress=lambda m: say("bank", m), created_by="lpv-design " + " ".join(sys.argv[1:]))
+    say("bank", f"bank written to {path}")
+    return {"patches": [d.as_dict() for d in designs],
+            "mu_peak": max(d.mu_reduced for d in designs),
+            "bank_file": str(path), "total_time_s": time.perf_counter() - t0}
