@@ -515,6 +515,45 @@ class ControllerRuntime:
             err = float(target_delta) - float(C[0] @ self.x + D[0] @ u)
         return err
 
+    def track(self, mach, altitude_m, pitch_rate_cmd, pitch_rate, applied_total):
+        """Shadow sample: advance the state conditioned on a deflection applied by another
+        controller (bumpless-transfer warm-up of a standby controller).
+
+        ``x+ = Phi x + Gamma u + L (delta_applied - (C x + D u))`` with
+        ``delta_applied = applied_total - trim`` (this controller's trim at its
+        clamped point) and the anti-windup gain ``L`` (``Phi - L C`` Schur, see
+        :func:`antiwindup_gain`): the same update :meth:`step` makes while its
+        own output is limited, so the state stays consistent with the inputs
+        and the output follows the applied deviation. ``last_elevator`` is not
+        changed (the standby controller commands nothing).
+
+        Parameters
+        ----------
+        mach, altitude_m, pitch_rate_cmd, pitch_rate : float
+            As for :meth:`step`.
+        applied_total : float
+            Total deflection applied this sample (by the active controller), rad.
+
+        Returns
+        -------
+        float
+            Output mismatch ``delta_applied - (C x + D u)`` before the update, rad.
+        """
+        u = np.array([float(pitch_rate_cmd), float(pitch_rate)])
+        theta, _, point = self.schedule(mach, altitude_m)
+        (Phi, Gam, C, D), _ = self.discretised(theta)
+        err = float(applied_total) - self.trim_at(point) - float(C[0] @ self.x + D[0] @ u)
+        x_next = Phi @ self.x + Gam @ u
+        if self.ctrl.nstates:
+            x_next = x_next + self._aw_gain(theta, Phi, C)[:, 0] * err
+        if not (math.isfinite(err) and np.all(np.isfinite(x_next))):
+            raise ValueError(f"standby controller state not finite for pitch_rate_cmd="
+                             f"{pitch_rate_cmd!r}, pitch_rate={pitch_rate!r}")
+        self.x = x_next
+        self.last_inputs = u
+        self.last_theta = theta
+        return err
+
     def reloaded(self, controller, mach, altitude_m, pitch_rate_cmd, pitch_rate):
         """A new runtime for ``controller`` that continues this one bumplessly.
 
