@@ -41,6 +41,8 @@ FORMAT = "lpv-bank/1"
 #: box edges are ``center ± half_range`` recomputed in floating point; a point within
 #: ``EDGE_TOL * half_range`` of an edge counts as inside (closed boxes, round-off)
 EDGE_TOL = 1e-9
+#: normalised distances equal within this (relative) tolerance are ties -> lowest patch index
+TIE_TOL = 1e-9
 
 
 @dataclass(frozen=True, eq=False)
@@ -156,7 +158,7 @@ class ControllerBank:
             own normalised coordinates (Euclidean norm of ``(value - center) /
             half_range``); if no box contains the point, the patch whose box is
             nearest (normalised Euclidean distance to the box, ties by centre
-            distance); remaining ties go to the lowest index. The caller clamps the
+            distance); remaining ties (within ``TIE_TOL``) go to the lowest index. The caller clamps the
             scheduling values for a point outside the selected box.
         """
         pt = self._point(point)
@@ -167,15 +169,20 @@ class ControllerBank:
                                  f"0..{len(self.patches) - 1}, got {active!r}")
             if self.contains(int(active), pt):
                 return int(active)
-        best, best_key = 0, None
+        keys = []
         for i, p in enumerate(self.patches):
             u = np.array(list(p.normalised(pt).values()))
             outside = float(np.linalg.norm(np.maximum(np.abs(u) - 1.0, 0.0)))
             inside = self.contains(i, pt)
-            key = (0.0 if inside else 1.0, 0.0 if inside else outside, float(np.linalg.norm(u)))
-            if best_key is None or key < best_key:
-                best, best_key = i, key
-        return best
+            keys.append((0 if inside else 1, 0.0 if inside else outside,
+                         float(np.linalg.norm(u))))
+        # lexicographic minimum; distances equal within TIE_TOL count as ties (-> lowest index),
+        # so that a point midway between two centres does not depend on round-off
+        cand = list(range(len(keys)))
+        for k in range(3):
+            m = min(keys[i][k] for i in cand)
+            cand = [i for i in cand if keys[i][k] <= m + TIE_TOL * max(1.0, abs(m))]
+        return cand[0]
 
     def index(self, name):
         """Index of the patch called ``name`` (KeyError naming the patches)."""

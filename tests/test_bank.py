@@ -130,6 +130,16 @@ def test_select_hysteresis_in_overlap(bank2x2):
     assert 0.62 < m_up <= 0.622 and 0.578 <= m_down < 0.58
 
 
+def test_select_ties_go_to_lowest_index(bank2x2):
+    b = bank2x2
+    # midway between the centres in Mach and altitude: all four patches at the same distance
+    for h_ft in (5000.0, 10000.0, 15000.0):
+        assert b.select({"mach": 0.6, "altitude": h_ft * FT}) in (0, 1)
+    assert b.select({"mach": 0.6, "altitude": 15000 * FT}) == 0
+    assert b.select({"mach": 0.6, "altitude": 25000 * FT}) == b.index("m0_h1")
+    assert b.select({"mach": 0.8, "altitude": 15000 * FT}) == b.index("m1_h0")
+
+
 def test_select_outside_nearest_box(bank2x2):
     b = bank2x2
     assert b.select({"mach": 0.3, "altitude": 2000 * FT}) == b.index("m0_h0")
