@@ -19,11 +19,19 @@ Per sample :meth:`BankRuntime.step`:
 2. On a switch ``j -> i`` (bumpless transfer): the target is what patch ``j``
    would command *now* (its trim plus its unlimited output ``C x + D u`` at
    the current inputs and the measured point, one sample beyond its box:
-   :func:`continuation`). Patch ``i`` starts from its
-   warm-up state (below) or zero, and :meth:`ControllerRuntime.align` moves
-   it by the minimum-norm change that makes its output equal that target;
-   the rate limiter continues from the last command. The switch sample thus
-   outputs exactly what the old patch would have output.
+   :func:`continuation`). Patch ``i`` starts from its warm-up state (below)
+   or zero, and :meth:`ControllerRuntime.align` changes its state so its
+   output equals that target; the rate limiter continues from the last
+   command. The switch sample thus outputs exactly what the old patch would
+   have output. With a warm state (tracked for at least ``align_horizon``
+   samples) the correction is the one whose free response stays constant
+   over ``align_horizon`` samples (``align(..., horizon=H)``): the
+   minimum-norm correction lies mostly in fast controller modes that the
+   next sample wipes out, which made the *next* sample jump (measured on a
+   designed 2-patch F-16 bank: 3.2 mrad vs 0.21 mrad with H = 20, against
+   0.07-0.14 mrad normal sample changes). From a zero state the minimum-norm
+   correction is used (the horizon fit from zero put so much into the slow
+   modes that the loop ran into the rate limit).
 3. The active patch steps (limits, anti-windup as for one controller).
 4. Warm-up (``warm_start=True``): every other patch whose box contains the
    point (i.e. the point is in an overlap) runs as a *standby* controller,
@@ -65,6 +73,9 @@ class BankRuntime:
         As for :class:`~lpv_ros.runtime.ControllerRuntime` (applied to every patch).
     warm_start : bool
         Run standby patches in overlaps, conditioned on the applied deflection.
+    align_horizon : int
+        Samples of the constant-free-response fit of the switch alignment (warm
+        standby states only; 1 = minimum-norm).
 
     Raises
     ------
@@ -84,7 +95,7 @@ class BankRuntime:
     """
 
     def __init__(self, bank, dt, *, limits=None, theta_tolerance=0.0, antiwindup=True,
-                 aw_r=1.0, warm_start=True):
+                 aw_r=1.0, warm_start=True, align_horizon=20):
         self.bank = bank if isinstance(bank, ControllerBank) else read_bank(bank)
         self.path = str(self.bank.source)
         runtimes = []
@@ -101,10 +112,11 @@ class BankRuntime:
         self.names = tuple(p.name for p in self.bank.patches)
         self.dt = self.runtimes[0].dt
         self.warm_start = bool(warm_start)
+        self.align_horizon = int(align_horizon)
         self.active = None
         self.switches = 0
         self.last_switch = None
-        self._tracking = [False] * len(self.runtimes)
+        self._tracking = [0] * len(self.runtimes)
 
     # ------------------------------------------------------------ options / state
     def _set_all(self, name, value):
@@ -180,19 +192,25 @@ class BankRuntime:
         """Make patch ``i`` active; align it so its output at these inputs is ``target_total``."""
         new = self.runtimes[i]
         old_name = self.active_patch
+        warm = self.warm_start and self._tracking[i] >= self.align_horizon
         if not (self.warm_start and self._tracking[i]):
             new.x = np.zeros(new.ctrl.nstates)
         new.last_elevator = self.current.last_elevator if self.active is not None else None
-        residual = 0.0
+        residual = mismatch = 0.0
         if target_total is not None:
             _, _, pt = new.schedule(mach, altitude_m)
+            mismatch = target_total - new.trim_at(pt) - new.output_at(
+                mach, altitude_m, pitch_rate_cmd, pitch_rate)
             residual = new.align(mach, altitude_m, pitch_rate_cmd, pitch_rate,
-                                 target_total - new.trim_at(pt))
+                                 target_total - new.trim_at(pt),
+                                 horizon=self.align_horizon if warm else 1)
         self.active = i
-        self._tracking[i] = False
+        self._tracking[i] = 0
         self.switches += 1
         self.last_switch = {"from": old_name, "to": self.names[i], "mach": float(mach),
-                            "altitude_m": float(altitude_m), "residual": float(residual)}
+                            "altitude_m": float(altitude_m), "mismatch": float(mismatch),
+                            "warm": bool(warm),
+                            "residual": float(residual)}
 
     def _select(self, mach, altitude_m, inputs=None, target="now"):
         """Select (and switch to) the patch for this point; returns the point.
@@ -249,19 +267,19 @@ class BankRuntime:
             if s == self.active:
                 continue
             if not (self.warm_start and self.bank.contains(s, pt)):
-                self._tracking[s] = False
+                self._tracking[s] = 0
                 continue
             if not self._tracking[s]:
                 rt.x = np.zeros(rt.ctrl.nstates)
                 _, _, spt = rt.schedule(mach, altitude_m)
                 rt.align(mach, altitude_m, *u, applied_total - rt.trim_at(spt))
-                self._tracking[s] = True
             rt.track(mach, altitude_m, *u, applied_total)
+            self._tracking[s] += 1
 
     def hold_trim(self, mach, altitude_m):
         """Fail-safe sample of the selected patch: trim through the rate limit, state frozen."""
         self._select(mach, altitude_m, target="applied")
-        self._tracking = [False] * len(self.runtimes)
+        self._tracking = [0] * len(self.runtimes)
         return self.current.hold_trim(mach, altitude_m)
 
     def output_at(self, mach, altitude_m, pitch_rate_cmd, pitch_rate):
@@ -284,7 +302,7 @@ class BankRuntime:
         for rt in self.runtimes:
             rt.reset()
         self.active = None
-        self._tracking = [False] * len(self.runtimes)
+        self._tracking = [0] * len(self.runtimes)
 
     def reloaded(self, controller, mach, altitude_m, pitch_rate_cmd, pitch_rate):
         """New runtime (controller or bank file) continuing this one bumplessly

@@ -499,19 +499,38 @@ class ControllerRuntime:
         (_, _, C, D), _ = self.discretised(theta)
         return float(C[0] @ self.x + D[0] @ np.array([pitch_rate_cmd, pitch_rate], float))
 
-    def align(self, mach, altitude_m, pitch_rate_cmd, pitch_rate, target_delta):
-        """Bumpless transfer: minimum-norm state change so ``C x + D u = target_delta``.
+    def align(self, mach, altitude_m, pitch_rate_cmd, pitch_rate, target_delta, horizon=1):
+        """Bumpless transfer: state change ``dx`` so that ``C x + D u = target_delta``.
+
+        ``horizon=1``: the minimum-norm ``dx`` (along ``C``). ``horizon=H > 1``:
+        among the ``dx`` meeting the target exactly, the one whose free response
+        ``C Phi^j dx``, ``j = 0..H-1``, stays closest (least squares, then minimum
+        norm) to the constant correction -- i.e. the correction is carried by the
+        controller's slow (integral) modes instead of fast modes that ``Phi``
+        wipes out in one sample, which would make the *next* sample jump.
 
         Returns the remaining mismatch [rad] (0 unless ``C(theta) = 0``, a
         static controller, whose output cannot be steered).
         """
         theta, _, _ = self.schedule(mach, altitude_m)
-        (_, _, C, D), _ = self.discretised(theta)
+        (Phi, _, C, D), _ = self.discretised(theta)
         u = np.array([pitch_rate_cmd, pitch_rate], dtype=float)
         err = float(target_delta) - float(C[0] @ self.x + D[0] @ u)
         cc = float(C[0] @ C[0])
         if cc > 0.0:
-            self.x = self.x + C[0] * (err / cc)
+            dx = C[0] * (err / cc)
+            n = self.ctrl.nstates
+            if horizon > 1 and n > 1:
+                rows = [C[0]]
+                for _ in range(int(horizon) - 1):
+                    rows.append(rows[-1] @ Phi)
+                O = np.array(rows)
+                # null space of C: the remaining freedom once C dx = err holds
+                _, _, vt = np.linalg.svd(C[0][None, :])
+                N = vt[1:].T
+                z = np.linalg.lstsq(O @ N, err - O @ dx, rcond=None)[0]
+                dx = dx + N @ z
+            self.x = self.x + dx
             err = float(target_delta) - float(C[0] @ self.x + D[0] @ u)
         return err
 

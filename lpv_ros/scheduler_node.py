@@ -1,8 +1,11 @@
 """``scheduler_node``: the gain-scheduled pitch-rate controller as a managed (lifecycle) node.
 
-Thin shell over :class:`lpv_ros.runtime.ControllerRuntime` (see docs/nodes.md):
+Thin shell over :class:`lpv_ros.runtime.ControllerRuntime` or, for an
+``lpv-bank/1`` bank file, :class:`lpv_ros.bank_runtime.BankRuntime` (switched
+patch controllers; see docs/nodes.md):
 
-* *configure* loads and validates ``controller_file``; a
+* *configure* loads and validates ``controller_file`` (a controller or a bank
+  file, told apart by :func:`lpv_design.bank.is_bank_file`); a
   :class:`~lpv_design.errors.ModelFileError` is logged (its text) and the
   node stays *unconfigured*;
 * *activate* starts the control timer at ``rate_hz`` (``trigger: timer``) or
@@ -17,9 +20,11 @@ Thin shell over :class:`lpv_ros.runtime.ControllerRuntime` (see docs/nodes.md):
 * hot reload: set ``controller_file`` (validated in the set-parameters
   callback: a bad file is rejected with the ModelFileError text and the old
   controller keeps running) or call ``~/reload`` (std_srvs/Trigger) to
-  re-read the file; the swap is atomic and bumpless;
+  re-read the file; the swap is atomic and bumpless (also between a
+  controller and a bank);
 * ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every
-  ``diagnostics_period_s`` with state and counters.
+  ``diagnostics_period_s`` with state and counters (banks: ``active_patch``,
+  ``patch_switches``).
 """
 
 from __future__ import annotations
@@ -36,7 +41,8 @@ from std_srvs.srv import Trigger
 
 from lpv_design.errors import LPVError, ModelFileError
 from lpv_ros.ros_common import DATA_QOS, check_choices, declare, kv, run_node
-from lpv_ros.runtime import ControllerRuntime, Limits
+from lpv_ros.bank_runtime import BankRuntime, continue_from, make_runtime
+from lpv_ros.runtime import Limits
 
 INPUT_KEYS = ("mach", "altitude", "pitch_rate", "pitch_rate_cmd")
 TRIGGERS = ("timer", "inputs")
@@ -50,8 +56,9 @@ class SchedulerNode(Node):
         self.p = {}
         P = self.p
         P["controller_file"] = declare(self, "controller_file", "",
-                                       "lpv-lft/1 controller file (kind: controller); setting "
-                                       "it while configured hot-reloads (validated first)")
+                                       "lpv-lft/1 controller file (kind: controller) or "
+                                       "lpv-bank/1 bank of patch controllers; setting it while "
+                                       "configured hot-reloads (validated first)")
         P["rate_hz"] = declare(self, "rate_hz", 100.0, "control rate, Hz (controller dt = "
                                "1/rate_hz)", read_only=True, float_range=(1.0, 2000.0))
         P["trigger"] = declare(self, "trigger", "timer", "'timer': sample at rate_hz; "
@@ -118,9 +125,8 @@ class SchedulerNode(Node):
 
     def _make_runtime(self, path, P=None):
         P = P or self.p
-        return ControllerRuntime(path, 1.0 / P["rate_hz"], limits=self._limits(P),
-                                 theta_tolerance=P["theta_tolerance"],
-                                 antiwindup=P["antiwindup"])
+        return make_runtime(path, 1.0 / P["rate_hz"], limits=self._limits(P),
+                            theta_tolerance=P["theta_tolerance"], antiwindup=P["antiwindup"])
 
     def _on_set_parameters(self, params):
         res = check_choices(params, {"trigger": TRIGGERS})
@@ -150,14 +156,18 @@ class SchedulerNode(Node):
         old = self.runtime
         u = old.last_inputs
         mach, alt = self._sched_values()
-        new = old.reloaded(path, mach, alt, float(u[0]), float(u[1]))
-        new.limits = self._limits(P)
-        new.theta_tolerance = P["theta_tolerance"]
-        new.antiwindup = P["antiwindup"]
+        new = continue_from(self._make_runtime(path, P), old, mach, alt, float(u[0]),
+                            float(u[1]))
         self.runtime = new
         self.counters["reloads"] += 1
-        self.get_logger().info(f"controller reloaded from {path} ({new.ctrl.name}, "
-                               f"{new.ctrl.nstates} states)")
+        self.get_logger().info(f"controller reloaded from {path} ({self._describe(new)})")
+
+    @staticmethod
+    def _describe(rt):
+        if isinstance(rt, BankRuntime):
+            return (f"bank of {len(rt.names)} patches {list(rt.names)}, active "
+                    f"{rt.active_patch or rt.names[0]!r}")
+        return f"{rt.ctrl.name}, {rt.ctrl.nstates} states"
 
     def _on_reload(self, request, response):
         with self._lock:
@@ -197,8 +207,8 @@ class SchedulerNode(Node):
                 Float64, topic, lambda msg, k=key: self._on_input(k, msg), DATA_QOS,
                 callback_group=MutuallyExclusiveCallbackGroup()))
         self.state_label = "inactive"
-        self.get_logger().info(f"configured: {rt.ctrl.name} ({rt.ctrl.nstates} states, blocks "
-                               f"{[b.name for b in rt.ctrl.blocks]}) at {P['rate_hz']} Hz")
+        self.get_logger().info(f"configured: {self._describe(rt)}, blocks "
+                               f"{[b.name for b in rt.ctrl.blocks]} at {P['rate_hz']} Hz")
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state):
@@ -322,7 +332,12 @@ class SchedulerNode(Node):
                     self.get_logger().info("inputs fresh again: control resumed (bumpless)")
                     self.failsafe = False
                     self.stale_inputs = []
+                switches = getattr(rt, "switches", 0)
                 res = rt.step(mach, alt, v["pitch_rate_cmd"], v["pitch_rate"])
+                if getattr(rt, "switches", 0) != switches:
+                    sw = rt.last_switch
+                    self.get_logger().info(f"patch switch {sw['from']!r} -> {sw['to']!r} at "
+                                           f"Mach {mach:.4f} / altitude {alt:.1f} m")
             except (LPVError, ValueError, ArithmeticError) as exc:
                 self.counters["runtime_errors"] += 1
                 self.last_error = str(exc)
@@ -334,7 +349,7 @@ class SchedulerNode(Node):
             if res.clamped:
                 self.counters["clamped_samples"] += 1
                 self._period_flags.add("scheduling clamped to the envelope")
-                env = rt.ctrl.envelope
+                env = rt.envelope if isinstance(rt, BankRuntime) else rt.ctrl.envelope
                 self.get_logger().warn(f"Mach {mach:.4f} / altitude {alt:.1f} m outside the "
                                        f"controller envelope {env}: clamped",
                                        throttle_duration_sec=1.0)
@@ -367,9 +382,16 @@ class SchedulerNode(Node):
             vals = [kv("state", self.state_label),
                     kv("mode", "failsafe" if self.failsafe else "control"),
                     kv("controller_file", self.p["controller_file"])]
-            if self.runtime is not None:
-                vals += [kv("controller_name", self.runtime.ctrl.name),
-                         kv("controller_states", self.runtime.ctrl.nstates)]
+            rt = self.runtime
+            if rt is not None:
+                bank = isinstance(rt, BankRuntime)
+                vals += [kv("controller_kind", "bank" if bank else "controller"),
+                         kv("controller_name", rt.ctrl.name),
+                         kv("controller_states", rt.ctrl.nstates),
+                         kv("active_patch", rt.active_patch if bank else ""),
+                         kv("patch_switches", rt.switches if bank else 0)]
+                if bank:
+                    vals.append(kv("patches", list(rt.names)))
             vals += [kv(k, v) for k, v in self.counters.items()]
             r = self.last_result
             if r is not None:

@@ -337,3 +337,28 @@ def test_patch_controller_has_the_patch_box(rand_bank):
     assert rt.runtimes[1].ctrl.envelope["mach"] == pytest.approx(HIGH)
     assert rt.envelope["mach"] == pytest.approx((0.4, 0.8))
     assert read_lft(rt.runtimes[0].ctrl.path).name == "low"
+
+
+def test_align_with_horizon_keeps_the_correction_in_the_free_response(tmp_path):
+    """align(horizon=H): exact at the current sample, and the free response of the state
+    change stays near the constant correction over H samples (least squares), better than
+    the minimum-norm change; checked against an explicit propagation of Phi."""
+    path = write_lft(tmp_path / "c.yaml", random_lft(5, n=6), kind="controller", name="c")
+    out = {}
+    for H in (1, 15):
+        rt = ControllerRuntime(path, 0.01, limits=NOLIM)
+        for k in range(40):
+            rt.step(0.6, 4572.0, 0.05 * math.sin(0.1 * k), 0.01)
+        x0 = rt.x.copy()
+        before = rt.output_at(0.6, 4572.0, 0.05, 0.01)
+        assert abs(rt.align(0.6, 4572.0, 0.05, 0.01, before + 0.01, horizon=H)) < 1e-14
+        (Phi, _, C, _), _ = rt.discretised((0.0, 0.0))
+        dx, resp = rt.x - x0, []
+        for _ in range(15):
+            resp.append(float(C[0] @ dx))
+            dx = Phi @ dx
+        out[H] = np.array(resp)
+    assert out[1][0] == pytest.approx(0.01, abs=1e-14)
+    assert out[15][0] == pytest.approx(0.01, abs=1e-14)
+    e1, e15 = (np.linalg.norm(out[h] - 0.01) for h in (1, 15))
+    assert e15 < 0.5 * e1, (e1, e15)
