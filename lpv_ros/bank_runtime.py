@@ -37,12 +37,13 @@ Per sample :meth:`BankRuntime.step`:
    point (i.e. the point is in an overlap) runs as a *standby* controller,
    :meth:`ControllerRuntime.track`: driven by the same inputs and
    conditioned on the deflection actually applied (the anti-windup observer
-   update). Its state therefore carries the input history (integral action)
-   when it takes over, and the final alignment is a small correction. A
-   standby patch starts (zero state aligned to the applied deviation) when the
-   point enters its box and stops when the point leaves it. Cost: one extra
-   frozen discretisation (and anti-windup Riccati solve) per standby patch per
-   overlap sample; ``warm_start=False`` switches from zero state + alignment.
+   update as a time-varying Kalman filter). Its state therefore carries the
+   input history (integral action) when it takes over, and the final
+   alignment is a small correction. A standby patch starts (zero state aligned
+   to the applied deviation, one Riccati solve) when the point enters its box
+   and stops when the point leaves it. Cost: one extra frozen discretisation
+   and one Riccati recursion step per standby patch per overlap sample
+   (bench/bank.py); ``warm_start=False`` switches from zero state + alignment.
 """
 
 from __future__ import annotations
@@ -271,6 +272,7 @@ class BankRuntime:
                 continue
             if not self._tracking[s]:
                 rt.x = np.zeros(rt.ctrl.nstates)
+                rt.track_reset()
                 _, _, spt = rt.schedule(mach, altitude_m)
                 rt.align(mach, altitude_m, *u, applied_total - rt.trim_at(spt))
             rt.track(mach, altitude_m, *u, applied_total)

@@ -538,13 +538,19 @@ class ControllerRuntime:
         """Shadow sample: advance the state conditioned on a deflection applied by another
         controller (bumpless-transfer warm-up of a standby controller).
 
-        ``x+ = Phi x + Gamma u + L (delta_applied - (C x + D u))`` with
-        ``delta_applied = applied_total - trim`` (this controller's trim at its
-        clamped point) and the anti-windup gain ``L`` (``Phi - L C`` Schur, see
-        :func:`antiwindup_gain`): the same update :meth:`step` makes while its
-        own output is limited, so the state stays consistent with the inputs
-        and the output follows the applied deviation. ``last_elevator`` is not
-        changed (the standby controller commands nothing).
+        A time-varying Kalman filter on the controller's own frozen
+        discretisation: ``L = Phi P C' (C P C' + r)^-1``, ``x+ = Phi x + Gamma u
+        + L (delta_applied - (C x + D u))`` with ``delta_applied = applied_total
+        - trim`` (this controller's trim at its clamped point), ``P+ = Phi P Phi'
+        + I - L (C P C' + r) L'``, ``r = aw_r``. ``P`` starts (first call after
+        :meth:`track_reset`) at the stabilising solution of the discrete Riccati
+        equation at the current theta, so for frozen theta this is exactly the
+        anti-windup observer update of :meth:`step` (``Phi - L C`` Schur); as
+        theta moves one Riccati step per sample follows it (O(n^3) matrix
+        products instead of a Riccati solve per sample). The state stays
+        consistent with the inputs and the output follows the applied
+        deviation. ``last_elevator`` is not changed (the standby controller
+        commands nothing).
 
         Parameters
         ----------
@@ -563,8 +569,23 @@ class ControllerRuntime:
         (Phi, Gam, C, D), _ = self.discretised(theta)
         err = float(applied_total) - self.trim_at(point) - float(C[0] @ self.x + D[0] @ u)
         x_next = Phi @ self.x + Gam @ u
-        if self.ctrl.nstates:
-            x_next = x_next + self._aw_gain(theta, Phi, C)[:, 0] * err
+        n = self.ctrl.nstates
+        if n:
+            P = getattr(self, "_track_P", None)
+            if P is None:
+                try:
+                    P = scipy.linalg.solve_discrete_are(Phi.T, C.T, np.eye(n),
+                                                        np.atleast_2d(self.aw_r))
+                except (np.linalg.LinAlgError, ValueError) as exc:
+                    raise RuntimeControllerError(f"standby tracking: discrete Riccati "
+                                                 f"equation of (Phi, C) has no stabilising "
+                                                 f"solution ({exc})") from None
+            PC = P @ C[0]
+            S = float(C[0] @ PC) + self.aw_r
+            L = (Phi @ PC) / S
+            x_next = x_next + L * err
+            P = Phi @ P @ Phi.T + np.eye(n) - S * np.outer(L, L)
+            self._track_P = 0.5 * (P + P.T)
         if not (math.isfinite(err) and np.all(np.isfinite(x_next))):
             raise ValueError(f"standby controller state not finite for pitch_rate_cmd="
                              f"{pitch_rate_cmd!r}, pitch_rate={pitch_rate!r}")
@@ -572,6 +593,10 @@ class ControllerRuntime:
         self.last_inputs = u
         self.last_theta = theta
         return err
+
+    def track_reset(self):
+        """Forget the standby filter covariance (next :meth:`track` restarts from the DARE)."""
+        self._track_P = None
 
     def reloaded(self, controller, mach, altitude_m, pitch_rate_cmd, pitch_rate):
         """A new runtime for ``controller`` that continues this one bumplessly.

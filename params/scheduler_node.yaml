@@ -2,7 +2,10 @@
 #   ros2 run lpv_ros scheduler_node --ros-args --params-file params/scheduler_node.yaml
 scheduler_node:
   ros__parameters:
-    controller_file: "build/f16_controller.yaml"   # lpv-lft/1, kind: controller (lpv-design synth --problem f16-paper)
+    # lpv-lft/1 controller (kind: controller, e.g. lpv-design synth/dkd + reduce) or an
+    # lpv-bank/1 bank of patch controllers (lpv-design bank: switched with hysteresis by the
+    # patch overlaps, bumpless; /diagnostics shows active_patch and patch_switches)
+    controller_file: "build/f16_controller.yaml"
     rate_hz: 100.0                  # control rate, Hz (read-only)
     trigger: "timer"                # timer | inputs (lockstep)
     stale_timeout_s: 0.1            # input silent longer -> hold-trim fail-safe

@@ -362,3 +362,27 @@ def test_align_with_horizon_keeps_the_correction_in_the_free_response(tmp_path):
     assert out[15][0] == pytest.approx(0.01, abs=1e-14)
     e1, e15 = (np.linalg.norm(out[h] - 0.01) for h in (1, 15))
     assert e15 < 0.5 * e1, (e1, e15)
+
+
+def test_track_is_the_antiwindup_observer_at_frozen_theta(tmp_path):
+    """ControllerRuntime.track at frozen theta == x+ = Phi x + Gamma u + L (d_applied - C x - D u)
+    with L = antiwindup_gain (DARE), computed here explicitly; the Riccati recursion stays at
+    the DARE fixed point."""
+    from lpv_ros.runtime import antiwindup_gain
+
+    path = write_lft(tmp_path / "c.yaml", random_lft(4, n=5), kind="controller", name="c",
+                     trim=trim_table())
+    rt = ControllerRuntime(path, 0.01)
+    (Phi, Gam, C, D), _ = rt.discretised(rt.schedule(0.62, 5000.0)[0])
+    L = antiwindup_gain(Phi, C, rt.aw_r)[:, 0]
+    trim = rt.trim_at(rt.schedule(0.62, 5000.0)[2])
+    rng = np.random.default_rng(2)
+    x = np.zeros(5)
+    for _ in range(30):
+        r, q, applied = rng.normal(0, 0.05, 3)
+        err = rt.track(0.62, 5000.0, r, q, applied)
+        e_ref = applied - trim - (C[0] @ x + D[0] @ np.array([r, q]))
+        x = Phi @ x + Gam @ np.array([r, q]) + L * e_ref
+        assert err == pytest.approx(e_ref, abs=1e-12)
+        np.testing.assert_allclose(rt.x, x, atol=1e-10)
+    assert rt.last_elevator is None          # a standby controller commands nothing
