@@ -149,3 +149,21 @@ def test_cli_bank_tiny(tmp_path, capsys):
                          load_weights("params/f16_weights_dkd.yaml"))
     g = mu_on_grid(plant, p.lft, default_omegas(16), n_grid=2)
     assert g.peak_upper == pytest.approx(out["patches"][1]["mu_reduced"], rel=1e-6)
+
+
+@pytest.mark.slow
+def test_bank_2x2_paper_reaches_mu_below_one(tmp_path):
+    """The documented 2x2 design (docs/bank.md): every patch mu < 1 after reduction (~100 s)."""
+    from lpv_design.problems.f16_design import load_weights
+    from lpv_design.synthesis.bank_design import design_bank
+
+    designs, path = design_bank(paper_lpv_model(), load_weights("params/f16_weights_dkd.yaml"),
+                                tmp_path, 2, 2, overlap=0.1, iterations=3, order=8)
+    for d in designs:
+        assert d.gamma < 1 and d.mu_full <= d.gamma * (1 + 1e-6)
+        assert d.mu_reduced < 0.6, (d.name, d.mu_reduced)
+    b = read_bank(path)
+    res = bank_grid_analysis(b, paper_lpv_model(), load_weights("params/f16_weights_dkd.yaml"),
+                             (0.4, 0.6, 0.8), (5000.0, 15000.0, 25000.0))
+    assert all(p.stable for p, _ in res["points"])
+    assert max(m["peak"] for m in res["mu"].values()) < 0.6
