@@ -14,8 +14,8 @@ sample (``theta_tolerance=0``), theta changing every sample:
 
 Bank: ``--bank FILE`` (default ``build/f16_bank/bank.yaml``, designed when
 missing with ``lpv-design bank --problem f16-paper --weights
-params/f16_weights_dkd.yaml --patches 2x1 --iterations 2 --grid 2
---omega-points 24``, ~30 s). OpenBLAS is limited to one thread as in the nodes.
+params/f16_weights_dkd.yaml --patches 2x1``: 3 D-K-D iterations per patch, 7
+states, ~1 min). OpenBLAS is limited to one thread as in the nodes.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ def bank_file(path=None):
           flush=True)
     cmd = [sys.executable, "-m", "lpv_design.cli", "bank", "--problem", "f16-paper",
            "--weights", str(ROOT / "params" / "f16_weights_dkd.yaml"), "--patches", "2x1",
-           "--iterations", "2", "--grid", "2", "--omega-points", "24", "--out", str(p.parent)]
+           "--out", str(p.parent)]
     proc = subprocess.run(cmd, stdout=subprocess.DEVNULL)
     if proc.returncode != 0 or not p.exists():
         raise RuntimeError(f"lpv-design bank failed (exit {proc.returncode}), no {p}")

@@ -28,7 +28,7 @@ import numpy as np
 import pytest
 
 from _ros_fixtures import pi_lft, trim_table, write_pi_controller
-from lpv_design.bank import read_bank, write_bank
+from lpv_design.bank import read_bank
 from lpv_ros.bank_runtime import BankRuntime
 from lpv_ros.demo_flight import LoopHarness, default_domain_id, run_lockstep
 from lpv_ros.offline import simulate_closed_loop
@@ -234,6 +234,7 @@ def _check_flight(bank_file, arr, diags, rec, rt, edges, label, ratio_band):
     dq = np.max(np.abs(q - rec.q))
     print(f"{label}: max |dq| ROS vs offline bank runtime {dq:.2e} rad/s over {n} samples")
     assert dq < 1e-9 and np.max(np.abs(e - rec.elevator_cmd)) < 1e-9
+    return k, at
 
 
 def test_pi_bank_flies_through_the_patch_boundary(tmp_path):
@@ -257,4 +258,16 @@ def test_full_design_bank_flies_through_the_patch_boundary(full_bank, tmp_path):
                                                              mach0=0.47)
     print(f"flight 1200 samples over DDS: {wall:.1f} s wall")
     # measured settled ratios 0.7-1.0 (the Mach-half patches keep the whole altitude range)
-    _check_flight(bank_file, arr, diags, rec, rt, edges, "full bank", (0.6, 1.15))
+    k, at = _check_flight(bank_file, arr, diags, rec, rt, edges, "full bank", (0.6, 1.15))
+    # the standby warm-up matters for designed patches: without it (zero state + minimum-norm
+    # alignment) the same switch changes the command by ~8x more (measured 3.0 vs 0.39 mrad)
+    cold = BankRuntime(bank_file, 0.01, warm_start=False)
+    rec_c = simulate_closed_loop(cold, PlantConfig(model="f16_paper_lpv", mach=0.47,
+                                                   altitude_m=3000.0, mach_rate=0.02,
+                                                   lpv_trim="zero"),
+                                 make_profile("csv", csv_file=str(tmp_path / "sq.csv"),
+                                              start_s=0.0), len(arr["q"]))
+    at_cold = np.abs(np.diff(rec_c.elevator_cmd))[k - 1:k + 3].max()
+    print(f"full bank: |de| at the switch warm {at * 1e3:.3f} mrad, cold {at_cold * 1e3:.3f} "
+          f"mrad (mismatch before alignment cold {cold.last_switch['mismatch'] * 1e3:.2f} mrad)")
+    assert at < 0.5 * at_cold
