@@ -35,7 +35,7 @@ def simulate_closed_loop(runtime: ControllerRuntime, plant_config: PlantConfig, 
 
     Parameters
     ----------
-    runtime : ControllerRuntime
+    runtime : ControllerRuntime or lpv_ros.bank_runtime.BankRuntime
         Fresh runtime (its ``dt`` must equal the plant's).
     plant_config : PlantConfig
     profile : callable ``t [s] -> pitch-rate command [rad/s]``
@@ -69,6 +69,10 @@ def ensure_trim_schedule(controller_file, out_dir, xcg=0.30):
     """The controller file with a trim schedule: itself when it has one, else a copy with the
     nonlinear F-16 trim table (:func:`sim_nodes.plant_sim.f16_trim_schedule`) added.
 
+    An ``lpv-bank/1`` bank file is handled patch by patch: when every patch has a
+    schedule the bank itself is returned, else a bank in ``out_dir`` listing the
+    patches that have one and trimmed copies of the others.
+
     Returns
     -------
     path : Path
@@ -77,9 +81,24 @@ def ensure_trim_schedule(controller_file, out_dir, xcg=0.30):
     """
     from pathlib import Path
 
+    from lpv_design.bank import is_bank_file, read_bank, write_bank
     from lpv_design.io import read_lft, write_lft
     from sim_nodes.plant_sim import f16_trim_schedule
 
+    if is_bank_file(controller_file):
+        bank = read_bank(controller_file)
+        if all(p.trim is not None for p in bank.patches):
+            return Path(controller_file), "file"
+        out_dir = Path(out_dir)
+        entries, source = [], "file"
+        for p in bank.patches:
+            path, src = ensure_trim_schedule(p.path, out_dir, xcg)
+            entries.append((p.name, path))
+            source = src if src != "file" else source
+        meta = dict(bank.meta)
+        meta["trim_added_by"] = "lpv_ros.offline.ensure_trim_schedule"
+        out = out_dir / (Path(controller_file).stem + "_with_trim.yaml")
+        return write_bank(out, entries, description=bank.description, meta=meta), source
     lf = read_lft(controller_file)
     if lf.trim is not None:
         return Path(controller_file), "file"

@@ -386,3 +386,23 @@ def test_track_is_the_antiwindup_observer_at_frozen_theta(tmp_path):
         assert err == pytest.approx(e_ref, abs=1e-12)
         np.testing.assert_allclose(rt.x, x, atol=1e-10)
     assert rt.last_elevator is None          # a standby controller commands nothing
+
+
+def test_ensure_trim_schedule_handles_banks(tmp_path):
+    from lpv_ros.offline import ensure_trim_schedule
+    from sim_nodes.plant_sim import f16_trim_schedule
+    from lpv_ros.runtime import TrimSchedule
+
+    bank = _pi_bank(tmp_path)                            # patches without trim
+    out, source = ensure_trim_schedule(bank, tmp_path / "run")
+    assert out != bank and "F-16" in source
+    rt = BankRuntime(out, 0.01)
+    ref = f16_trim_schedule()
+    ts = TrimSchedule(tuple(ref["parameters"]), tuple(np.array(a) for a in ref["grid"]),
+                      np.array(ref["values"]["elevator_cmd"]))
+    for m in (0.45, 0.7):
+        res = rt.step(m, 4000.0, 0.0, 0.0)
+        assert res.trim == pytest.approx(ts({"mach": m, "altitude": 4000.0}), abs=1e-12)
+    assert [p.name for p in read_bank(out).patches] == ["low", "high"]
+    again, src = ensure_trim_schedule(out, tmp_path / "run2")
+    assert again == out and src == "file"
