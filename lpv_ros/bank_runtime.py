@@ -92,7 +92,10 @@ class BankRuntime:
     switches : int
         Patch switches so far.
     last_switch : dict or None
-        ``{"from", "to", "mach", "altitude_m", "residual"}`` of the latest switch.
+        ``{"from", "to", "mach", "altitude_m", "mismatch", "warm", "residual"}`` of
+        the latest switch: ``mismatch`` = target minus the new patch's output before
+        the alignment [rad], ``warm`` = horizon alignment of a warm standby state,
+        ``residual`` = after it (0 unless ``C = 0``).
     """
 
     def __init__(self, bank, dt, *, limits=None, theta_tolerance=0.0, antiwindup=True,
@@ -210,8 +213,7 @@ class BankRuntime:
         self.switches += 1
         self.last_switch = {"from": old_name, "to": self.names[i], "mach": float(mach),
                             "altitude_m": float(altitude_m), "mismatch": float(mismatch),
-                            "warm": bool(warm),
-                            "residual": float(residual)}
+                            "warm": bool(warm), "residual": float(residual)}
 
     def _select(self, mach, altitude_m, inputs=None, target="now"):
         """Select (and switch to) the patch for this point; returns the point.

@@ -435,7 +435,8 @@ def main(argv=None):
     import argparse
 
     ap = argparse.ArgumentParser(description="closed-loop pitch-rate step over DDS (lockstep)")
-    ap.add_argument("--controller", required=True, help="lpv-lft/1 controller file")
+    ap.add_argument("--controller", required=True,
+                    help="lpv-lft/1 controller file or lpv-bank/1 bank file")
     ap.add_argument("--out-dir", default="build/demo")
     ap.add_argument("--plant", default="f16", choices=("f16", "f16_paper_lpv"))
     ap.add_argument("--mach", type=float, default=0.6)
