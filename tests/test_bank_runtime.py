@@ -406,3 +406,12 @@ def test_ensure_trim_schedule_handles_banks(tmp_path):
     assert [p.name for p in read_bank(out).patches] == ["low", "high"]
     again, src = ensure_trim_schedule(out, tmp_path / "run2")
     assert again == out and src == "file"
+
+
+def test_bank_runtime_does_not_import_rclpy():
+    import subprocess
+    import sys
+    out = subprocess.run([sys.executable, "-c", "import lpv_ros.bank_runtime, sys; "
+                          "print('rclpy' in sys.modules)"], capture_output=True, text=True,
+                         check=True)
+    assert out.stdout.strip() == "False"
