@@ -8,6 +8,15 @@ D-K-D runs ``--iterations`` times, the best controller is reduced to
 ``--order`` states and μ is re-evaluated. Writes DIR/<patch>.yaml (reduced,
 with the trim schedule), DIR/<patch>.full.yaml (D-K-D order) and
 DIR/bank.yaml (lpv-bank/1, docs/bank.md). Progress on stderr.
+
+``--hq-tune``: per patch, a ladder of performance-weight multipliers
+(``--wp-gains``, Wp -> g*Wp) is designed in order; each design's reduced
+controller (residualise/truncate at every ``--tune-orders`` order, picked by
+handling qualities then μ) is rated on the frozen linear closed loops at the
+points of the analyze 5x5 grid that the bank assigns to the patch. The first g
+with μ < 1 and Level 1 at all of them is kept, else the μ < 1 try with most
+Level 1 points (ties: smallest summed normalised miss). Every try is recorded in
+the JSON output, the bank meta and the patch controller's meta.
 """
 
 from __future__ import annotations
@@ -44,6 +53,15 @@ def configure(parser):
                         help="frozen points per parameter for μ in each patch (default 3)")
     parser.add_argument("--omega-points", type=int, default=73,
                         help="frequencies, log-spaced 1e-2..1e4 rad/s (default 73)")
+    parser.add_argument("--hq-tune", action="store_true",
+                        help="tune each patch's performance weight by the handling qualities at "
+                             "its grid points (see --wp-gains, --tune-orders)")
+    parser.add_argument("--wp-gains", default="1,1.5,2,3", metavar="G1,G2,...",
+                        help="with --hq-tune: multipliers g of Wp tried in this order "
+                             "(default 1,1.5,2,3)")
+    parser.add_argument("--tune-orders", metavar="N1,N2,...",
+                        help="with --hq-tune: reduced orders rated (each with residualise and "
+                             "truncate per --method; default: --order)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -64,6 +82,21 @@ def run(args):
         raise LPVError(f"--grid={args.grid} must be >= 1")
     if args.omega_points < 8:
         raise LPVError(f"--omega-points={args.omega_points} must be >= 8")
+    from lpv_design.synthesis.bank_tuning import parse_gains
+
+    gains = parse_gains(args.wp_gains)
+    orders = None
+    if args.tune_orders is not None:
+        try:
+            orders = tuple(int(v) for v in args.tune_orders.split(","))
+        except ValueError:
+            raise LPVError(f"--tune-orders: expected comma-separated integers, got "
+                           f"{args.tune_orders!r}") from None
+        if any(o < 1 for o in orders) or len(set(orders)) != len(orders):
+            raise LPVError(f"--tune-orders: orders must be distinct and >= 1, got "
+                           f"{args.tune_orders!r}")
+    if not args.hq_tune and (orders is not None or args.wp_gains != "1,1.5,2,3"):
+        raise LPVError("--wp-gains/--tune-orders need --hq-tune")
     t0 = time.perf_counter()
     weights = load_weights(args.weights)
     trim = None
@@ -79,8 +112,13 @@ def run(args):
         model, weights, args.out, n_mach=nm, n_alt=nh, overlap=args.overlap,
         iterations=args.iterations, order=args.order, n_grid=args.grid,
         omegas=default_omegas(args.omega_points), method=args.method, trim=trim, source=source,
-        progress=lambda m: say("bank", m), created_by="lpv-design " + " ".join(sys.argv[1:]))
+        progress=lambda m: say("bank", m), created_by="lpv-design " + " ".join(sys.argv[1:]),
+        hq_tune=args.hq_tune, gains=gains, orders=orders)
     say("bank", f"bank written to {path}")
-    return {"patches": [d.as_dict() for d in designs],
-            "mu_peak": max(d.mu_reduced for d in designs),
-            "bank_file": str(path), "total_time_s": time.perf_counter() - t0}
+    out = {"patches": [d.as_dict() for d in designs],
+           "mu_peak": max(d.mu_reduced for d in designs),
+           "bank_file": str(path), "total_time_s": time.perf_counter() - t0}
+    if args.hq_tune:
+        out["hq_tune"] = {"wp_gains": list(gains), "orders": list(orders or (args.order,)),
+                          "wp_gain_per_patch": {d.name: d.wp_gain for d in designs}}
+    return out
