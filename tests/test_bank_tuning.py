@@ -143,6 +143,21 @@ def test_assigned_points_match_the_written_bank(tmp_path):
             assert bank.patches[bank.select({"mach": M, "altitude": h * FT})].name == name
 
 
+def test_rating_grid_contains_the_analyze_grid():
+    from lpv_design.synthesis.bank_tuning import rating_grid
+
+    assert rating_grid(5) == (GRID_MACH, GRID_ALT_FT)
+    m9, h9 = rating_grid(9)
+    assert m9[::2] == GRID_MACH and h9[::2] == GRID_ALT_FT          # exact, not approx
+    np.testing.assert_allclose(m9, np.linspace(0.4, 0.8, 9), atol=1e-12)
+    np.testing.assert_allclose(h9, np.linspace(5000, 25000, 9))
+    m13, _ = rating_grid(13)
+    assert m13[::3] == GRID_MACH and len(m13) == 13
+    for bad in (3, 6, 7, 8, 2.5, True):
+        with pytest.raises(LPVError, match="--hq-grid"):
+            rating_grid(bad)
+
+
 def test_rate_hq_matches_hq_grid():
     from lpv_design.problems.f16_design import load_weights
 
@@ -221,6 +236,10 @@ def test_cli_tuning_arguments(capsys, tmp_path):
     assert "--wp-gains" in capsys.readouterr().err
     assert main(base + ["--hq-tune", "--tune-orders", "7,x"]) == 2
     assert "--tune-orders" in capsys.readouterr().err
+    assert main(base + ["--hq-grid", "9"]) == 2
+    assert "need --hq-tune" in capsys.readouterr().err
+    assert main(base + ["--hq-tune", "--hq-grid", "7"]) == 2
+    assert "--hq-grid" in capsys.readouterr().err
 
 
 # ------------------------------------------------------------------ measured (slow)

@@ -62,6 +62,10 @@ def configure(parser):
     parser.add_argument("--tune-orders", metavar="N1,N2,...",
                         help="with --hq-tune: reduced orders rated (each with residualise and "
                              "truncate per --method; default: --order)")
+    parser.add_argument("--hq-grid", type=int, default=5, metavar="N",
+                        help="with --hq-tune: rate on an NxN grid over M 0.4..0.8 x h "
+                             "5000..25000 ft; 5 (default) = the analyze grid, 9, 13, ... refine "
+                             "it (contain its points)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -95,8 +99,12 @@ def run(args):
         if any(o < 1 for o in orders) or len(set(orders)) != len(orders):
             raise LPVError(f"--tune-orders: orders must be distinct and >= 1, got "
                            f"{args.tune_orders!r}")
-    if not args.hq_tune and (orders is not None or args.wp_gains != "1,1.5,2,3"):
-        raise LPVError("--wp-gains/--tune-orders need --hq-tune")
+    if not args.hq_tune and (orders is not None or args.wp_gains != "1,1.5,2,3"
+                             or args.hq_grid != 5):
+        raise LPVError("--wp-gains/--tune-orders/--hq-grid need --hq-tune")
+    from lpv_design.synthesis.bank_tuning import rating_grid
+
+    rating_grid(args.hq_grid)
     t0 = time.perf_counter()
     weights = load_weights(args.weights)
     trim = None
@@ -113,12 +121,13 @@ def run(args):
         iterations=args.iterations, order=args.order, n_grid=args.grid,
         omegas=default_omegas(args.omega_points), method=args.method, trim=trim, source=source,
         progress=lambda m: say("bank", m), created_by="lpv-design " + " ".join(sys.argv[1:]),
-        hq_tune=args.hq_tune, gains=gains, orders=orders)
+        hq_tune=args.hq_tune, gains=gains, orders=orders, hq_grid=args.hq_grid)
     say("bank", f"bank written to {path}")
     out = {"patches": [d.as_dict() for d in designs],
            "mu_peak": max(d.mu_reduced for d in designs),
            "bank_file": str(path), "total_time_s": time.perf_counter() - t0}
     if args.hq_tune:
         out["hq_tune"] = {"wp_gains": list(gains), "orders": list(orders or (args.order,)),
+                          "hq_grid": args.hq_grid,
                           "wp_gain_per_patch": {d.name: d.wp_gain for d in designs}}
     return out

@@ -362,7 +362,7 @@ def tune_patch(name, model, weights, box, points, gains=(1.0, 1.5, 2.0, 3.0), it
 def design_bank(model, weights, out_dir, n_mach=2, n_alt=2, overlap=0.1, iterations=3, order=7,
                 n_grid=3, omegas=None, method="best", trim=None, source=None, progress=None,
                 created_by="", hq_tune=False, gains=(1.0, 1.5, 2.0, 3.0), orders=None,
-                t_end=10.0, dt=0.002):
+                t_end=10.0, dt=0.002, hq_grid=5):
     """Design every patch (one after the other) and write the bank.
 
     Writes ``out_dir/<patch>.yaml`` (reduced controller, trim schedule from
@@ -371,7 +371,8 @@ def design_bank(model, weights, out_dir, n_mach=2, n_alt=2, overlap=0.1, iterati
 
     With ``hq_tune`` every patch is designed by :func:`tune_patch` (ladder ``gains``,
     reduced ``orders``, default ``(order,)``) judged at the points of the full grid
-    ``closed_loop_hq.GRID_MACH x GRID_ALT_FT`` that the written bank selects for it
+    ``closed_loop_hq.GRID_MACH x GRID_ALT_FT`` (``hq_grid = 5``, the grid of analyze; 9, 13,
+    ... refine it, :func:`bank_tuning.rating_grid`) that the written bank selects for it
     (checked again on the written bank file: a mismatch is a SynthesisError).
 
     Returns
@@ -382,14 +383,16 @@ def design_bank(model, weights, out_dir, n_mach=2, n_alt=2, overlap=0.1, iterati
 
     from lpv_design.bank import read_bank, write_bank
     from lpv_design.io import write_lft
-    from lpv_design.synthesis.bank_tuning import assigned_points, hq_score, scaled_weights
-    from lpv_design.synthesis.closed_loop_hq import FT, GRID_ALT_FT, GRID_MACH
+    from lpv_design.synthesis.bank_tuning import (assigned_points, hq_score, rating_grid,
+                                                  scaled_weights)
+    from lpv_design.synthesis.closed_loop_hq import FT
     from lpv_design.synthesis.dkd_io import controller_trim
 
     say = progress or (lambda m: None)
     out = Path(out_dir)
     boxes = patch_boxes(model, n_mach, n_alt, overlap)
-    assigned = assigned_points(boxes, GRID_MACH, GRID_ALT_FT) if hq_tune else None
+    grid_m, grid_h = rating_grid(hq_grid) if hq_tune else (None, None)
+    assigned = assigned_points(boxes, grid_m, grid_h) if hq_tune else None
     designs, entries = [], []
     for k, (name, box) in enumerate(boxes.items()):
         say(f"patch {k + 1}/{len(boxes)} {name}: mach {box['mach'][0]:.4g}..{box['mach'][1]:.4g}, "
@@ -445,7 +448,7 @@ def design_bank(model, weights, out_dir, n_mach=2, n_alt=2, overlap=0.1, iterati
     if hq_tune:
         bank_meta["hq_tune"] = {"wp_gains": [float(g) for g in gains],
                                 "orders": list(orders) if orders else [order],
-                                "grid_mach": list(GRID_MACH), "grid_altitude_ft": list(GRID_ALT_FT),
+                                "grid_mach": list(grid_m), "grid_altitude_ft": list(grid_h),
                                 "rule": "first gain with mu < 1 and Level 1 at every assigned "
                                         "grid point; else mu < 1 with most Level 1, then "
                                         "smallest summed normalised miss"}

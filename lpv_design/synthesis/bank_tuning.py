@@ -24,13 +24,47 @@ from __future__ import annotations
 import dataclasses
 import math
 
+import numpy as np
+
 from lpv_design.errors import LPVError, SynthesisError
 
-__all__ = ["UNRATED_MISS", "parse_gains", "scaled_weights", "assigned_points", "rate_hq",
+__all__ = ["UNRATED_MISS", "rating_grid", "parse_gains", "scaled_weights", "assigned_points", "rate_hq",
            "hq_score", "candidate_key", "select_try"]
 
 #: miss charged to a grid point whose closed loop is unstable or cannot be rated
 UNRATED_MISS = 10.0
+
+
+def rating_grid(n=5):
+    """Mach and altitude (ft) values of the ``n x n`` rating grid.
+
+    ``n = 5`` is exactly the grid of ``lpv-design analyze`` (``closed_loop_hq.GRID_MACH``,
+    ``GRID_ALT_FT``); ``n = 9, 13, ...`` (``(n - 1) % 4 == 0``) refine it evenly and contain
+    its points exactly (every ``(n - 1) / 4``-th value), so a finer rating also judges every
+    point analyze reports.
+
+    Returns
+    -------
+    (tuple of float, tuple of float)
+    """
+    from lpv_design.synthesis.closed_loop_hq import GRID_ALT_FT, GRID_MACH
+
+    if isinstance(n, bool) or int(n) != n or n < 5 or (int(n) - 1) % 4:
+        raise LPVError(f"--hq-grid must be 5, 9, 13, ... ((n - 1) divisible by 4), got {n!r}")
+    n = int(n)
+    step = (n - 1) // 4
+
+    def axis(grid):
+        out = []
+        for k in range(4):
+            out += list(np.linspace(grid[k], grid[k + 1], step + 1)[:-1])
+        out.append(grid[-1])
+        vals = [round(float(v), 12) for v in out]
+        for k in range(5):            # the analyze grid values exactly
+            vals[k * step] = float(grid[k])
+        return tuple(vals)
+
+    return axis(GRID_MACH), axis(GRID_ALT_FT)
 
 
 def parse_gains(text):
