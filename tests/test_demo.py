@@ -40,6 +40,19 @@ def test_demo_products_and_numbers(demo):
     assert len(val["frequencies"]) == len(val["gamma"]) > 10
 
 
+def test_demo_full_envelope_bank(demo):
+    """The quick demo's 2x1 bank covers the full 5x5 grid with mu < 1 and flies over DDS."""
+    out, res = demo
+    bank = res["bank"]
+    assert (out / "bank" / "bank.yaml").exists() and (out / "bank" / "step_grid.png").exists()
+    assert bank["mu_peak"] < 1
+    assert sum(bank["level_counts"].values()) == 25 and bank["level_counts"]["3"] == 0
+    assert len(bank["flight_levels"]) == 3 and max(bank["flight_levels"]) <= 2
+    summary = json.loads((out / "summary.json").read_text())
+    patches = {f["patch"] for f in summary["bank"]["flights"]}
+    assert patches == {"m0_h0", "m1_h0"}   # the flights exercise both patches
+
+
 CHROMIUM = shutil.which("chromium")
 
 
@@ -48,7 +61,7 @@ def test_demo_report_renders_with_all_images(demo):
     out, _ = demo
     html = (out / "report.html").read_text()
     n_img = html.count("<img ")
-    assert n_img >= 4   # mu per iteration, HQ grid, closed loop, validation gamma
+    assert n_img >= 8   # mu per iteration, HQ grid, closed loop, validation gamma, bank grid + 3 flights
     profile = tempfile.mkdtemp()
     proc = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
                            "--disable-quic", "--no-first-run", "--disable-background-networking",
