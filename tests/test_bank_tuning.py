@@ -268,3 +268,47 @@ def test_tuned_2x2_paper_bank(tmp_path, capsys):
     assert an["level_counts"]["1"] == sum(p["tries"][[t["gain"] for t in p["tries"]].index(
         p["wp_gain"])]["n_level1"] for p in out["patches"])
     assert an["level_counts"]["1"] >= 11
+
+
+def test_design_patch_picks_the_reduction_by_hq_then_mu():
+    """A rating that favours one reduction wins over μ; the recorded μ are the candidates' μ."""
+    from lpv_design.problems.f16_design import design_plant, load_weights
+    from lpv_design.synthesis.bank_design import design_patch
+    from lpv_design.synthesis.dkd import default_omegas, mu_on_grid
+    from lpv_design.synthesis.dkd_io import box_envelope
+
+    w = load_weights(WEIGHTS)
+    model = paper_lpv_model()
+    box = patch_boxes(model, 2, 2, 0.1)["m1_h0"]
+    om = default_omegas(16)
+    seen = []
+
+    def rate_favouring(k_good):
+        def rate(K):
+            seen.append(K)
+            lv = 1 if len(seen) % 2 == k_good else 2
+            return [{"mach": 0.7, "altitude_ft": 5000.0, "level": lv,
+                     "misses": [] if lv == 1 else [{"normalised": 0.1}]}]
+        return rate
+
+    kw = dict(iterations=1, order=5, n_grid=2, omegas=om)
+    d_res = design_patch("m1_h0", model, w, box, rate=rate_favouring(1), **kw)  # 1st = resid.
+    seen.clear()
+    d_tr = design_patch("m1_h0", model, w, box, rate=rate_favouring(0), **kw)   # 2nd = trunc.
+    assert d_res.reduction["method"] == "residualize" and d_tr.reduction["method"] == "truncate"
+    assert d_res.reduction["selected_by"] == "HQ then μ"
+    cands = {c["method"]: c for c in d_tr.reduction["candidates"]}
+    assert cands["truncate"]["n_level1"] == 1 and cands["residualize"]["n_level1"] == 0
+    assert d_tr.hq[0]["level"] == 1
+    # the μ recorded per candidate is the μ of the kept controller (independent re-evaluation)
+    plant = design_plant(box_envelope(model, box), w)
+    for d in (d_res, d_tr):
+        g = mu_on_grid(plant, d.controller, om, n_grid=2)
+        assert d.mu_reduced == pytest.approx(g.peak_upper, rel=1e-9)
+        assert {c["method"]: c["mu"] for c in d.reduction["candidates"]}[
+            d.reduction["method"]] == pytest.approx(g.peak_upper, rel=1e-9)
+    # without a rating: lowest μ (the untuned rule)
+    d_mu = design_patch("m1_h0", model, w, box, **kw)
+    mus = d_mu.reduction["mu_by_method"]
+    assert d_mu.reduction["method"] == min(mus, key=mus.get)
+    assert "candidates" not in d_mu.reduction

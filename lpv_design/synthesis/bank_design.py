@@ -231,7 +231,7 @@ def design_patch(name, model, weights, box, iterations=3, order=7, n_grid=3, ome
     records = []
     for c in cands:
         rec = {"order": int(c[2].nstates), "method": c[1],
-               "mu": float(c[4]) if c[5] else float("inf"), "stable": bool(c[5])}
+               "mu": float(c[4]) if c[5] else None, "stable": bool(c[5])}
         if rate is not None and c[5]:
             hq = rate(c[2])
             n1, npts, miss = hq_score(hq)
@@ -249,8 +249,8 @@ def design_patch(name, model, weights, box, iterations=3, order=7, n_grid=3, ome
     else:
         red = {"method": m, "hsv": rep.hsv.tolist(), "error_bound": rep.error_bound,
                "n_unstable_kept": rep.n_unstable,
-               "mu_by_method": {r["method"]: (r["mu"] if r["stable"] else None)
-                                for r in records if r["order"] == Kr.nstates}}
+               "mu_by_method": {r["method"]: r["mu"] for r in records
+                                if r["order"] == Kr.nstates}}
     if rate is not None:
         red["selected_by"] = "HQ then μ"
         red["candidates"] = records
