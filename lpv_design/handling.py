@@ -19,7 +19,12 @@ direction of the step"):
 * ``Δt = t2 - t1 = (q_ss - q0) / slope``, s;
 * ``Δq1``      the first peak above ``q_ss`` (max of ``q - q_ss`` between the
   first upward and the next downward crossing of ``q_ss``), ``0`` if ``q``
-  never exceeds ``q_ss`` by more than ``peak_tol`` (1e-4) of the step;
+  never exceeds ``q_ss`` by more than ``peak_tol`` (1 %) of the step. The
+  steady state itself is only known to ``settle_tol`` (2 %) of the step, so a
+  smaller "overshoot" is not resolved, and the ratio of two sub-percent
+  quantities is not a damping measure (measured: a bank design whose response
+  rose to 0.02 % above its final value and then 0.27 % below it read
+  Δq2/Δq1 = 12.9, "Level 3", for a visibly well-damped step);
 * ``Δq2``      the following dip below ``q_ss`` (``q_ss - min q`` between that
   downward crossing and the next upward one), ``0`` if none;
 * ``Δq2/Δq1``  their ratio, ``0`` when there is no overshoot.
@@ -180,7 +185,7 @@ def _peak(t, y, lo, hi, sign):
 
 def step_metrics(t: Any, q: Any, *, t_step: float | None = None, q_ss: float | None = None,
                  settle_fraction: float = 0.1, settle_tol: float = 0.02, min_samples: int = 20,
-                 peak_tol: float = 1e-4) -> StepMetrics:
+                 peak_tol: float = 0.01) -> StepMetrics:
     """Compute t1, t2, Δt, Δq1, Δq2 from a sampled pitch-rate step response.
 
     Parameters
@@ -200,7 +205,8 @@ def step_metrics(t: Any, q: Any, *, t_step: float | None = None, q_ss: float | N
     min_samples : int
         Minimum number of samples after ``t_step``.
     peak_tol : float
-        Overshoots ``Δq1 <= peak_tol * |q_ss - q0|`` count as none (``Δq1 = Δq2 = 0``).
+        Overshoots ``Δq1 <= peak_tol * |q_ss - q0|`` count as none (``Δq1 = Δq2 = 0``);
+        default 1 % of the step (half ``settle_tol``, the resolution of ``q_ss``).
 
     Returns
     -------

@@ -50,6 +50,18 @@ def test_pure_delay_shifts_t1_only():
     assert m.dq2_dq1 == pytest.approx(m0.dq2_dq1, rel=1e-6)
 
 
+def test_sub_percent_overshoot_is_not_rated():
+    """zeta 0.9: overshoot 0.15 % of the step, below the q_ss resolution -> no overshoot;
+    zeta 0.8 (1.5 %) and an explicit peak_tol still give the analytic ratio."""
+    for zeta, counted in ((0.9, False), (0.8, True)):
+        t = np.arange(0.0, 40.0 / (zeta * 4.0), 1e-3)
+        q = second_order(t, zeta, 4.0)
+        ratio = second_order_expected(zeta, 4.0)[3]
+        m = step_metrics(t, q)
+        assert m.dq2_dq1 == (pytest.approx(ratio, rel=1e-4) if counted else 0.0)
+        assert step_metrics(t, q, peak_tol=1e-4).dq2_dq1 == pytest.approx(ratio, rel=1e-3)
+
+
 def test_first_order_no_overshoot():
     T = 0.4
     t = np.arange(0.0, 10.0, 1e-3)
