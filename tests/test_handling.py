@@ -153,7 +153,9 @@ def test_bad_inputs():
 @given(zeta=st.floats(0.2, 0.9), wn=st.floats(1.0, 12.0), amp=st.floats(0.01, 5.0))
 def test_property_second_order(zeta, wn, amp):
     t = np.arange(0.0, 30.0 / (zeta * wn), 2e-3)
-    m = step_metrics(t, amp * second_order(t, zeta, wn))
+    # peak_tol below the smallest overshoot here (0.34 % at zeta 0.9): the analytic ratio is
+    # what is checked; the default 1 % threshold has its own test
+    m = step_metrics(t, amp * second_order(t, zeta, wn), peak_tol=1e-4)
     t1, dt, over, ratio = second_order_expected(zeta, wn)
     assert m.t1 == pytest.approx(t1, abs=1e-4 / wn + 1e-6)
     assert m.dt == pytest.approx(dt, rel=1e-4)
