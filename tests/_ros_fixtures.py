@@ -63,3 +63,19 @@ def trim_table():
     hg = [1524.0, 4572.0, 7620.0]
     vals = [[-0.02 - 0.03 * (m - 0.6) + 1e-6 * h for h in hg] for m in mg]
     return {"parameters": ["mach", "altitude"], "grid": [mg, hg], "values": {"elevator_cmd": vals}}
+
+
+def square_csv(path, amplitude, period, t_end, t0=1.0):
+    """Write a square-wave pitch-rate command profile (``t, q_cmd`` CSV, 5 ms edges).
+
+    Returns the edge times, s.
+    """
+    rows, level, t, edges = ["t, q_cmd", "0.0, 0.0"], 0.0, t0, []
+    while t < t_end:
+        rows.append(f"{t - 0.005!r}, {level!r}")
+        level = amplitude if level == 0.0 else 0.0
+        rows.append(f"{t!r}, {level!r}")
+        edges.append(t)
+        t += period
+    path.write_text("\n".join(rows) + "\n")
+    return edges

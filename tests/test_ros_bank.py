@@ -27,7 +27,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _ros_fixtures import pi_lft, trim_table, write_pi_controller
+from _ros_fixtures import pi_lft, square_csv, trim_table, write_pi_controller
 from lpv_design.bank import read_bank
 from lpv_ros.bank_runtime import BankRuntime
 from lpv_ros.demo_flight import LoopHarness, default_domain_id, run_lockstep
@@ -151,24 +151,12 @@ def full_bank(tmp_path_factory):
     return _design_bank(tmp_path_factory.mktemp("bank_full"), 3, 3, 73)
 
 
-def _square_csv(path, amplitude, period, t_end, t0=1.0):
-    rows, level, t, edges = ["t, q_cmd", "0.0, 0.0"], 0.0, t0, []
-    while t < t_end:
-        rows.append(f"{t - 0.005!r}, {level!r}")
-        level = amplitude if level == 0.0 else 0.0
-        rows.append(f"{t!r}, {level!r}")
-        edges.append(t)
-        t += period
-    path.write_text("\n".join(rows) + "\n")
-    return edges
-
-
 def _fly_through_boundary(bank_file, tmp_path, seconds, mach0=0.5, mach_rate=0.02, period=3.0):
     """Lockstep flight over DDS accelerating through the patch boundary; returns arrays,
     diagnostics, the offline reference and the switch sample."""
     rate = 100.0
     n = int(seconds * rate)
-    edges = _square_csv(tmp_path / "sq.csv", STEP, period, seconds - 0.5)
+    edges = square_csv(tmp_path / "sq.csv", STEP, period, seconds - 0.5)
     plant_extra = {"mach_rate": mach_rate, "lpv_trim": "zero"}
     t0 = time.perf_counter()
     arr, diags = run_lockstep(bank_file, n, model="f16_paper_lpv", mach=mach0,

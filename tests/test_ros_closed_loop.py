@@ -18,7 +18,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from _ros_fixtures import write_pi_controller
+from _ros_fixtures import square_csv, write_pi_controller
 from lpv_design.handling import handling_qualities
 from lpv_design.io import read_lft
 from lpv_ros.demo_flight import run_closed_loop, run_lockstep
@@ -97,20 +97,6 @@ def test_lockstep_ros_equals_offline_sample_for_sample(tmp_path, model, mach, al
     assert np.ptp(rec.q) > 0.05          # the doublet really moved the aircraft
 
 
-def _square_csv(path, amplitude, period, t_end):
-    rows, level, t = ["t, q_cmd"], 0.0, 1.0
-    rows.append("0.0, 0.0")
-    edges = []
-    while t < t_end:
-        rows.append(f"{t - 0.005!r}, {level!r}")
-        level = amplitude if level == 0.0 else 0.0
-        rows.append(f"{t!r}, {level!r}")
-        edges.append(t)
-        t += period
-    path.write_text("\n".join(rows) + "\n")
-    return edges
-
-
 def test_climbing_accelerating_manoeuvre_sweeps_theta(synth_controller, tmp_path):
     """f16_paper_lpv plant with prescribed Mach/altitude ramps; step metrics per segment.
 
@@ -119,7 +105,7 @@ def test_climbing_accelerating_manoeuvre_sweeps_theta(synth_controller, tmp_path
     ctrl, _ = synth_controller
     rate, seconds, period = 100.0, 21.0, 3.0
     mach0, alt0, mach_rate, climb = 0.42, 1700.0, 0.018, 280.0
-    edges = _square_csv(tmp_path / "sq.csv", STEP, period, seconds - period)
+    edges = square_csv(tmp_path / "sq.csv", STEP, period, seconds - period)
     lpv_trim = "f16" if read_lft(ctrl).trim is not None else "zero"
     n = int(seconds * rate)
     arr, _ = run_lockstep(ctrl, n, model="f16_paper_lpv", mach=mach0, altitude_m=alt0,

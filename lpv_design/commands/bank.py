@@ -71,11 +71,10 @@ def configure(parser):
 
 
 def run(args):
-    from lpv_design.io import read_lft
     from lpv_design.problems.f16_design import load_weights
     from lpv_design.synthesis.bank_design import design_bank, parse_patches
     from lpv_design.synthesis.dkd import default_omegas
-    from lpv_design.synthesis.dkd_io import say
+    from lpv_design.synthesis.dkd_io import load_aircraft_model, say
 
     nm, nh = parse_patches(args.patches)
     if args.iterations < 1:
@@ -107,14 +106,7 @@ def run(args):
     rating_grid(args.hq_grid)
     t0 = time.perf_counter()
     weights = load_weights(args.weights)
-    trim = None
-    if args.model:
-        f = read_lft(args.model)
-        model, src, trim = f.lft, args.model, f.trim
-    else:
-        from lpv_design.problems.f16_pitch import paper_lpv_model
-
-        model, src = paper_lpv_model(), "paper polynomials (lpv_design.problems.f16_pitch)"
+    model, src, trim = load_aircraft_model(args.model)
     source = {"problem": "f16-paper", "model": src, "weights": weights.source}
     designs, path = design_bank(
         model, weights, args.out, n_mach=nm, n_alt=nh, overlap=args.overlap,

@@ -252,6 +252,24 @@ def _reparametrise(model, new):
                      model.outputs, model.states, model.dt)
 
 
+def load_aircraft_model(path=None):
+    """The F-16 LPV aircraft model: ``(model, source text, trim schedule or None)``.
+
+    Parameters
+    ----------
+    path : str or None
+        lpv-lft/1 model file (input elevator, output q); None = the paper polynomials.
+    """
+    from lpv_design.io import read_lft
+
+    if path:
+        f = read_lft(path)
+        return f.lft, path, f.trim
+    from lpv_design.problems.f16_pitch import paper_lpv_model
+
+    return paper_lpv_model(), "paper polynomials (lpv_design.problems.f16_pitch)", None
+
+
 def load_problem(args):
     """Return ``(plant, model, weights, source, trim)`` for the problem arguments.
 
@@ -275,14 +293,7 @@ def load_problem(args):
     from lpv_design.problems.f16_design import design_plant, load_weights
 
     weights = load_weights(args.weights)
-    trim = None
-    if args.model:
-        f = read_lft(args.model)
-        model, src, trim = f.lft, args.model, f.trim
-    else:
-        from lpv_design.problems.f16_pitch import paper_lpv_model
-
-        model, src = paper_lpv_model(), "paper polynomials (lpv_design.problems.f16_pitch)"
+    model, src, trim = load_aircraft_model(args.model)
     model, bx = apply_envelope(model, frac, box)
     source = {"problem": args.problem or "f16-paper", "model": src, "weights": weights.source,
               "envelope_fraction": frac}
