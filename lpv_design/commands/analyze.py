@@ -60,7 +60,8 @@ def run(args):
     from lpv_design.problems.f16_design import design_plant, load_weights
     from lpv_design.synthesis.closed_loop_hq import GRID_ALT_FT, GRID_MACH, FT, hq_grid
     from lpv_design.synthesis.dkd import default_omegas, mu_on_grid
-    from lpv_design.synthesis.dkd_io import read_controller, say
+    from lpv_design.synthesis.dkd_io import (apply_envelope, load_aircraft_model,
+                                             read_controller, say)
 
     if not (args.t_end > 0 and args.dt > 0 and args.dt < args.t_end):
         raise LPVError(f"need 0 < --dt ({args.dt}) < --t-end ({args.t_end})")
@@ -72,15 +73,7 @@ def run(args):
     cf = read_controller(args.controller)
     K = cf.lft
     weights = load_weights(args.weights)
-    if args.model:
-        from lpv_design.io import read_lft
-
-        model = read_lft(args.model).lft
-    else:
-        from lpv_design.problems.f16_pitch import paper_lpv_model
-
-        model = paper_lpv_model()
-    from lpv_design.synthesis.dkd_io import apply_envelope
+    model = load_aircraft_model(args.model)[0]
 
     c = args.envelope_fraction
     model, box = apply_envelope(model, c, getattr(args, "envelope_box", None))
@@ -94,11 +87,7 @@ def run(args):
                   dt=args.dt)
     hq = [p.as_dict() for p in pts]
     stable = all(p.stable for p in pts)
-    misses = []
-    for p, d in zip(pts, hq):
-        if d.get("level") != 1:
-            misses.append({"mach": p.mach, "altitude_m": p.altitude_m, "level": d.get("level"),
-                           "why": d.get("level1_failures") or d.get("error")})
+    misses = _misses(pts, hq)
     mu_peak = None
     mu_where = None
     if not args.no_mu:
@@ -114,21 +103,7 @@ def run(args):
         g = mu_on_grid(plant, K, default_omegas(args.omega_points), points=np.array(grid))
         mu_peak = g.peak_upper
         mu_where = {n: float(blk[n].physical(v)) for n, v in zip(names, g.points[g.worst])}
-    figures = []
-    if args.figures:
-        import matplotlib.pyplot as plt
-
-        from lpv_design.handling_plots import plot_step_grid
-
-        d = Path(args.figures)
-        d.mkdir(parents=True, exist_ok=True)
-        cases = [{"mach": p.mach, "altitude_m": p.altitude_m, "t": p.t, "q": p.q,
-                  "assessment": p.assessment} for p in pts if p.assessment is not None]
-        if cases:
-            path = d / "step_grid.png"
-            fig = plot_step_grid(cases, path=str(path))
-            plt.close(fig)
-            figures.append(str(path))
+    figures = _step_grid_figure(args.figures, pts)
     return {"hq": hq, "envelope_fraction": c,
             "envelope_box": None if box is None else {k: list(v) for k, v in box.items()},
             "mu_peak": mu_peak, "mu_peak_at": mu_where, "stable_everywhere": stable,
@@ -137,14 +112,31 @@ def run(args):
             "total_time_s": time.perf_counter() - t0}
 
 
-def _load_model(args):
-    if args.model:
-        from lpv_design.io import read_lft
+def _misses(points, hq):
+    """The grid points that are not Level 1, with the failing criteria (or the error)."""
+    return [{"mach": p.mach, "altitude_m": p.altitude_m, **({"patch": d["patch"]} if "patch" in d
+                                                            else {}),
+             "level": d.get("level"), "why": d.get("level1_failures") or d.get("error")}
+            for p, d in zip(points, hq) if d.get("level") != 1]
 
-        return read_lft(args.model).lft
-    from lpv_design.problems.f16_pitch import paper_lpv_model
 
-    return paper_lpv_model()
+def _step_grid_figure(directory, points):
+    """Write ``directory/step_grid.png`` of the rated grid points; returns the paths written."""
+    if not directory:
+        return []
+    cases = [{"mach": p.mach, "altitude_m": p.altitude_m, "t": p.t, "q": p.q,
+              "assessment": p.assessment} for p in points if p.assessment is not None]
+    if not cases:
+        return []
+    import matplotlib.pyplot as plt
+
+    from lpv_design.handling_plots import plot_step_grid
+
+    d = Path(directory)
+    d.mkdir(parents=True, exist_ok=True)
+    path = d / "step_grid.png"
+    plt.close(plot_step_grid(cases, path=str(path)))
+    return [str(path)]
 
 
 def _run_bank(args, t0):
@@ -154,29 +146,23 @@ def _run_bank(args, t0):
     from lpv_design.synthesis.bank_design import bank_grid_analysis
     from lpv_design.synthesis.closed_loop_hq import GRID_ALT_FT, GRID_MACH
     from lpv_design.synthesis.dkd import default_omegas
-    from lpv_design.synthesis.dkd_io import say
+    from lpv_design.synthesis.dkd_io import load_aircraft_model, say
 
     if args.envelope_fraction != 1.0 or getattr(args, "envelope_box", None):
         raise LPVError("--envelope-fraction/--envelope-box do not apply to a bank file (its "
                        "patch controllers define their boxes)")
     bank = read_bank(args.controller)
     weights = load_weights(args.weights)
-    model = _load_model(args)
+    model = load_aircraft_model(args.model)[0]
     say("analyze", f"bank of {len(bank.patches)} patches; frozen closed loops on "
         f"{len(GRID_MACH)}x{len(GRID_ALT_FT)} grid")
     res = bank_grid_analysis(bank, model, weights, GRID_MACH, GRID_ALT_FT, t_end=args.t_end,
                              dt=args.dt, mu=not args.no_mu,
                              omegas=default_omegas(args.omega_points))
-    hq, misses = [], []
-    for p, i in res["points"]:
-        d = p.as_dict()
-        d["patch"] = bank.patches[i].name
-        hq.append(d)
-        if d.get("level") != 1:
-            misses.append({"mach": p.mach, "altitude_m": p.altitude_m, "patch": d["patch"],
-                           "level": d.get("level"),
-                           "why": d.get("level1_failures") or d.get("error")})
-    stable = all(p.stable for p, _ in res["points"])
+    pts = [p for p, _ in res["points"]]
+    hq = [dict(p.as_dict(), patch=bank.patches[i].name) for p, i in res["points"]]
+    misses = _misses(pts, hq)
+    stable = all(p.stable for p in pts)
     mu_peak = mu_where = None
     per_patch = {}
     if res["mu"]:
@@ -192,24 +178,5 @@ def _run_bank(args, t0):
             "mu_peak": mu_peak, "mu_peak_at": mu_where, "mu_per_patch": per_patch,
             "stable_everywhere": stable, "level1_everywhere": not misses,
             "level_counts": counts, "misses": misses, "controller": args.controller,
-            "controller_order": max(p.lft.nstates for p in bank.patches), "figures":
-            _bank_figures(args, res), "total_time_s": time.perf_counter() - t0}
-
-
-def _bank_figures(args, res):
-    if not args.figures:
-        return []
-    import matplotlib.pyplot as plt
-
-    from lpv_design.handling_plots import plot_step_grid
-
-    d = Path(args.figures)
-    d.mkdir(parents=True, exist_ok=True)
-    cases = [{"mach": p.mach, "altitude_m": p.altitude_m, "t": p.t, "q": p.q,
-              "assessment": p.assessment} for p, _ in res["points"] if p.assessment is not None]
-    if not cases:
-        return []
-    path = d / "step_grid.png"
-    fig = plot_step_grid(cases, path=str(path))
-    plt.close(fig)
-    return [str(path)]
+            "controller_order": max(p.lft.nstates for p in bank.patches),
+            "figures": _step_grid_figure(args.figures, pts), "total_time_s": time.perf_counter() - t0}
