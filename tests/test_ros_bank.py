@@ -56,6 +56,18 @@ def _harness(ctrl_file, offset):
                        domain_id=default_domain_id(offset))
 
 
+def _reload_bumplessly(h, node, path):
+    """Hot-reload ``controller_file`` and check the elevator command has no jump (< 2e-3 rad)."""
+    from rclpy.parameter import Parameter
+
+    n0 = len(h.rec.data["elevator"])
+    res = node.set_parameters([Parameter("controller_file", value=str(path))])[0]
+    assert res.successful, res.reason
+    h.wait_for(lambda r: len(r.data["elevator"]) > n0 + 30, 5.0, "samples after reload")
+    seq = h.rec.data["elevator"][n0 - 5:]
+    assert max(abs(b - a) for a, b in zip(seq, seq[1:])) < 2e-3
+
+
 def test_bad_bank_file_leaves_node_unconfigured_naming_patch_and_field(tmp_path):
     bank = _pi_bank(tmp_path)
     # break the second patch's controller file: a wrong output name
@@ -83,12 +95,7 @@ def test_bank_diagnostics_switch_and_hot_reload_both_ways(tmp_path):
         d = _wait_diag(h, lambda d: d[2] == OK)
         assert d[4]["controller_kind"] == "controller" and d[4]["active_patch"] == ""
         # controller -> bank (bumpless)
-        n0 = len(h.rec.data["elevator"])
-        res = node.set_parameters([Parameter("controller_file", value=str(bank))])[0]
-        assert res.successful, res.reason
-        h.wait_for(lambda r: len(r.data["elevator"]) > n0 + 30, 5.0, "samples after reload")
-        seq = h.rec.data["elevator"][n0 - 5:]
-        assert max(abs(b - a) for a, b in zip(seq, seq[1:])) < 2e-3
+        _reload_bumplessly(h, node, bank)
         d = _wait_diag(h, lambda d: d[4].get("controller_kind") == "bank")
         assert d[4]["active_patch"] == "low" and d[4]["patch_switches"] == "0"
         assert d[4]["patches"] == "['low', 'high']"
@@ -119,12 +126,7 @@ def test_bank_diagnostics_switch_and_hot_reload_both_ways(tmp_path):
         d = _wait_diag(h, lambda d: d[4]["reloads"] == "2")
         assert d[4]["active_patch"] == "high" and d[4]["patch_switches"] == "1"
         # bank -> controller again
-        n2 = len(h.rec.data["elevator"])
-        res = node.set_parameters([Parameter("controller_file", value=str(single))])[0]
-        assert res.successful, res.reason
-        h.wait_for(lambda r: len(r.data["elevator"]) > n2 + 30, 5.0, "samples after reload")
-        seq = h.rec.data["elevator"][n2 - 5:]
-        assert max(abs(b - a) for a, b in zip(seq, seq[1:])) < 2e-3
+        _reload_bumplessly(h, node, single)
         d = _wait_diag(h, lambda d: d[4].get("controller_kind") == "controller")
         assert int(d[4]["reload_failures"]) == 1
 

@@ -74,17 +74,12 @@ def run(args):
     from lpv_design.problems.f16_design import load_weights
     from lpv_design.synthesis.bank_design import design_bank, parse_patches
     from lpv_design.synthesis.dkd import default_omegas
-    from lpv_design.synthesis.dkd_io import load_aircraft_model, say
+    from lpv_design.synthesis.dkd_io import check_dkd_arguments, load_aircraft_model, say
 
     nm, nh = parse_patches(args.patches)
-    if args.iterations < 1:
-        raise LPVError(f"--iterations={args.iterations} must be >= 1")
+    check_dkd_arguments(args)
     if args.order < 1:
         raise LPVError(f"--order={args.order} must be >= 1")
-    if args.grid < 1:
-        raise LPVError(f"--grid={args.grid} must be >= 1")
-    if args.omega_points < 8:
-        raise LPVError(f"--omega-points={args.omega_points} must be >= 8")
     from lpv_design.synthesis.bank_tuning import parse_gains
 
     gains = parse_gains(args.wp_gains)

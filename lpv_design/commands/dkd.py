@@ -16,7 +16,6 @@ from pathlib import Path
 
 import numpy as np
 
-from lpv_design.errors import LPVError
 
 NAME = "dkd"
 
@@ -43,14 +42,10 @@ def configure(parser):
 def run(args):
     from lpv_design.io import write_lft
     from lpv_design.synthesis.dkd import default_omegas, dkd
-    from lpv_design.synthesis.dkd_io import controller_trim, load_problem, say
+    from lpv_design.synthesis.dkd_io import (check_dkd_arguments, controller_trim, load_problem,
+                                             say)
 
-    if args.iterations < 1:
-        raise LPVError(f"--iterations={args.iterations} must be >= 1")
-    if args.grid < 1:
-        raise LPVError(f"--grid={args.grid} must be >= 1")
-    if args.omega_points < 8:
-        raise LPVError(f"--omega-points={args.omega_points} must be >= 8")
+    check_dkd_arguments(args)
     t0 = time.perf_counter()
     plant, _, _, source, trim = load_problem(args)
     say("dkd", f"plant: {plant.lft.nstates} states, blocks "

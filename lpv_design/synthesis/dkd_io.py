@@ -252,6 +252,17 @@ def _reparametrise(model, new):
                      model.outputs, model.states, model.dt)
 
 
+def check_dkd_arguments(args):
+    """Refuse D-K-D command arguments out of range (``--iterations``, ``--grid``,
+    ``--omega-points``) with an LPVError naming the option and its value."""
+    if args.iterations < 1:
+        raise LPVError(f"--iterations={args.iterations} must be >= 1")
+    if args.grid < 1:
+        raise LPVError(f"--grid={args.grid} must be >= 1")
+    if args.omega_points < 8:
+        raise LPVError(f"--omega-points={args.omega_points} must be >= 8")
+
+
 def load_aircraft_model(path=None):
     """The F-16 LPV aircraft model: ``(model, source text, trim schedule or None)``.
 
