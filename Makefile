@@ -4,6 +4,8 @@ PYTHON ?= python3
 VENV := .venv
 PY := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
+# ROS 2 install space in the venv: lib/<pkg>/<exe> wrappers, ament markers, setup.bash
+LAYOUT := $(VENV)/setup.bash
 
 .PHONY: demo test test-all bench clean
 
@@ -11,19 +13,21 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || $(PYTHON) -m venv $(VENV)
 	$(PY) -m pip install --quiet --upgrade pip
 	$(PY) -m pip install --quiet -e ".[test]"
-	$(PY) -m lpv_ros.ros_layout install --prefix $(VENV)
 	touch $(STAMP)
 
-demo: $(STAMP)
+$(LAYOUT): $(STAMP) lpv_ros/ros_layout.py $(wildcard ros/*/package.xml ros/resource/* params/*_node.yaml)
+	$(PY) -m lpv_ros.ros_layout install --prefix $(VENV) >/dev/null
+
+demo: $(LAYOUT)
 	$(VENV)/bin/lpv-design demo
 
-test: $(STAMP)
+test: $(LAYOUT)
 	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q
 
-test-all: $(STAMP)
+test-all: $(LAYOUT)
 	$(PY) -m pytest -q -m ""
 
-bench: $(STAMP)
+bench: $(LAYOUT)
 	OPENBLAS_NUM_THREADS=1 $(PY) bench/run_all.py
 
 clean:

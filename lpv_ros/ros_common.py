@@ -18,8 +18,16 @@ def declare(node, name, default, description, *, read_only=False, float_range=No
     """Declare a parameter with a :class:`ParameterDescriptor` and return its value.
 
     ``float_range=(lo, hi)`` / ``int_range=(lo, hi)`` become descriptor ranges
-    (enforced by rclpy on set); ``choices`` is listed in the constraints text
-    and checked by :func:`check_choices` in the node's set-parameters callback.
+    (enforced by rclpy at declaration and on set for scalars; for a numeric
+    array every element is checked here at declaration, array parameters
+    being read-only); ``choices`` is listed in the constraints text and
+    checked by :func:`check_choices` in the node's set-parameters callback.
+
+    Raises
+    ------
+    rclpy.exceptions.InvalidParameterValueException
+        A value outside its range (rclpy's text names the parameter, range and
+        value).
     """
     constraints = additional
     if choices is not None:
@@ -33,7 +41,17 @@ def declare(node, name, default, description, *, read_only=False, float_range=No
     if int_range is not None:
         desc.integer_range = [IntegerRange(from_value=int(int_range[0]),
                                            to_value=int(int_range[1]), step=1)]
-    return node.declare_parameter(name, default, desc).value
+    value = node.declare_parameter(name, default, desc).value
+    rng = float_range if float_range is not None else int_range
+    if rng is not None and isinstance(value, (list, tuple)):
+        bad = [v for v in value if not rng[0] <= v <= rng[1]]
+        if bad:
+            from rclpy.exceptions import InvalidParameterValueException
+
+            raise InvalidParameterValueException(
+                name, list(value), f"Parameter {name} elements {bad} out of range "
+                f"[{rng[0]}, {rng[1]}]")
+    return value
 
 
 def check_choices(params, choices):
@@ -127,6 +145,18 @@ def restore_blas_threads(prev):
             put(int(n))
 
 
+def _context_going_down(rclpy, timeout):
+    """True once ``rclpy.ok()`` turns false within ``timeout`` s (polled every 10 ms)."""
+    import time
+
+    end = time.monotonic() + timeout
+    while rclpy.ok():
+        if time.monotonic() > end:
+            return False
+        time.sleep(0.01)
+    return True
+
+
 def run_node(node_class, args=None):
     """The ``main()`` of every node: init, spin, clean shutdown (Jazzy: no context manager).
 
@@ -134,11 +164,13 @@ def run_node(node_class, args=None):
     docs/nodes.md). A configuration error raised while constructing the node
     (:class:`~lpv_design.errors.LPVError`, e.g. a bad model file) is printed
     as one line and gives exit status 2; Ctrl-C and external shutdown end the
-    spin normally.
+    spin normally. A parameter outside its descriptor range
+    (``InvalidParameterValueException``) is reported the same way.
     """
     import sys
 
     import rclpy
+    from rclpy.exceptions import InvalidParameterValueException
     from rclpy.executors import ExternalShutdownException
 
     from lpv_design.errors import LPVError
@@ -152,14 +184,15 @@ def run_node(node_class, args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except LPVError as exc:
+    except (LPVError, InvalidParameterValueException) as exc:
         sys.stderr.write(f"{node_class.__name__}: {exc}\n")
         status = 2
     except RuntimeError:
-        # rclpy race at SIGINT: a take in flight while the signal handler shuts the context
-        # down raises "Unable to convert call argument" instead of ExternalShutdownException
-        # (seen once in CI). Only swallowed when shutdown really is under way.
-        if rclpy.ok():
+        # rclpy race at SIGINT: a take in flight while the signal handler's thread shuts the
+        # context down raises "Unable to convert call argument" instead of
+        # ExternalShutdownException (1 run in 4 of tests/test_ros_install.py, where rclpy.ok()
+        # was still true at the except). Only swallowed when the context goes down within 1 s.
+        if not _context_going_down(rclpy, 1.0):
             raise
     finally:
         if node is not None:

@@ -114,9 +114,35 @@ class SchedulerNode(Node):
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._diag_timer = self.create_timer(P["diagnostics_period_s"], self.publish_diagnostics)
         self._reload_srv = self.create_service(Trigger, "~/reload", self._on_reload)
+        self._guard_change_state()
         if P["autostart"]:
             if self.trigger_configure() == TransitionCallbackReturn.SUCCESS:
                 self.trigger_activate()
+
+    def _guard_change_state(self):
+        """Answer an invalid ``~/change_state`` request with ``success: false``.
+
+        rclpy (Jazzy 7.1) lets the ``RCLError`` of a transition not valid in the
+        current state (e.g. activate while unconfigured) escape from the
+        service callback, which ends the executor's spin: any client could stop
+        the controller. rclcpp answers false; so does this node (logged).
+        """
+        from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+
+        srv = next(s for s in self.services if s.srv_name.endswith("/change_state"))
+        inner = srv.callback
+
+        def guarded(request, response):
+            try:
+                return inner(request, response)
+            except _rclpy.RCLError as exc:
+                self.get_logger().warn(f"change_state {request.transition.id} "
+                                       f"{request.transition.label!r} refused in state "
+                                       f"{self.state_label}: {exc}")
+                response.success = False
+                return response
+
+        srv.callback = guarded
 
     # ------------------------------------------------------------ parameters
     def _limits(self, P=None):

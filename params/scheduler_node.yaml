@@ -5,7 +5,7 @@ scheduler_node:
     # lpv-lft/1 controller (kind: controller, e.g. lpv-design synth/dkd + reduce) or an
     # lpv-bank/1 bank of patch controllers (lpv-design bank: switched with hysteresis by the
     # patch overlaps, bumpless; /diagnostics shows active_patch and patch_switches)
-    controller_file: "build/f16_controller.yaml"
+    controller_file: "build/demo/controller.yaml"  # written by lpv-design demo
     rate_hz: 100.0                  # control rate, Hz (read-only)
     trigger: "timer"                # timer | inputs (lockstep)
     stale_timeout_s: 0.1            # input silent longer -> hold-trim fail-safe

@@ -37,7 +37,8 @@ class PilotNode(Node):
         P["width_s"] = declare(self, "width_s", 1.0, "doublet half period / ramp rise time / "
                                "multisine duration, s", float_range=(1e-3, 1e6), **ro)
         P["frequencies_hz"] = declare(self, "frequencies_hz", [0.2, 0.5, 1.0, 2.0],
-                                      "multisine frequencies, Hz", **ro)
+                                      "multisine frequencies, Hz",
+                                      float_range=(1e-3, 1e3), **ro)
         P["csv_file"] = declare(self, "csv_file", "", "csv profile: file with 't, value' rows",
                                 **ro)
         P["mode"] = declare(self, "mode", "timer", "timer or clock", choices=MODES, **ro)
