@@ -16,6 +16,7 @@ import sys
 import time
 
 import cvxpy as cp
+import numpy as np
 
 from lpv_design.errors import SynthesisError
 
@@ -49,6 +50,18 @@ def configure(parser):
                              "see docs/synthesis.md: implementable at 100-400 Hz with exact ZOH "
                              "discretisation)")
     parser.add_argument("--grid", type=int, default=9, help="verification grid points per parameter")
+    rb = parser.add_argument_group("rate-bounded synthesis (parameter-dependent Lyapunov function)")
+    rb.add_argument("--rate-bounds", metavar="NAME=NU,...",
+                    help="bounds on |d/dt| of each scheduling parameter in its own units per "
+                         "second, e.g. mach=0.1,altitude=250 (altitude in m/s); omitted: the "
+                         "arbitrarily fast Apkarian-Gahinet design")
+    rb.add_argument("--basis-degree", type=int, default=2,
+                    help="total degree of the Lyapunov/controller basis in theta (default 2)")
+    rb.add_argument("--design-grid", type=int, default=5,
+                    help="design grid points per parameter (default 5; 1 = the LTI limit)")
+    rb.add_argument("--fit-degree", type=int, default=4,
+                    help="total degree of the polynomial fit of the gridded controller that "
+                         "becomes the shipped LFT (default 4)")
     parser.add_argument("--no-verify", action="store_true", help="skip the verification")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -94,6 +107,8 @@ def run(args):
         write_plant(args.save_plant, plant, name=(args.problem or "plant").replace("-", "_"),
                     meta={"created_by": "lpv-design " + " ".join(sys.argv[1:]), **source})
         _say(f"generalised plant written to {args.save_plant}")
+    if args.rate_bounds is not None:
+        return _run_rate_bounded(args, plant, source, t0)
     pd = plant.plant_data()
     _say(f"plant: {pd.n} states, scheduling blocks "
          f"{dict(zip(pd.theta_names, pd.theta_sizes))}, uncertainty blocks "
@@ -151,4 +166,60 @@ def run(args):
         raise SynthesisError(f"fastest controller pole {fastest:.4g} rad/s exceeds --max-pole "
                              f"{args.max_pole:g} (controller written to {args.out}); increase "
                              f"--delta (now {args.delta:g})")
+    return out
+
+
+def _run_rate_bounded(args, plant, source, t0):
+    """``--rate-bounds``: rate-bounded design, LFT fit, certificate of the shipped file."""
+    from lpv_design.io import write_lft
+    from lpv_design.synthesis.rate_basis import parse_rate_bounds
+    from lpv_design.synthesis.rate_design import rate_bounded_design
+
+    for name in ("basis_degree", "design_grid", "fit_degree"):
+        v = getattr(args, name)
+        lo = 1 if name == "design_grid" else 0
+        if v < lo:
+            raise SynthesisError(f"--{name.replace('_', '-')} must be >= {lo}, got {v}")
+    if args.normalization != "envelope" or args.method:
+        raise SynthesisError("--normalization/--method apply to the arbitrarily fast design only")
+    rates = parse_rate_bounds(args.rate_bounds, plant.scheduling_blocks)
+    design = rate_bounded_design(plant, rates, grid=args.design_grid,
+                                 basis_degree=args.basis_degree, delta=args.delta,
+                                 fit_degree=args.fit_degree, verify=not args.no_verify,
+                                 progress=_say)
+    res, cert = design.synthesis, design.certificate
+    K = design.controller
+    poles = [abs(p) for th in res.thetas for p in np.linalg.eigvals(
+        K.close({b.name: float(t) for b, t in zip(K.scheduling_blocks, th)},
+                normalised=True).A)] if K.nstates else [0.0]
+    fastest = float(max(poles))
+    status = "optimal"
+    if cert is not None:
+        status = "certified" if cert["sim_gain_max"] <= cert["gamma"] else "verification_failed"
+    meta = {"created_by": "lpv-design " + " ".join(sys.argv[1:]), **source, **design.meta(),
+            "delta": args.delta, "solver": "CLARABEL (direct conic form)",
+            "times_s": {k: float(v) for k, v in res.times.items()},
+            "sdp_size": res.size, "fastest_controller_pole_rad_s": fastest, "status": status}
+    write_lft(args.out, K, kind="controller",
+              name=(args.problem or "controller").replace("-", "_") + "_rate_bounded",
+              meta=meta)
+    _say(f"controller written to {args.out}")
+    certified = None if cert is None else {
+        "gamma": cert["gamma"], "grid_points": int(len(res.thetas)),
+        "dense_grid_points": cert["dense_grid_points"], "between_points": cert["between_points"],
+        "gamma_dense_grid": cert["gamma_dense_grid"], "gamma_between": cert["gamma_between"],
+        "sim_gain_max": cert["sim_gain_max"], "ratio_to_gamma": cert["gamma"] / res.gamma,
+        "time_s": cert["time_s"]}
+    out = {"gamma": res.gamma, "gamma_opt": res.gamma_opt, "rate_bounds": rates.as_dict(),
+           "design_grid": args.design_grid, "basis_degree": args.basis_degree,
+           "order": K.nstates, "blocks": {b.name: b.size for b in K.blocks},
+           "fit": {k: design.fit[k] for k in ("degree", "max_rel_error")},
+           "frozen_gamma_max": design.frozen_gamma_max, "certified": certified,
+           "sdp_size": res.size, "solve_time_s": res.times["total_s"],
+           "total_time_s": time.perf_counter() - t0, "status": status,
+           "fastest_controller_pole_rad_s": fastest, "out": args.out}
+    if status == "verification_failed":
+        raise SynthesisError(f"simulated time-varying gain {cert['sim_gain_max']:.4g} exceeds the "
+                             f"certified gamma {cert['gamma']:.4g} (controller written to "
+                             f"{args.out})")
     return out

@@ -231,8 +231,9 @@ def controller_lft(ctrl, plant: GeneralizedPlant):
 def closed_loop(plant: GeneralizedPlant, controller: LFTSystem):
     """``Fl(P, K)``: controller inputs = measured outputs, outputs = control inputs (by name).
 
-    The controller's scheduling blocks must match the plant's by name, kind
-    and size; in the closed loop they merge (θ_i repeated 2 r_i times).
+    The controller's scheduling blocks must match the plant's by name, kind and
+    normalisation (their sizes may differ: a fitted controller LFT has its own
+    repetitions); in the closed loop they merge (θ_i repeated r_i + r_i^K times).
 
     Returns
     -------
@@ -247,11 +248,11 @@ def closed_loop(plant: GeneralizedPlant, controller: LFTSystem):
                              f"scheduling blocks {sorted(pb)}")
     for name, b in kb.items():
         p = pb[name]
-        if not (b.kind == p.kind and b.size == p.size and b.same_parameter(p)):
-            raise SynthesisError(f"controller block {name!r} ({b.kind}, size {b.size}, "
-                                 f"center {b.center}, half_range {b.half_range}) does not match "
-                                 f"the plant's ({p.kind}, size {p.size}, center {p.center}, "
-                                 f"half_range {p.half_range})")
+        if not (b.kind == p.kind and b.same_parameter(p)):
+            raise SynthesisError(f"controller block {name!r} ({b.kind}, center {b.center}, "
+                                 f"half_range {b.half_range}, units {b.units}) does not match "
+                                 f"the plant's ({p.kind}, center {p.center}, half_range "
+                                 f"{p.half_range}, units {p.units})")
     kin = [s.name for s in controller.inputs]
     kout = [s.name for s in controller.outputs]
     if kin != list(plant.measured_outputs) or kout != list(plant.control_inputs):
