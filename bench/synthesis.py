@@ -1,5 +1,6 @@
 """Synthesis benchmarks: F-16 LPV synthesis time vs slycot hinfsyn, γ SDP vs bisection,
-LTI reliability (ours vs slycot) on seeded random regular problems.
+LTI reliability (ours vs slycot) on seeded random regular problems, rate-bounded vs
+arbitrarily fast synthesis on the F-16 plant.
 
 Prints ``what | ours | baseline | ratio`` rows, all measured in this run.
 Run: ``python bench/synthesis.py`` (about a minute).
@@ -119,8 +120,34 @@ def lti_reliability_rows(n_problems=20):
     ]
 
 
+def rate_bounded_rows():
+    """Rate-bounded synthesis (5 x 5 grid, degree 2) vs the AG synthesis on the same plant."""
+    from lpv_design.synthesis.lpv_hinf import lpv_hinf
+    from lpv_design.synthesis.rate_basis import parse_rate_bounds
+    from lpv_design.synthesis.rate_bounded import rate_bounded_hinf
+
+    gp = _f16_plant()
+    pd = gp.plant_data()
+    rates = parse_rate_bounds("mach=0.1,altitude=250", gp.scheduling_blocks)
+    t = time.perf_counter()
+    ag = lpv_hinf(pd)
+    t_ag = time.perf_counter() - t
+    t = time.perf_counter()
+    rb = rate_bounded_hinf(pd, rates, grid=5, basis_degree=2)
+    t_rb = time.perf_counter() - t
+    size = rb.size
+    return [
+        {"what": f"F-16 synthesis time, s: rate-bounded (|dM/dt| <= 0.1/s, |dh/dt| <= 250 m/s; "
+                 f"5x5 grid, degree 2; SDP {size['lmis']} LMIs <= {size['lmi_dim']}, "
+                 f"{size['variables']} variables) vs arbitrarily fast AG",
+         "ours": t_rb, "baseline": t_ag, "ratio": t_rb / t_ag},
+        {"what": "F-16 gamma_opt: rate-bounded vs arbitrarily fast AG (same weights)",
+         "ours": rb.gamma_opt, "baseline": ag.gamma_opt, "ratio": rb.gamma_opt / ag.gamma_opt},
+    ]
+
+
 def rows():
-    return f16_rows() + lti_reliability_rows()
+    return f16_rows() + lti_reliability_rows() + rate_bounded_rows()
 
 
 if __name__ == "__main__":

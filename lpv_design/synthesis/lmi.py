@@ -224,12 +224,15 @@ class LMIProgram:
         self._cones.append(m)
 
     # ------------------------------------------------------------ solve
-    def solve(self, objective, what, quadratic=None, tolerance=None, verbose=False):
+    def solve(self, objective, what, quadratic=None, tolerance=None, allow_stalled=False,
+              verbose=False):
         """Minimise ``objective · x`` (+ ``½ xᵀ quadratic x``); returns (status, x).
 
         ``objective`` is a list of (index, coefficient); ``quadratic`` a sparse PSD matrix
-        (or None); ``tolerance`` relaxes Clarabel's gap/feasibility tolerances (default
-        1e-8) for solves whose exact optimum does not matter.
+        (or None); ``tolerance`` relaxes Clarabel's duality-gap tolerances (default
+        1e-8) for solves whose exact optimum does not matter. ``allow_stalled`` returns
+        'stalled' with the last iterate instead of raising when Clarabel stops making
+        progress: for callers that verify the iterate themselves.
 
         Status is 'optimal', 'optimal_inaccurate' (Clarabel AlmostSolved), 'infeasible'
         or 'unbounded'; other outcomes raise SynthesisError naming ``what``.
@@ -244,9 +247,9 @@ class LMIProgram:
             q[idx] += coef
         settings = clarabel.DefaultSettings()
         settings.verbose = verbose
-        if tolerance is not None:
+        settings.chordal_decomposition_enable = False
+        if tolerance is not None:           # objective accuracy only; feasibility stays tight
             settings.tol_gap_abs = settings.tol_gap_rel = float(tolerance)
-            settings.tol_feas = settings.tol_ktratio = float(tolerance)
         P = sp.csc_matrix((self.n, self.n)) if quadratic is None else \
             sp.triu(sp.csc_matrix(quadratic), format="csc")
         solver = clarabel.DefaultSolver(P, q, A, b,
@@ -263,6 +266,8 @@ class LMIProgram:
             return "infeasible", x
         if "DualInfeasible" in st:
             return "unbounded", x
+        if allow_stalled and ("InsufficientProgress" in st or "MaxIterations" in st):
+            return "stalled", x
         raise SynthesisError(f"{what}: Clarabel stopped with status {st} "
                              f"(after {sol.iterations} iterations)")
 

@@ -9,11 +9,14 @@ Independent of the synthesis: it takes the closed loop of the *shipped* LFTs
     [ C_cl                                 D_cl     −γ I  ]
 
 i.e. V = xᵀ P(θ) x, dV/dt + zᵀz/γ − γ wᵀw < 0 along every θ(t) with |θ̇_i| <= ν_i. γ is
-minimised in one SDP. A grid certificate holds at its points only, so :func:`certify`
-solves it on a grid twice as dense as the design grid, re-checks the same P(θ) at the
-cell centres of that grid (pointwise exact smallest γ for the fixed P), and simulates
-the time-varying closed loop along rate-limited θ(t): the simulated energy gain must
-stay below the certified γ.
+minimised in one SDP; as implemented, a slack ``Z_k >= Σ_i v_i ∂P/∂θ_i`` (every vertex v)
+replaces the rate term in one LMI per point (sufficient). A grid certificate holds at its
+points only, so :func:`certify` solves it on a grid twice as dense as the design grid,
+re-checks that P(θ) with the original vertex LMIs at those points and at the cell centres
+of that grid (pointwise exact smallest γ for the fixed P, by eigenvalues: the certified
+γ is the larger of the two, whatever the solver's accuracy), and simulates the
+time-varying closed loop along rate-limited θ(t): the simulated energy gain must stay
+below the certified γ.
 """
 
 from __future__ import annotations
@@ -25,8 +28,13 @@ import numpy as np
 from lpv_design.errors import InfeasibleError, SynthesisError
 from lpv_design.lft import LFTSystem
 from lpv_design.synthesis.lmi import LMIProgram, bmat
+from lpv_design.synthesis.lpv_hinf import balance_matrices, close_upper, theta_matrix
 from lpv_design.synthesis.rate_basis import (LyapunovBasis, RateBounds, midpoints, rate_vertices,
                                              unit_grid)
+
+#: the SDP asks dV/dt <= -2 α V (α = this fraction of the slowest frozen closed-loop decay
+#: rate) besides the gain condition, so that P(θ) keeps a margin between grid points
+DECAY_MARGIN = 0.02
 
 __all__ = ["frozen_matrices", "rate_bounded_gain", "fixed_lyapunov_gamma", "simulate_gain",
            "certify"]
@@ -34,28 +42,20 @@ __all__ = ["frozen_matrices", "rate_bounded_gain", "fixed_lyapunov_gamma", "simu
 
 def frozen_matrices(cl: LFTSystem, theta):
     """(A, B, C, D) of ``cl`` with its scheduling blocks closed at normalised ``theta``."""
-    sys = cl.close({b.name: float(t) for b, t in zip(cl.scheduling_blocks, theta)},
-                   normalised=True)
-    if sys.blocks:
-        raise SynthesisError(f"closed loop still has blocks {[b.name for b in sys.blocks]}: open "
-                             f"the uncertainty channels first (dkd.closed_loop_open)")
-    return sys.A, sys.B, sys.C, sys.D
+    if any(not b.is_scheduling for b in cl.blocks):
+        raise SynthesisError(f"closed loop has uncertainty blocks "
+                             f"{[b.name for b in cl.uncertainty_blocks]}: open the uncertainty "
+                             f"channels first (plant.open_uncertainty)")
+    Th = theta_matrix(tuple(b.size for b in cl.blocks), np.asarray(theta, dtype=float))
+    return close_upper(cl.A, cl.B, cl.C, cl.D, Th)
 
 
 def _state_scaling(mats):
-    """Diagonal T (x = T x̃) balancing |A| over the grid: one scaling for every point."""
+    """Diagonal T (x = T x̃) balancing the grid-averaged |A|, |B|, |C| (one T for all points)."""
     A = np.mean([np.abs(m[0]) for m in mats], axis=0)
-    n = A.shape[0]
-    d = np.ones(n)
-    for _ in range(30):
-        r = A.sum(axis=1) - np.diag(A) + 1e-300
-        c = A.sum(axis=0) - np.diag(A) + 1e-300
-        f = np.clip(np.sqrt(c / r), 0.5, 2.0)
-        if np.allclose(f, 1.0, atol=1e-3):
-            break
-        d *= f
-        A = A * f[None, :] / f[:, None] if False else (A * f[:, None]) / f[None, :]
-    return np.diag(1.0 / d)
+    B = np.mean([np.abs(m[1]) for m in mats], axis=0)
+    C = np.mean([np.abs(m[2]) for m in mats], axis=0)
+    return np.diag(balance_matrices(A, B, C)[3])
 
 
 def _scaled(mats, T):
@@ -63,8 +63,12 @@ def _scaled(mats, T):
     return [(Ti @ A @ T, Ti @ B, C @ T, D) for A, B, C, D in mats]
 
 
-def rate_bounded_gain(cl: LFTSystem, rates: RateBounds, thetas, basis_degree=2):
+def rate_bounded_gain(cl: LFTSystem, rates: RateBounds, thetas, basis_degree=2,
+                      decay_margin=DECAY_MARGIN):
     """Smallest γ of the analysis LMIs at ``thetas`` (every rate vertex).
+
+    ``decay_margin`` (fraction of the slowest frozen decay rate) adds dV/dt <= -2αV; 0 gives
+    the plain bounded-real conditions.
 
     Returns
     -------
@@ -84,6 +88,11 @@ def rate_bounded_gain(cl: LFTSystem, rates: RateBounds, thetas, basis_degree=2):
     basis = LyapunovBasis(k, basis_degree, active=rates.bounded)
     verts = rate_vertices(rates) if len(basis) > 1 else np.zeros((1, k))
     mats = [frozen_matrices(cl, th) for th in thetas]
+    slowest = min(float(np.abs(np.linalg.eigvals(m[0]).real).min()) for m in mats)
+    if any(np.linalg.eigvals(m[0]).real.max() >= 0 for m in mats):
+        raise InfeasibleError("rate-bounded analysis: the frozen closed loop is unstable at some "
+                              "grid point")
+    alpha = decay_margin * slowest
     T = _state_scaling(mats)
     mats = _scaled(mats, T)
     n, nw, nz = mats[0][0].shape[0], mats[0][1].shape[1], mats[0][2].shape[0]
@@ -96,14 +105,19 @@ def rate_bounded_gain(cl: LFTSystem, rates: RateBounds, thetas, basis_degree=2):
         Pk = lp.combo(basis.values(th), P)
         PA = Pk.rmul(A)
         PB = Pk.rmul(B)
-        for v in verts:
-            w = basis.rate_weights(th, v)
-            Q = PA + PA.T + lp.combo(w, P) if np.any(w) else PA + PA.T
-            L = bmat([[Q, PB, C.T], [PB.T, lp.scalar_eye(g, nw, -1.0), D.T],
-                      [C, D, lp.scalar_eye(g, nz, -1.0)]])
-            lp.psd(-L, margin=eps)
+        Q = PA + PA.T + 2.0 * alpha * Pk        # decay-rate margin: robust between points
+        rates = [w for w in (basis.rate_weights(th, v) for v in verts) if np.any(w)]
+        if rates:       # Z_k >= Σ v_i ∂P/∂θ_i at every vertex stands in for the rate term
+            Z = lp.expr(lp.variable((n, n), symmetric=True))
+            for w in rates:
+                lp.psd(Z - lp.combo(w, P))
+            Q = Q + Z
+        L = bmat([[Q, PB, C.T], [PB.T, lp.scalar_eye(g, nw, -1.0), D.T],
+                  [C, D, lp.scalar_eye(g, nz, -1.0)]])
+        lp.psd(-L, margin=eps)
         lp.psd(Pk, margin=eps)
-    status, x = lp.solve([(g.index[0, 0], 1.0)], "rate-bounded analysis")
+    # a stalled iterate is still returned: certify() re-checks P(θ) by eigenvalues
+    status, x = lp.solve([(g.index[0, 0], 1.0)], "rate-bounded analysis", allow_stalled=True)
     if status in ("infeasible", "unbounded"):
         raise InfeasibleError(f"rate-bounded analysis: no parameter-dependent Lyapunov function "
                               f"of degree {basis_degree} on {len(thetas)} points (status "
@@ -111,8 +125,9 @@ def rate_bounded_gain(cl: LFTSystem, rates: RateBounds, thetas, basis_degree=2):
     gamma = float(x[g.index[0, 0]])
     worst = lp.worst_violation(x)
     return gamma, {"P": [x[p.index] for p in P], "basis": basis, "T": T, "status": status,
+                   "decay_margin": alpha,
                    "time_s": time.perf_counter() - t0, "worst_violation": worst,
-                   "lmis": len(thetas) * (len(verts) + 1), "lmi_dim": n + nw + nz}
+                   "lmis": len(thetas) * (len(verts) + 2), "lmi_dim": n + nw + nz}
 
 
 def fixed_lyapunov_gamma(cl: LFTSystem, rates: RateBounds, certificate, theta, tol=1e-6):
@@ -233,7 +248,7 @@ def simulate_gain(cl: LFTSystem, paths, w, t):
     return float(np.sqrt(ez / ew))
 
 
-def certify(cl: LFTSystem, rates: RateBounds, design_grid=5, basis_degree=2, t_end=20.0,
+def certify(cl: LFTSystem, rates: RateBounds, design_grid=5, basis_degree=2, t_end=10.0,
             dt=2e-3, n_random=2, seed=0, progress=None):
     """Rate-bounded certificate of a closed loop, checked off the grid and by simulation.
 
@@ -243,8 +258,8 @@ def certify(cl: LFTSystem, rates: RateBounds, design_grid=5, basis_degree=2, t_e
         ``Fl(P, K)`` of the shipped plant and controller, uncertainty channels opened.
     rates : RateBounds
     design_grid : int
-        Points per parameter of the design grid; the certificate's grid has
-        ``2 (design_grid − 1) + 1`` (spacing halved; at least 3).
+        Points per parameter of the design grid; the SDP is solved on
+        ``2 (design_grid − 1) + 1`` points per parameter (spacing halved; at least 3).
     basis_degree : int
     t_end, dt : float
         Simulation horizon and step (s).
@@ -254,8 +269,10 @@ def certify(cl: LFTSystem, rates: RateBounds, design_grid=5, basis_degree=2, t_e
     Returns
     -------
     dict
-        ``gamma`` (the certified level: max of the dense-grid SDP γ and the fixed-P γ at the
-        cell centres), ``gamma_dense_grid``, ``gamma_between``, ``dense_grid_points``,
+        ``gamma`` (the certified level: the larger of the fixed-P vertex γ on the dense grid
+        and at its cell centres, both from eigenvalues), ``gamma_dense_grid`` (the SDP's
+        value),
+        ``gamma_dense_vertices``, ``gamma_between``, ``dense_grid_points``,
         ``between_points``, ``sim_gain_max``, ``sim_paths``, ``basis_degree``, ``time_s``.
     """
     say = progress or (lambda m: None)
@@ -266,10 +283,11 @@ def certify(cl: LFTSystem, rates: RateBounds, design_grid=5, basis_degree=2, t_e
     say(f"rate-bounded analysis on {len(dense)} points (degree {basis_degree})")
     gamma_dense, cert = rate_bounded_gain(cl, rates, dense, basis_degree)
     mids = midpoints(k, nd)
+    at_points = max(fixed_lyapunov_gamma(cl, rates, cert, th) for th in dense)
     between = max((fixed_lyapunov_gamma(cl, rates, cert, th) for th in mids), default=0.0)
-    gamma = max(gamma_dense, between)
-    say(f"certified gamma {gamma:.5g} (dense grid {gamma_dense:.5g}, between points "
-        f"{between:.5g})")
+    gamma = max(at_points, between)         # both exact for this P (eigenvalues)
+    say(f"certified gamma {gamma:.5g} (SDP on {len(dense)} points {gamma_dense:.5g}, vertex "
+        f"LMIs with that P there {at_points:.5g}, {len(mids)} points between {between:.5g})")
     t = np.arange(0.0, t_end + 0.5 * dt, dt)
     rng = np.random.default_rng(seed)
     nu = [v if np.isfinite(v) else 0.0 for v in rates.normalised]
@@ -286,6 +304,7 @@ def certify(cl: LFTSystem, rates: RateBounds, design_grid=5, basis_degree=2, t_e
     sim = max(gains)
     say(f"simulated energy gain along {len(paths)} rate-limited paths: max {sim:.4g}")
     return {"gamma": float(gamma), "gamma_dense_grid": float(gamma_dense),
+            "gamma_dense_vertices": float(at_points),
             "gamma_between": float(between), "dense_grid_points": int(len(dense)),
             "between_points": int(len(mids)), "sim_gain_max": float(sim),
             "sim_paths": len(paths), "basis_degree": int(basis_degree),

@@ -368,14 +368,21 @@ def _conditioned(args, gamma, first, say):
                   1e-12)
     thetas = args[1]
     last = None
-    for beta in COUPLINGS:
+    attempts = [(beta, True) for beta in COUPLINGS] + [(COUPLINGS[-1], False)]
+    for beta, smooth in attempts:
         prob = _Problem(*args, gamma=gamma, coupling=beta)
-        quad = prob.smoothness(thetas, SMOOTHNESS / k_scale ** 2)
-        what = f"conditioning at gamma {gamma:.6g} (coupling {beta})"
-        status = prob.solve(what, objective=[], quadratic=quad, tolerance=1e-6)
+        quad = prob.smoothness(thetas, SMOOTHNESS / k_scale ** 2) if smooth else None
+        what = f"conditioning at gamma {gamma:.6g} (coupling {beta}" + \
+            (", smoothness penalty)" if smooth else ", feasibility only)")
+        try:
+            status = prob.solve(what, objective=[], quadratic=quad, tolerance=1e-3)
+        except SynthesisError as exc:        # numerical trouble: next, easier attempt
+            status = str(exc)
         if status in ("optimal", "optimal_inaccurate"):
-            say(f"conditioning: coupling beta = {beta} (X >= beta^2 Y^-1), {status}")
+            say(f"conditioning: coupling beta = {beta} (X >= beta^2 Y^-1), "
+                f"{'smoothness penalty' if smooth else 'feasibility only'}, {status}")
             return beta, prob.values()
+        say(f"{what}: {status}")
         last = status
     raise SynthesisError(f"rate-bounded LMIs not solved at the backed-off gamma {gamma:.6g} "
                          f"with coupling margins {COUPLINGS} (last status {last}); increase delta")

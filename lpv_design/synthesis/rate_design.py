@@ -65,8 +65,9 @@ class RateDesign:
                 "certified": self.certificate}
 
 
-def _monomials(k, degree):
-    return [e for e in itertools.product(range(degree + 1), repeat=k) if sum(e) <= degree]
+def _monomials(k, degree, per_parameter):
+    """Exponents with total degree <= ``degree`` and each exponent <= ``per_parameter``."""
+    return [e for e in itertools.product(range(per_parameter + 1), repeat=k) if sum(e) <= degree]
 
 
 def fit_controller_lft(result: RateBoundedResult, plant: GeneralizedPlant, degree=4):
@@ -79,7 +80,8 @@ def fit_controller_lft(result: RateBoundedResult, plant: GeneralizedPlant, degre
         Gives the scheduling blocks and the signal names (controller inputs = measured
         outputs, outputs = control inputs).
     degree : int
-        Total degree of the monomials (capped so the grid determines them).
+        Total degree of the monomials; each parameter's degree is at most the grid points
+        per axis minus one, so ``degree >= k (n - 1)`` interpolates the grid exactly.
 
     Returns
     -------
@@ -88,8 +90,9 @@ def fit_controller_lft(result: RateBoundedResult, plant: GeneralizedPlant, degre
     blocks = list(plant.scheduling_blocks)
     k = len(blocks)
     n_axis = int(round(len(result.thetas) ** (1.0 / k))) if k else 1
-    deg = max(0, min(int(degree), n_axis - 1))
-    mons = _monomials(k, deg)
+    per = max(0, n_axis - 1)
+    deg = max(0, min(int(degree), k * per))
+    mons = _monomials(k, deg, per)
     outs = {s.name: s for s in plant.lft.outputs}
     ins = {s.name: s for s in plant.lft.inputs}
     kin = [outs[n] for n in plant.measured_outputs]
