@@ -261,3 +261,49 @@ def test_certify_reports_all_checks():
                               t_end=4.0, n_random=1)
     assert cert["dense_grid_points"] == 5 and cert["between_points"] == 4
     assert cert["gamma"] == max(cert["gamma_dense_vertices"], cert["gamma_between"])
+
+
+# ------------------------------------------------------------------ CLI
+def _small_plant_file(tmp_path):
+    from lpv_design.synthesis.plant import write_plant
+
+    plant = plant_from_matrices(one_parameter_plant(2))
+    path = tmp_path / "plant.yaml"
+    write_plant(path, plant, name="one_parameter")
+    return path
+
+
+def test_cli_synth_rate_bounds(tmp_path, capsys):
+    import json
+
+    from lpv_design.cli import main
+    from lpv_design.io import read_lft
+
+    plant = _small_plant_file(tmp_path)
+    out = tmp_path / "k.yaml"
+    rc = main(["synth", "--plant", str(plant), "--rate-bounds", "p=0.5", "--design-grid", "3",
+               "--basis-degree", "1", "--out", str(out), "--json"])
+    assert rc in (0, None)
+    res = json.loads(capsys.readouterr().out)
+    for key in ("gamma", "gamma_opt", "rate_bounds", "design_grid", "basis_degree", "order",
+                "solve_time_s", "status", "frozen_gamma_max", "certified"):
+        assert key in res
+    assert set(res["certified"]) >= {"gamma", "grid_points", "dense_grid_points", "sim_gain_max"}
+    assert res["status"] == "certified"
+    assert res["frozen_gamma_max"] <= res["gamma_opt"] * (1 + 1e-4)
+    assert res["certified"]["sim_gain_max"] <= res["certified"]["gamma"]
+    meta = read_lft(out).meta
+    assert meta["rate_bounds"]["p"]["per_s"] == 0.5 and meta["design_grid"] == 3
+    assert meta["certified"]["gamma"] == pytest.approx(res["certified"]["gamma"])
+
+
+@pytest.mark.parametrize("bounds, match", [("p=-1", "must be > 0"), ("q=1", "name no scheduling"),
+                                           ("p=nan", "must be > 0")])
+def test_cli_synth_bad_rate_bounds(tmp_path, capsys, bounds, match):
+    from lpv_design.cli import main
+
+    plant = _small_plant_file(tmp_path)
+    rc = main(["synth", "--plant", str(plant), "--rate-bounds", bounds, "--out",
+               str(tmp_path / "k.yaml")])
+    assert rc == 2
+    assert match in capsys.readouterr().err
