@@ -307,3 +307,21 @@ def test_cli_synth_bad_rate_bounds(tmp_path, capsys, bounds, match):
                str(tmp_path / "k.yaml")])
     assert rc == 2
     assert match in capsys.readouterr().err
+
+
+@pytest.mark.slow
+def test_dkd_rate_bounded_full_envelope_mu_below_one(tmp_path, capsys):
+    """Full F-16 envelope, one controller, rate-bounded K-steps: mu < 1 (the arbitrarily fast
+    design stalls above 1 on this envelope, docs/dkd.md)."""
+    import json
+
+    from lpv_design.cli import main
+
+    rc = main(["dkd", "--problem", "f16-paper", "--weights", "params/f16_weights_dkd.yaml",
+               "--rate-bounds", "mach=0.1,altitude=250", "--design-grid", "3",
+               "--basis-degree", "1", "--fit-degree", "4", "--iterations", "2", "--no-certify",
+               "--out", str(tmp_path / "k.yaml"), "--json"])
+    assert rc in (0, None)
+    res = json.loads(capsys.readouterr().out)
+    assert min(res["mu_history"]) < 1.0
+    assert res["rate_bounds"]["mach"]["per_s"] == 0.1

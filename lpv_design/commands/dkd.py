@@ -36,6 +36,11 @@ def configure(parser):
     parser.add_argument("--max-fit-order", type=int, default=2, help="default 2")
     parser.add_argument("--fit-tol-db", type=float, default=1.0, help="fit tolerance, dB")
     parser.add_argument("--delta", type=float, default=0.03, help="LPV synthesis back-off")
+    from lpv_design.commands.synth import add_rate_bound_arguments
+
+    add_rate_bound_arguments(parser)
+    parser.add_argument("--no-certify", action="store_true",
+                        help="with --rate-bounds: skip the rate-bounded certificate of the result")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -50,9 +55,19 @@ def run(args):
     plant, _, _, source, trim = load_problem(args)
     say("dkd", f"plant: {plant.lft.nstates} states, blocks "
         f"{[(b.name, b.kind, b.n_in) for b in plant.lft.blocks]}")
+    rates = None
+    if args.rate_bounds is not None:
+        from lpv_design.commands.synth import check_rate_bound_arguments
+        from lpv_design.synthesis.rate_basis import parse_rate_bounds
+
+        check_rate_bound_arguments(args)
+        rates = parse_rate_bounds(args.rate_bounds, plant.scheduling_blocks)
     res = dkd(plant, iterations=args.iterations, omegas=default_omegas(args.omega_points),
               n_grid=args.grid, fit_order=args.fit_order, max_fit_order=args.max_fit_order,
-              fit_tol_db=args.fit_tol_db, delta=args.delta, progress=True)
+              fit_tol_db=args.fit_tol_db, delta=args.delta, rates=rates,
+              rate_options={"grid": args.design_grid, "basis_degree": args.basis_degree,
+                            "fit_degree": args.fit_degree},
+              progress=True)
     summary = res.summary()
     best = res.best_iteration
     meta = {"created_by": "lpv-design " + " ".join(sys.argv[1:]), **source,
@@ -62,6 +77,20 @@ def run(args):
             "mu_history": summary["mu_history"], "gamma_history": summary["gamma_history"],
             "stop_reason": res.stop_reason}
     K = res.controller
+    certified = None
+    if rates is not None:
+        from lpv_design.synthesis.dkd import scale_plant
+        from lpv_design.synthesis.rate_design import certify_controller
+
+        design = best.synthesis.design
+        meta.update({k: v for k, v in design.meta().items() if k != "certified"})
+        if not args.no_certify:
+            say("dkd", "rate-bounded certificate of the best controller on its scaled plant")
+            certified = certify_controller(scale_plant(plant, best.fits), K, rates,
+                                           design_grid=args.design_grid,
+                                           basis_degree=args.basis_degree,
+                                           progress=lambda m: say("dkd", m))
+        meta["certified"] = certified
     ktrim = controller_trim(trim, K)
     write_lft(args.out, K, kind="controller", name="dkd_controller", trim=ktrim, meta=meta)
     say("dkd", f"controller ({K.nstates} states) written to {args.out}")
@@ -90,4 +119,7 @@ def run(args):
     out.update(best_iteration=res.best, stop_reason=res.stop_reason, mu_grid=res.grid_note,
                iterations=summary["iterations"], out=args.out, figures=figures,
                trim_kept=ktrim is not None, total_time_s=time.perf_counter() - t0)
+    if rates is not None:
+        out.update(rate_bounds=rates.as_dict(), design_grid=args.design_grid,
+                   basis_degree=args.basis_degree, certified=certified)
     return out

@@ -50,20 +50,34 @@ def configure(parser):
                              "see docs/synthesis.md: implementable at 100-400 Hz with exact ZOH "
                              "discretisation)")
     parser.add_argument("--grid", type=int, default=9, help="verification grid points per parameter")
+    add_rate_bound_arguments(parser)
+    parser.add_argument("--no-verify", action="store_true", help="skip the verification")
+    parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def add_rate_bound_arguments(parser):
+    """The rate-bounded synthesis options (shared by synth and dkd)."""
     rb = parser.add_argument_group("rate-bounded synthesis (parameter-dependent Lyapunov function)")
     rb.add_argument("--rate-bounds", metavar="NAME=NU,...",
                     help="bounds on |d/dt| of each scheduling parameter in its own units per "
                          "second, e.g. mach=0.1,altitude=250 (altitude in m/s); omitted: the "
                          "arbitrarily fast Apkarian-Gahinet design")
     rb.add_argument("--basis-degree", type=int, default=2,
-                    help="total degree of the Lyapunov/controller basis in theta (default 2)")
+                    help="total degree of the Lyapunov basis in theta (default 2)")
     rb.add_argument("--design-grid", type=int, default=5,
                     help="design grid points per parameter (default 5; 1 = the LTI limit)")
-    rb.add_argument("--fit-degree", type=int, default=4,
+    rb.add_argument("--fit-degree", type=int, default=8,
                     help="total degree of the polynomial fit of the gridded controller that "
-                         "becomes the shipped LFT (default 4)")
-    parser.add_argument("--no-verify", action="store_true", help="skip the verification")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
+                         "becomes the shipped LFT (default 8: exact at a 5 x 5 grid)")
+
+
+def check_rate_bound_arguments(args):
+    """Integer options of :func:`add_rate_bound_arguments` in range (names the flag)."""
+    for name in ("basis_degree", "design_grid", "fit_degree"):
+        v = getattr(args, name)
+        lo = 1 if name == "design_grid" else 0
+        if v < lo:
+            raise SynthesisError(f"--{name.replace('_', '-')} must be >= {lo}, got {v}")
 
 
 def _say(msg):
@@ -175,11 +189,7 @@ def _run_rate_bounded(args, plant, source, t0):
     from lpv_design.synthesis.rate_basis import parse_rate_bounds
     from lpv_design.synthesis.rate_design import rate_bounded_design
 
-    for name in ("basis_degree", "design_grid", "fit_degree"):
-        v = getattr(args, name)
-        lo = 1 if name == "design_grid" else 0
-        if v < lo:
-            raise SynthesisError(f"--{name.replace('_', '-')} must be >= {lo}, got {v}")
+    check_rate_bound_arguments(args)
     if args.normalization != "envelope" or args.method:
         raise SynthesisError("--normalization/--method apply to the arbitrarily fast design only")
     rates = parse_rate_bounds(args.rate_bounds, plant.scheduling_blocks)

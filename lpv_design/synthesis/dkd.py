@@ -533,6 +533,7 @@ def fit_dscales(gmu: GridMu, plant: GeneralizedPlant, order=None, max_order=2, t
 
 def dkd(plant: GeneralizedPlant, iterations=4, omegas=None, n_grid=3, fit_order=None,
         max_fit_order=2, fit_tol_db=1.0, delta=0.03, stop_rtol=1e-3, synth_kwargs=None,
+        rates=None, rate_options=None,
         progress: bool | Callable | None = None) -> DKDResult:
     """D-K-D iteration (SPEC.md §3) on a generalised plant with uncertainty blocks.
 
@@ -556,6 +557,13 @@ def dkd(plant: GeneralizedPlant, iterations=4, omegas=None, n_grid=3, fit_order=
         Stop when μ_k > μ_{k-1} (1 - stop_rtol).
     synth_kwargs : dict, optional
         Extra arguments for :func:`lpv_design.synthesis.lpv_hinf.lpv_hinf`.
+    rates : RateBounds, optional
+        K-step by the rate-bounded synthesis
+        (:func:`lpv_design.synthesis.rate_design.rate_bounded_design`, uncertified
+        intermediate controllers; the caller certifies the result) instead of the
+        arbitrarily fast one.
+    rate_options : dict, optional
+        ``grid``, ``basis_degree``, ``fit_degree`` for the rate-bounded K-step.
     progress : bool or callable(str), optional
         True: progress bar on stderr; callable: receives status lines.
 
@@ -591,14 +599,20 @@ def dkd(plant: GeneralizedPlant, iterations=4, omegas=None, n_grid=3, fit_order=
         base = 3 * (it - 1)
         step(base, f"it {it}: LPV synthesis on the scaled plant")
         try:
-            res, scaled, fits, retries = _synthesise(plant, fits, refits, delta, synth_kwargs, it)
+            if rates is None:
+                res, scaled, fits, retries = _synthesise(plant, fits, refits, delta,
+                                                         synth_kwargs, it)
+                K = controller_lft(res.controller, scaled)
+            else:
+                res, scaled, fits, retries = _synthesise_rate(plant, fits, refits, delta, rates,
+                                                              rate_options or {}, it, say)
+                K = res.controller
         except SynthesisError as exc:
             if not history:
                 raise
             # later iterations: keep the controllers found so far and say why we stopped
             stop = f"synthesis failed at iteration {it}: {exc}"
             break
-        K = controller_lft(res.controller, scaled)
         t1 = time.perf_counter()
         step(base + 1, f"it {it}: gamma {res.gamma:.4g}; mu on the frozen grid")
         gmu = mu_on_grid(plant, K, w, n_grid=n_grid)
@@ -667,6 +681,36 @@ def _synthesise(plant, fits, refits, delta, synth_kwargs, it):
                                f"({scaled.lft.nstates} plant states): {str(exc)[:300]}")
     raise SynthesisError(f"dkd iteration {it}: LPV synthesis failed on the scaled plant for every "
                          "fit order tried: " + " | ".join(retries))
+
+
+@dataclass(frozen=True, eq=False)
+class RateKStep:
+    """A rate-bounded K-step: the fitted controller LFT and its synthesis levels."""
+
+    controller: LFTSystem
+    gamma: float
+    gamma_opt: float
+    design: object
+
+
+def _synthesise_rate(plant, fits, refits, delta, rates, options, it, say):
+    """Rate-bounded synthesis on the plant scaled by ``fits`` (lower-order fits on failure)."""
+    from lpv_design.synthesis.rate_design import rate_bounded_design
+
+    retries = []
+    for cand in [fits] + list(refits):
+        scaled = scale_plant(plant, cand)
+        try:
+            d = rate_bounded_design(scaled, rates, delta=max(delta, 1e-3), verify=False,
+                                    frozen_bound=False, progress=say, **options)
+            return (RateKStep(d.controller, d.synthesis.gamma, d.synthesis.gamma_opt, d), scaled,
+                    cand, retries)
+        except SynthesisError as exc:
+            retries.append(f"{type(exc).__name__} at fit orders "
+                           f"{ {k: f.order for k, f in cand.items()} } ({scaled.lft.nstates} "
+                           f"plant states): {str(exc)[:300]}")
+    raise SynthesisError(f"dkd iteration {it}: rate-bounded synthesis failed on the scaled plant "
+                         "for every fit order tried: " + " | ".join(retries))
 
 
 def _finish(rec, t0, t2):
