@@ -18,7 +18,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lpv_design.errors import LPVError
+from lpv_design.errors import LPVError, SynthesisError
 
 NAME = "analyze"
 
@@ -43,6 +43,14 @@ def configure(parser):
     parser.add_argument("--dt", type=float, default=0.002, help="sample time, s (default 0.002)")
     parser.add_argument("--omega-points", type=int, default=73, help="frequencies for μ")
     parser.add_argument("--no-mu", action="store_true", help="skip the μ evaluation")
+    parser.add_argument("--rate-bounds", metavar="NAME=NU,...",
+                        help="also certify the closed loop (design plant, uncertainty as "
+                             "performance channels) for these rate bounds, e.g. "
+                             "mach=0.1,altitude=250 (docs/synthesis.md); default: the rate "
+                             "bounds in the controller's meta, if any")
+    parser.add_argument("--certify-grid", type=int, default=5,
+                        help="with rate bounds: design-grid size n (the SDP uses 2(n-1)+1 points "
+                             "per parameter; default 5)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -103,13 +111,39 @@ def run(args):
         g = mu_on_grid(plant, K, default_omegas(args.omega_points), points=np.array(grid))
         mu_peak = g.peak_upper
         mu_where = {n: float(blk[n].physical(v)) for n, v in zip(names, g.points[g.worst])}
+    certified = _rate_certificate(args, model, weights, K)
     figures = _step_grid_figure(args.figures, pts)
-    return {"hq": hq, "envelope_fraction": c,
+    return {"hq": hq, "envelope_fraction": c, "certified_rate_bounded": certified,
             "envelope_box": None if box is None else {k: list(v) for k, v in box.items()},
             "mu_peak": mu_peak, "mu_peak_at": mu_where, "stable_everywhere": stable,
             "level1_everywhere": not misses, "misses": misses, "controller": args.controller,
             "controller_order": K.nstates, "figures": figures,
             "total_time_s": time.perf_counter() - t0}
+
+
+def _rate_certificate(args, model, weights, K):
+    """Rate-bounded certificate of Fl(design plant, K) when rate bounds are given or in meta."""
+    from lpv_design.io import read_lft
+    from lpv_design.problems.f16_design import design_plant
+    from lpv_design.synthesis.dkd_io import say
+    from lpv_design.synthesis.rate_basis import parse_rate_bounds
+    from lpv_design.synthesis.rate_design import certify_controller
+
+    spec = args.rate_bounds
+    if spec is None:
+        meta_rates = (read_lft(args.controller).meta or {}).get("rate_bounds")
+        if not meta_rates:
+            return None
+        spec = {n: (v["per_s"] if v.get("per_s") is not None else "inf")
+                for n, v in meta_rates.items()}
+    if args.certify_grid < 2:
+        raise SynthesisError(f"--certify-grid must be >= 2, got {args.certify_grid}")
+    plant = design_plant(model, weights)
+    rates = parse_rate_bounds(spec, plant.scheduling_blocks)
+    say("analyze", f"rate-bounded certificate for {rates.as_dict()}")
+    cert = certify_controller(plant, K, rates, design_grid=args.certify_grid,
+                              progress=lambda m: say("analyze", m))
+    return {"rate_bounds": rates.as_dict(), **cert}
 
 
 def _misses(points, hq):
