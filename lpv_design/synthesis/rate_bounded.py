@@ -396,6 +396,7 @@ def frozen_gamma_max(pd: PlantData, thetas):
     (float, list of float)
         The maximum and the value at each point.
     """
+    pd, _ = balance_states(pd)       # as in the synthesis: the unbalanced F-16 LMIs stall early
     cases = _frozen_grid(pd, thetas)
     vals = []
     for pc, th in zip(cases, thetas):
