@@ -6,11 +6,62 @@ import math
 
 from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescriptor,
                                 SetParametersResult)
-from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.duration import Duration
+from rclpy.qos import HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
 
-#: QoS of every data topic: reliable, keep last 10 (lockstep needs no loss)
-DATA_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10,
-                      reliability=ReliabilityPolicy.RELIABLE)
+RELIABILITIES = ("reliable", "best_effort")
+
+
+def data_qos(reliability="reliable", deadline_s=0.0, lease_s=0.0, depth=10):
+    """QoS of a data topic: keep last ``depth``, ``reliability``; ``deadline_s`` / ``lease_s``
+    > 0 add a DDS deadline and an AUTOMATIC liveliness lease (0: none, i.e. infinite).
+
+    A publisher *offers* and a subscription *requests*; DDS matches them only if
+    offered <= requested for both (an infinite request matches any offer) and a
+    reliable request meets a reliable offer (docs/nodes.md "QoS").
+    """
+    kw = {}
+    if deadline_s > 0:
+        kw["deadline"] = Duration(nanoseconds=int(round(deadline_s * 1e9)))
+    if lease_s > 0:
+        kw["liveliness"] = LivelinessPolicy.AUTOMATIC
+        kw["liveliness_lease_duration"] = Duration(nanoseconds=int(round(lease_s * 1e9)))
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=int(depth),
+                      reliability=ReliabilityPolicy.RELIABLE if reliability == "reliable"
+                      else ReliabilityPolicy.BEST_EFFORT, **kw)
+
+
+#: QoS of every data topic by default: reliable, keep last 10 (lockstep needs no loss)
+DATA_QOS = data_qos()
+
+
+def declare_qos(node, P):
+    """Declare the data-topic QoS parameters into ``P``; returns ``(publish_qos, subscribe_qos)``.
+
+    ``qos_reliability`` and ``qos_depth`` (keep last N) apply to the node's data
+    subscriptions (its publishers stay reliable, keep last 10: they serve
+    reliable and best-effort readers alike); ``qos_deadline_s`` and
+    ``qos_liveliness_lease_s`` are offered by its publishers and requested by
+    its subscriptions. All read-only.
+    """
+    ro = dict(read_only=True)
+    P["qos_reliability"] = declare(node, "qos_reliability", "reliable", "reliability of the "
+                                   "data subscriptions (best_effort: a lost sample is not "
+                                   "resent, later samples are not held back)",
+                                   choices=RELIABILITIES, **ro)
+    P["qos_depth"] = declare(node, "qos_depth", 10, "history depth (keep last N) of the data "
+                             "subscriptions; 1 = always the newest sample, no backlog",
+                             int_range=(1, 1000), **ro)
+    P["qos_deadline_s"] = declare(node, "qos_deadline_s", 0.0, "DDS deadline offered by the "
+                                  "data publishers and requested by the subscriptions, s "
+                                  "(0 = none)", float_range=(0.0, 60.0), **ro)
+    P["qos_liveliness_lease_s"] = declare(node, "qos_liveliness_lease_s", 0.0, "AUTOMATIC "
+                                          "liveliness lease offered/requested, s (0 = none)",
+                                          float_range=(0.0, 60.0), **ro)
+    pub = data_qos("reliable", P["qos_deadline_s"], P["qos_liveliness_lease_s"])
+    sub = data_qos(P["qos_reliability"], P["qos_deadline_s"], P["qos_liveliness_lease_s"],
+                   P["qos_depth"])
+    return pub, sub
 
 
 def declare(node, name, default, description, *, read_only=False, float_range=None,
@@ -20,14 +71,16 @@ def declare(node, name, default, description, *, read_only=False, float_range=No
     ``float_range=(lo, hi)`` / ``int_range=(lo, hi)`` become descriptor ranges
     (enforced by rclpy at declaration and on set for scalars; for a numeric
     array every element is checked here at declaration, array parameters
-    being read-only); ``choices`` is listed in the constraints text and
-    checked by :func:`check_choices` in the node's set-parameters callback.
+    being read-only); ``choices`` is listed in the constraints text, checked
+    here at declaration and by :func:`check_choices` in the node's
+    set-parameters callback.
 
     Raises
     ------
     rclpy.exceptions.InvalidParameterValueException
-        A value outside its range (rclpy's text names the parameter, range and
-        value).
+        A scalar outside its range (rclpy's text names parameter, range, value).
+    ParameterValueError
+        An array element outside the range, or a value not in ``choices``.
     """
     constraints = additional
     if choices is not None:
@@ -46,12 +99,16 @@ def declare(node, name, default, description, *, read_only=False, float_range=No
     if rng is not None and isinstance(value, (list, tuple)):
         bad = [v for v in value if not rng[0] <= v <= rng[1]]
         if bad:
-            from rclpy.exceptions import InvalidParameterValueException
-
-            raise InvalidParameterValueException(
-                name, list(value), f"Parameter {name} elements {bad} out of range "
-                f"[{rng[0]}, {rng[1]}]")
+            raise ParameterValueError(f"parameter {name}: elements {bad} of {list(value)} out "
+                                      f"of range [{rng[0]}, {rng[1]}]")
+    if choices is not None and value not in choices:
+        raise ParameterValueError(f"parameter {name} must be one of {list(choices)}, got "
+                                  f"{value!r}")
     return value
+
+
+class ParameterValueError(ValueError):
+    """A start-up parameter value outside its choices or (array) range; the text names it."""
 
 
 def check_choices(params, choices):
@@ -164,8 +221,9 @@ def run_node(node_class, args=None):
     docs/nodes.md). A configuration error raised while constructing the node
     (:class:`~lpv_design.errors.LPVError`, e.g. a bad model file) is printed
     as one line and gives exit status 2; Ctrl-C and external shutdown end the
-    spin normally. A parameter outside its descriptor range
-    (``InvalidParameterValueException``) is reported the same way.
+    spin normally. A parameter outside its range or choices
+    (``InvalidParameterValueException``, :class:`ParameterValueError`) is
+    reported the same way.
     """
     import sys
 
@@ -184,7 +242,7 @@ def run_node(node_class, args=None):
         rclpy.spin(node)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
-    except (LPVError, InvalidParameterValueException) as exc:
+    except (LPVError, InvalidParameterValueException, ParameterValueError) as exc:
         sys.stderr.write(f"{node_class.__name__}: {exc}\n")
         status = 2
     except RuntimeError:

@@ -8,8 +8,10 @@ patch controllers; see docs/nodes.md):
   file, told apart by :func:`lpv_design.bank.is_bank_file`); a
   :class:`~lpv_design.errors.ModelFileError` is logged (its text) and the
   node stays *unconfigured*;
-* *activate* starts the control timer at ``rate_hz`` (``trigger: timer``) or
-  steps once per complete set of fresh inputs (``trigger: inputs``, used in
+* *activate* starts the control timer at ``rate_hz`` (``trigger: timer``),
+  steps once per new pitch-rate (feedback) sample with the latest other inputs
+  (``trigger: feedback``, a plant on another host) or once per complete set of
+  fresh inputs (``trigger: inputs``, used in
   lockstep simulation);
 * subscribes ``/flight/mach``, ``/flight/altitude`` [m], ``/flight/pitch_rate``
   [rad/s], ``/pilot/pitch_rate_cmd`` [rad/s] (std_msgs/Float64), publishes
@@ -22,6 +24,11 @@ patch controllers; see docs/nodes.md):
   controller keeps running) or call ``~/reload`` (std_srvs/Trigger) to
   re-read the file; the swap is atomic and bumpless (also between a
   controller and a bank);
+* QoS (``qos_*``, read-only): reliability and depth of the input subscriptions,
+  DDS deadline and liveliness lease; a missed deadline or a lost publisher makes
+  that input stale at once (docs/nodes.md "QoS across hosts");
+  ``input_stamp_topic`` publishes the DDS source time of the pitch-rate sample
+  behind every output (loop latency at the plant);
 * ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every
   ``diagnostics_period_s`` with state and counters (banks: ``active_patch``,
   ``patch_switches``).
@@ -35,17 +42,19 @@ import threading
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.lifecycle import Node, TransitionCallbackReturn
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, Header
 from std_srvs.srv import Trigger
 
 from lpv_design.errors import LPVError, ModelFileError
-from lpv_ros.ros_common import DATA_QOS, check_choices, declare, kv, run_node
+from lpv_ros.ros_common import (RELIABILITIES, check_choices, declare, declare_qos, kv,
+                                run_node)
 from lpv_ros.bank_runtime import BankRuntime, continue_from, make_runtime
 from lpv_ros.runtime import Limits
 
 INPUT_KEYS = ("mach", "altitude", "pitch_rate", "pitch_rate_cmd")
-TRIGGERS = ("timer", "inputs")
+TRIGGERS = ("timer", "inputs", "feedback")
 
 
 class SchedulerNode(Node):
@@ -63,7 +72,8 @@ class SchedulerNode(Node):
                                "1/rate_hz)", read_only=True, float_range=(1.0, 2000.0))
         P["trigger"] = declare(self, "trigger", "timer", "'timer': sample at rate_hz; "
                                "'inputs': sample once every input has a new message "
-                               "(lockstep)", read_only=True, choices=TRIGGERS)
+                               "(lockstep); 'feedback': sample once per pitch-rate message "
+                               "(latest other inputs)", read_only=True, choices=TRIGGERS)
         P["stale_timeout_s"] = declare(self, "stale_timeout_s", 0.1, "an input silent for "
                                        "longer is stale -> hold-trim fail-safe, s",
                                        float_range=(0.001, 60.0))
@@ -90,6 +100,11 @@ class SchedulerNode(Node):
                              ("pitch_rate_cmd_topic", "/pilot/pitch_rate_cmd"),
                              ("elevator_cmd_topic", "/control/elevator_cmd")):
             P[key] = declare(self, key, default, f"topic name ({key[:-6]})", read_only=True)
+        P["input_stamp_topic"] = declare(self, "input_stamp_topic", "", "std_msgs/Header per "
+                                         "output sample, stamp = DDS source time of the "
+                                         "pitch-rate sample it used (loop latency at the "
+                                         "plant); empty = none", read_only=True)
+        self._pub_qos, self._sub_qos = declare_qos(self, P)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
         self._lock = threading.RLock()
@@ -101,11 +116,16 @@ class SchedulerNode(Node):
         self._timer = None
         self._values = dict.fromkeys(INPUT_KEYS)       # last valid value
         self._stamps = dict.fromkeys(INPUT_KEYS)       # node-clock ns of last valid value
+        self._source_ns = dict.fromkeys(INPUT_KEYS, 0)  # DDS source time of that value
+        self._dds_stale = {}                           # key -> DDS event (deadline/liveliness)
+        self._stamp_pub = None
         self._fresh = dict.fromkeys(INPUT_KEYS, False)
         self.counters = {"samples": 0, "failsafe_samples": 0, "stale_events": 0,
                          "clamped_samples": 0, "limited_samples": 0, "reloads": 0,
                          "reload_failures": 0, "runtime_errors": 0,
-                         **{f"rejected_{k}": 0 for k in INPUT_KEYS}}
+                         **{f"rejected_{k}": 0 for k in INPUT_KEYS},
+                         **{f"deadline_missed_{k}": 0 for k in INPUT_KEYS},
+                         **{f"liveliness_lost_{k}": 0 for k in INPUT_KEYS}}
         self.failsafe = True          # no data yet
         self._first_sample = True
         self.stale_inputs = list(INPUT_KEYS)
@@ -155,7 +175,7 @@ class SchedulerNode(Node):
                             theta_tolerance=P["theta_tolerance"], antiwindup=P["antiwindup"])
 
     def _on_set_parameters(self, params):
-        res = check_choices(params, {"trigger": TRIGGERS})
+        res = check_choices(params, {"trigger": TRIGGERS, "qos_reliability": RELIABILITIES})
         if not res.successful:
             return res
         new = dict(self.p)
@@ -224,14 +244,24 @@ class SchedulerNode(Node):
             self.runtime = rt
             self.last_error = ""
         P = self.p
-        self._pub = self.create_lifecycle_publisher(Float64, P["elevator_cmd_topic"], DATA_QOS)
+        self._pub = self.create_lifecycle_publisher(Float64, P["elevator_cmd_topic"],
+                                                    self._pub_qos)
+        if P["input_stamp_topic"]:
+            self._stamp_pub = self.create_lifecycle_publisher(Header, P["input_stamp_topic"],
+                                                              self._pub_qos)
         for key in INPUT_KEYS:
             topic = P[f"{key}_topic"]
+            events = SubscriptionEventCallbacks(
+                deadline=lambda info, k=key: self._on_dds_event(k, "deadline", info),
+                liveliness=lambda info, k=key: self._on_dds_event(k, "liveliness", info),
+                incompatible_qos=lambda info, k=key: self._on_dds_event(k, "incompatible",
+                                                                        info))
             # one callback group per topic: topics are dispatched concurrently by a
             # MultiThreadedExecutor (no wait for the next wake-up), each topic stays in order
             self._subs.append(self.create_subscription(
-                Float64, topic, lambda msg, k=key: self._on_input(k, msg), DATA_QOS,
-                callback_group=MutuallyExclusiveCallbackGroup()))
+                Float64, topic, lambda msg, info, k=key: self._on_input(k, msg, info),
+                self._sub_qos, callback_group=MutuallyExclusiveCallbackGroup(),
+                event_callbacks=events))
         self.state_label = "inactive"
         self.get_logger().info(f"configured: {self._describe(rt)}, blocks "
                                f"{[b.name for b in rt.ctrl.blocks]} at {P['rate_hz']} Hz")
@@ -260,9 +290,11 @@ class SchedulerNode(Node):
         for s in self._subs:
             self.destroy_subscription(s)
         self._subs = []
-        if self._pub is not None:
-            self.destroy_lifecycle_publisher(self._pub)
-            self._pub = None
+        for pub in (self._pub, self._stamp_pub):
+            if pub is not None:
+                self.destroy_lifecycle_publisher(pub)
+        self._pub = self._stamp_pub = None
+        self._dds_stale = {}
         with self._lock:
             self.runtime = None
         self.state_label = "unconfigured"
@@ -276,7 +308,33 @@ class SchedulerNode(Node):
         return TransitionCallbackReturn.SUCCESS
 
     # ------------------------------------------------------------ inputs
-    def _on_input(self, key, msg):
+    def _on_dds_event(self, key, kind, info):
+        """DDS deadline missed / liveliness changed / incompatible QoS on an input topic.
+
+        A missed deadline or a lost publisher (``alive_count`` 0) makes that input
+        stale at once (cleared by its next valid sample); counted per input.
+        """
+        topic = self.p[f"{key}_topic"]
+        with self._lock:
+            if kind == "incompatible":
+                self.last_error = (f"incompatible QoS offered on {topic} (policy "
+                                   f"{info.last_policy_kind}): no data from that publisher")
+                self.get_logger().error(self.last_error)
+                return
+            if kind == "deadline":
+                self.counters[f"deadline_missed_{key}"] += 1
+                self._dds_stale[key] = f"DDS deadline {self.p['qos_deadline_s']} s missed"
+                self.get_logger().warn(f"{topic}: {self._dds_stale[key]} (total "
+                                       f"{info.total_count})", throttle_duration_sec=1.0)
+            elif info.alive_count == 0 and info.not_alive_count_change > 0:
+                self.counters[f"liveliness_lost_{key}"] += 1
+                self._dds_stale[key] = "publisher liveliness lost"
+                self.get_logger().error(f"{topic}: publisher liveliness lost (lease "
+                                        f"{self.p['qos_liveliness_lease_s']} s)")
+            elif info.alive_count_change > 0:
+                self.get_logger().info(f"{topic}: publisher alive ({info.alive_count})")
+
+    def _on_input(self, key, msg, info):
         value = float(msg.data)
         with self._lock:
             if not math.isfinite(value):
@@ -288,9 +346,15 @@ class SchedulerNode(Node):
                 return
             self._values[key] = value
             self._stamps[key] = self.get_clock().now().nanoseconds
+            self._source_ns[key] = info["source_timestamp"]
+            self._dds_stale.pop(key, None)
             self._fresh[key] = True
-            if (self.p["trigger"] == "inputs" and self.state_label == "active"
-                    and all(self._fresh.values())):
+            if self.state_label != "active":
+                return
+            trig = self.p["trigger"]
+            if ((trig == "inputs" and all(self._fresh.values()))
+                    or (trig == "feedback" and key == "pitch_rate"
+                        and all(v is not None for v in self._values.values()))):
                 self._control_sample()
 
     def _on_timer(self):
@@ -316,7 +380,8 @@ class SchedulerNode(Node):
         now = self.get_clock().now().nanoseconds
         limit = self.p["stale_timeout_s"] * 1e9
         return [k for k in INPUT_KEYS
-                if self._stamps[k] is None or now - self._stamps[k] > limit]
+                if self._stamps[k] is None or now - self._stamps[k] > limit
+                or k in self._dds_stale]
 
     # ------------------------------------------------------------ control
     def _control_sample(self):
@@ -385,6 +450,10 @@ class SchedulerNode(Node):
         self._fresh = dict.fromkeys(INPUT_KEYS, False)
         self.last_result = res
         self._pub.publish(Float64(data=float(res.elevator)))
+        if self._stamp_pub is not None:
+            h = Header(frame_id=self.get_name())
+            h.stamp.sec, h.stamp.nanosec = divmod(self._source_ns["pitch_rate"], 1_000_000_000)
+            self._stamp_pub.publish(h)
 
     # ------------------------------------------------------------ diagnostics
     def diagnostics_status(self):
@@ -399,6 +468,9 @@ class SchedulerNode(Node):
             elif self.state_label == "active" and self.failsafe:
                 st.level = DiagnosticStatus.ERROR
                 st.message = f"fail-safe: holding trim (stale {self.stale_inputs})"
+                dds = {k: self._dds_stale[k] for k in self.stale_inputs if k in self._dds_stale}
+                if dds:
+                    st.message += f"; {dds}"
             elif self._period_flags:
                 st.level = DiagnosticStatus.WARN
                 st.message = "; ".join(sorted(self._period_flags))

@@ -16,7 +16,8 @@ from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64
 
-from lpv_ros.ros_common import DATA_QOS, check_choices, declare, kv, run_node, time_to_ns
+from lpv_ros.ros_common import (RELIABILITIES, check_choices, declare, declare_qos, kv,
+                                run_node, time_to_ns)
 from sim_nodes.profiles import KINDS, make_profile
 
 MODES = ("timer", "clock")
@@ -45,15 +46,17 @@ class PilotNode(Node):
         P["rate_hz"] = declare(self, "rate_hz", 100.0, "timer mode publish rate, Hz",
                                float_range=(0.1, 10000.0), **ro)
         P["topic"] = declare(self, "topic", "/pilot/pitch_rate_cmd", "output topic", **ro)
+        pub_qos, sub_qos = declare_qos(self, P)
         self.add_on_set_parameters_callback(
-            lambda params: check_choices(params, {"profile": KINDS, "mode": MODES}))
+            lambda params: check_choices(params, {"profile": KINDS, "mode": MODES,
+                                                  "qos_reliability": RELIABILITIES}))
         self.profile = make_profile(P["profile"], P["amplitude"], P["start_s"], P["width_s"],
                                     tuple(P["frequencies_hz"]), P["csv_file"])
         self.published = 0
         self._t0 = None
-        self._pub = self.create_publisher(Float64, P["topic"], DATA_QOS)
+        self._pub = self.create_publisher(Float64, P["topic"], pub_qos)
         if P["mode"] == "clock":
-            self._sub = self.create_subscription(Clock, "/clock", self._on_clock, DATA_QOS,
+            self._sub = self.create_subscription(Clock, "/clock", self._on_clock, sub_qos,
                                                  callback_group=MutuallyExclusiveCallbackGroup())
         else:
             self._timer = self.create_timer(1.0 / P["rate_hz"], self._on_timer)

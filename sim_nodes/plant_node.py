@@ -29,13 +29,14 @@ import time
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
+from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.node import Node
 from rosgraph_msgs.msg import Clock
 from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from lpv_design.errors import LPVError
-from lpv_ros.ros_common import DATA_QOS, check_choices, declare, kv, run_node
+from lpv_ros.ros_common import RELIABILITIES, check_choices, declare, declare_qos, kv, run_node
 from sim_nodes.plant_sim import LPV_TRIMS, MODELS, STATE_LAYOUT, PlantConfig, PlantSim
 
 MODES = ("realtime", "lockstep")
@@ -89,6 +90,7 @@ class PlantNode(Node):
                              ("state_topic", "/flight/state"),
                              ("elevator_cmd_topic", "/control/elevator_cmd")):
             P[key] = declare(self, key, default, f"topic name ({key[:-6]})", **ro)
+        pub_qos, sub_qos = declare_qos(self, P)
         self.add_on_set_parameters_callback(self._on_set_parameters)
         if self.get_parameter("use_sim_time").value:
             raise ValueError("plant_node publishes /clock itself: use_sim_time must be false")
@@ -105,15 +107,19 @@ class PlantNode(Node):
         self.command = self.sim.trim_elevator
         self.started = P["mode"] == "realtime"
         self.counters = {"steps": 0, "commands": 0, "ignored_commands": 0,
-                         "rejected_commands": 0}
-        self._pubs = {k: self.create_publisher(Float64, P[f"{k}_topic"], DATA_QOS)
+                         "rejected_commands": 0, "command_deadline_missed": 0,
+                         "command_liveliness_lost": 0}
+        self.command_event = ""       # last DDS event on the command topic, cleared by a command
+        self._pubs = {k: self.create_publisher(Float64, P[f"{k}_topic"], pub_qos)
                       for k in ("mach", "altitude", "pitch_rate")}
-        self._state_pub = self.create_publisher(Float64MultiArray, P["state_topic"], DATA_QOS)
-        self._clock_pub = self.create_publisher(Clock, "/clock", DATA_QOS) \
+        self._state_pub = self.create_publisher(Float64MultiArray, P["state_topic"], pub_qos)
+        self._clock_pub = self.create_publisher(Clock, "/clock", pub_qos) \
             if P["publish_clock"] else None
-        self._sub = self.create_subscription(Float64, P["elevator_cmd_topic"], self._on_cmd,
-                                             DATA_QOS,
-                                             callback_group=MutuallyExclusiveCallbackGroup())
+        self._sub = self.create_subscription(
+            Float64, P["elevator_cmd_topic"], self._on_cmd, sub_qos,
+            callback_group=MutuallyExclusiveCallbackGroup(),
+            event_callbacks=SubscriptionEventCallbacks(deadline=self._on_cmd_deadline,
+                                                       liveliness=self._on_cmd_liveliness))
         self._step_srv = self.create_service(Trigger, "~/step", self._on_step_srv)
         self._start_srv = self.create_service(Trigger, "~/start", self._on_start_srv)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -131,7 +137,8 @@ class PlantNode(Node):
                                f"{self.sim.trim_elevator:.6f} rad")
 
     def _on_set_parameters(self, params):
-        res = check_choices(params, {"model": MODELS, "mode": MODES, "lpv_trim": LPV_TRIMS})
+        res = check_choices(params, {"model": MODELS, "mode": MODES, "lpv_trim": LPV_TRIMS,
+                                     "qos_reliability": RELIABILITIES})
         if res.successful:
             for prm in params:
                 if prm.name in self.p:
@@ -167,10 +174,25 @@ class PlantNode(Node):
         return True
 
     # ------------------------------------------------------------ callbacks
+    def _on_cmd_deadline(self, info):
+        with self._lock:
+            self.counters["command_deadline_missed"] += 1
+            self.command_event = (f"no command within the DDS deadline "
+                                  f"{self.p['qos_deadline_s']} s: holding {self.command}")
+        self.get_logger().warn(self.command_event, throttle_duration_sec=1.0)
+
+    def _on_cmd_liveliness(self, info):
+        if info.alive_count == 0 and info.not_alive_count_change > 0:
+            with self._lock:
+                self.counters["command_liveliness_lost"] += 1
+                self.command_event = f"command publisher liveliness lost: holding {self.command}"
+            self.get_logger().error(self.command_event)
+
     def _on_cmd(self, msg):
         with self._lock:
             value = float(msg.data)
             self.counters["commands"] += 1
+            self.command_event = ""
             if not math.isfinite(value):
                 self.counters["rejected_commands"] += 1
                 self.get_logger().warn(f"rejected non-finite elevator command {value!r}; "
@@ -241,6 +263,9 @@ class PlantNode(Node):
             if self.counters["rejected_commands"]:
                 st.level = DiagnosticStatus.WARN
                 st.message += f", {self.counters['rejected_commands']} rejected commands"
+            if self.command_event:
+                st.level = DiagnosticStatus.WARN
+                st.message += f", {self.command_event}"
             st.values = [kv("mode", self.p["mode"]), kv("started", self.started),
                          kv("sim_time_s", repr(out.t)), kv("mach", repr(out.mach)),
                          kv("altitude_m", repr(out.altitude_m))] + \

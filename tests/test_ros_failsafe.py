@@ -212,7 +212,7 @@ def test_bad_plant_and_pilot_parameters_fail_loudly():
     with pytest.raises(ValueError, match="model must be one of"):
         with LoopHarness(plant={"model": "hl21"}, domain_id=default_domain_id(17)):
             pass
-    with pytest.raises(ValueError, match="profile kind"):
+    with pytest.raises(ValueError, match="profile must be one of"):
         with LoopHarness(pilot={"profile": "sawtooth"}, domain_id=default_domain_id(18)):
             pass
 

@@ -1,0 +1,63 @@
+"""Plant and controller on separate hosts (Linux network namespaces), a 0.5 s link cut.
+
+The plant (with pilot) and the scheduler run in two network namespaces joined
+by the userspace link of :mod:`sim_nodes.hosts` (DDS over UDP only), QoS as
+deployed across hosts (best effort, DDS deadline and liveliness lease). A
+0.5 s cut of the link: the scheduler holds the trim and reports ERROR on
+/diagnostics (with the DDS deadline events), then resumes bumplessly and the
+loop runs again. Skipped only where namespaces cannot be made (the reason
+says why).
+"""
+
+import time
+
+import pytest
+
+from _ros_fixtures import trim_table, write_pi_controller
+from lpv_ros.demo_flight import default_domain_id
+from sim_nodes import hosts
+from sim_nodes.distributed import DistributedLoop, LoopConfig, link_cut_stats, loop_stats
+
+REASON = hosts.unavailable()
+pytestmark = [pytest.mark.ros, pytest.mark.netns,
+              pytest.mark.skipif(REASON is not None, reason=f"no network namespaces: {REASON}")]
+MS = 1_000_000
+
+
+def test_link_cut_holds_trim_then_recovers_bumplessly(tmp_path):
+    ctrl = write_pi_controller(tmp_path / "pi.yaml", trim=trim_table(), kp=0.6, ki=3.0)
+    cfg = LoopConfig(controller_file=str(ctrl), rate_hz=100.0, model="f16_paper_lpv",
+                     profile="step", amplitude=0.05, start_s=0.5, stale_timeout_s=0.2,
+                     deadline_s=0.2, lease_s=0.4, domain_id=default_domain_id(47),
+                     rt_priority=10)
+    with DistributedLoop(cfg, tmp_path / "run", seed=1) as loop:
+        loop.wait_loop(timeout=90.0, n=100)
+        time.sleep(2.0)
+        frames = loop.hosts.stats()["forwarded"]
+        cut = loop.impair(cut=True)
+        time.sleep(0.5)
+        restore = loop.impair(cut=False)
+        time.sleep(3.0)
+        link = loop.hosts.stats()
+        plant, control = loop.events("plant"), loop.events("control")
+        assert not loop.alive(), loop.alive()
+    assert all(rc == 0 for rc in loop.returncodes.values()), loop.returncodes
+    assert frames > 1000 and link["cut"] > 50, link         # the data went over the link
+
+    st = link_cut_stats(control, plant, cut, restore)
+    # hold trim + ERROR during the cut, with the DDS deadline events
+    assert st["error_after_ms"] < 1000.0, st
+    assert "fail-safe: holding trim" in st["error_message"], st
+    assert ("DDS deadline" in st["error_message"]
+            or "liveliness lost" in st["error_message"]), st
+    assert int(st["error_values"]["deadline_missed_pitch_rate"]) >= 1, st
+    assert st["commands_during_cut"] > 0 and st["last_command_in_cut_minus_trim_rad"] == 0.0, st
+    assert st["plant_command_gap_ms"] > 400.0, st           # nothing reached the plant
+    plant_diag = [d for d in plant["d"] if d[2].startswith("plant_node")]
+    assert int(plant_diag[-1][4]["command_deadline_missed"]) >= 1, plant_diag[-1]
+    # recovery: no more ERROR, no step at the resume, the loop answers the plant again
+    assert st["ok_after_restore_ms"] < 2000.0, st
+    assert st["resume_step_rad"] < 2e-3, st                 # rate limit: 10.5 mrad/sample
+    after = loop_stats(plant, restore + 1000 * MS, restore + 2500 * MS)
+    assert after["samples"] > 50 and after["missed_pct"] < 20.0, after
+    assert after["latency_ms_median"] < 50.0, after
