@@ -37,6 +37,8 @@ class LFTFile:
     meta: dict = field(default_factory=dict)
     partition: dict | None = None
     path: str | None = None
+    bounds: dict = field(default_factory=dict)
+    validation: dict | None = None
 
 
 def _plain(value):
@@ -56,7 +58,7 @@ def _plain(value):
     return value
 
 
-def _block_dict(b: Block):
+def _block_dict(b: Block, bound=None):
     d = {"name": b.name, "kind": b.kind}
     if b.kind == "complex_full":
         d["shape"] = list(b.shape)
@@ -64,11 +66,13 @@ def _block_dict(b: Block):
         d["size"] = b.size
     if b.is_scheduling:
         d.update(center=b.center, half_range=b.half_range, units=b.units)
+    if bound is not None:
+        d["bound"] = bound
     return d
 
 
 def lft_to_dict(lft: LFTSystem, kind="model", name="unnamed", trim=None, meta=None,
-                partition=None):
+                partition=None, bounds=None, validation=None):
     """The file's mapping (what :func:`write_lft` dumps)."""
     if kind not in KINDS:
         raise ValueError(f"kind must be one of {KINDS}, got {kind!r}")
@@ -81,12 +85,18 @@ def lft_to_dict(lft: LFTSystem, kind="model", name="unnamed", trim=None, meta=No
         out["time"] = "discrete"
         out["dt"] = float(lft.dt)
     out.update(A=lft.A.tolist(), B=lft.B.tolist(), C=lft.C.tolist(), D=lft.D.tolist())
-    out["blocks"] = [_block_dict(b) for b in lft.blocks]
+    bounds = dict(bounds or {})
+    unknown = sorted(set(bounds) - {b.name for b in lft.uncertainty_blocks})
+    if unknown:
+        raise ValueError(f"bounds given for {unknown}, which are not uncertainty blocks")
+    out["blocks"] = [_block_dict(b, bounds.get(b.name)) for b in lft.blocks]
     out["states"] = list(lft.states)
     out["inputs"] = [{"name": s.name, "units": s.units} for s in lft.inputs]
     out["outputs"] = [{"name": s.name, "units": s.units} for s in lft.outputs]
     if trim is not None:
         out["trim"] = trim
+    if validation is not None:
+        out["validation"] = dict(validation)
     out["meta"] = dict(meta or {})
     if partition is not None:
         out["partition"] = {k: list(partition[k]) for k in PARTITION_KEYS}
@@ -96,7 +106,7 @@ def lft_to_dict(lft: LFTSystem, kind="model", name="unnamed", trim=None, meta=No
 
 
 def write_lft(path, lft: LFTSystem, kind="model", name="unnamed", trim=None, meta=None,
-              partition=None):
+              partition=None, bounds=None, validation=None):
     """Write ``lft`` as an ``lpv-lft/1`` YAML file (parents created).
 
     Parameters
@@ -112,8 +122,15 @@ def write_lft(path, lft: LFTSystem, kind="model", name="unnamed", trim=None, met
         Free-form provenance (gamma, solver, times, command line).
     partition : dict, optional
         Signal roles, required for ``generalized_plant``.
+    bounds : dict, optional
+        Uncertainty block name -> bound on its normalised ``Delta``: a number
+        ``>= 0`` or a weight ``{"num": [...], "den": [...]}`` (continuous
+        transfer function in ``s``; the bound at ``omega`` is ``|W(j omega)|``).
+    validation : dict, optional
+        The rest of the validation hypothesis (noise spec, operating point;
+        docs/file_format.md).
     """
-    data = lft_to_dict(lft, kind, name, trim, meta, partition)
+    data = lft_to_dict(lft, kind, name, trim, meta, partition, bounds, validation)
     # validate what we write with the same checks as on read
     _from_dict(data, str(path))
     path = Path(path)
@@ -219,6 +236,8 @@ def _read_block(chk, d, i):
         chk.fail(f"{where}.size", f"must be in 1..{MAX_DIMENSION}, got {size}")
     if kind != "scheduling":
         return Block(name, kind, size=size)
+    if "bound" in d:
+        chk.fail(f"{where}.bound", "only uncertainty blocks carry a bound")
     center = chk.number(chk.get(d, "center", (int, float), f"{where}.center"), f"{where}.center")
     half = chk.number(chk.get(d, "half_range", (int, float), f"{where}.half_range"),
                       f"{where}.half_range")
@@ -226,6 +245,70 @@ def _read_block(chk, d, i):
         chk.fail(f"{where}.half_range", f"must be > 0, got {half}")
     units = chk.get(d, "units", str, f"{where}.units")
     return Block.scheduling(name, center, half, units, size)
+
+
+def _read_bound(chk, value, where):
+    """A block bound: number >= 0, or {num, den} of a stable continuous transfer function."""
+    if isinstance(value, (int, float)) and not isinstance(value, bool):
+        v = chk.number(value, where)
+        if v < 0:
+            chk.fail(where, f"must be >= 0, got {v}")
+        return v
+    if not isinstance(value, dict):
+        chk.fail(where, f"expected a number or a mapping {{num, den}}, got {_short(value)}")
+    extra = sorted(set(value) - {"num", "den"})
+    if extra:
+        chk.fail(where, f"unknown keys {extra} (expected num, den)")
+    poly = {}
+    for key in ("num", "den"):
+        c = chk.get(value, key, list, f"{where}.{key}")
+        if not c:
+            chk.fail(f"{where}.{key}", "must be a non-empty list of numbers")
+        poly[key] = [chk.number(x, f"{where}.{key}") for x in c]
+    num, den = poly["num"], poly["den"]
+    if den[0] == 0:
+        chk.fail(f"{where}.den", "leading coefficient must be non-zero")
+    if len(num) > len(den):
+        chk.fail(where, f"improper weight: num degree {len(num) - 1} > den degree {len(den) - 1}")
+    roots = np.roots(den)
+    if roots.size and np.max(roots.real) >= 0:
+        chk.fail(f"{where}.den", f"poles must lie in the open left half plane, got "
+                                 f"{np.round(roots, 6).tolist()}")
+    return {"num": num, "den": den}
+
+
+def _read_validation(chk, val, outputs):
+    """The optional ``validation`` section (noise spec, operating point and tolerance)."""
+    if not isinstance(val, dict):
+        chk.fail("validation", f"expected a mapping, got {_short(val)}")
+    known = ("noise_std", "operating_point", "operating_tolerance")
+    extra = sorted(set(val) - set(known))
+    if extra:
+        chk.fail("validation", f"unknown keys {extra} (known: {', '.join(known)})")
+    out = {}
+    names = [s.name for s in outputs]
+    for key in known:
+        if key not in val:
+            continue
+        m = val[key]
+        if not isinstance(m, dict) or not m:
+            chk.fail(f"validation.{key}", f"expected a non-empty mapping, got {_short(m)}")
+        out[key] = {}
+        for k, v in m.items():
+            x = chk.number(v, f"validation.{key}.{k}")
+            if key == "noise_std" and k not in names:
+                chk.fail(f"validation.{key}.{k}", f"not a model output (outputs: {names})")
+            if key != "operating_point" and not x > 0:
+                chk.fail(f"validation.{key}.{k}", f"must be > 0, got {x}")
+            out[key][str(k)] = x
+    if "operating_tolerance" in out:
+        point = out.get("operating_point")
+        if point is None:
+            chk.fail("validation.operating_tolerance", "given without validation.operating_point")
+        if set(out["operating_tolerance"]) != set(point):
+            chk.fail("validation.operating_tolerance", f"keys {sorted(out['operating_tolerance'])} "
+                                                       f"differ from operating_point {sorted(point)}")
+    return out
 
 
 def _read_signals(chk, data, key):
@@ -293,6 +376,8 @@ def _from_dict(data, path) -> LFTFile:
         chk.fail("time", f"expected 'continuous' or 'discrete', got {time!r}")
     raw_blocks = chk.get(data, "blocks", list)
     blocks = [_read_block(chk, b, i) for i, b in enumerate(raw_blocks)]
+    bounds = {b.name: _read_bound(chk, raw_blocks[i]["bound"], f"blocks[{i}].bound")
+              for i, b in enumerate(blocks) if "bound" in raw_blocks[i]}
     names = [b.name for b in blocks]
     if len(set(names)) != len(names):
         chk.fail("blocks", f"block names must be unique, got {names}")
@@ -325,7 +410,10 @@ def _from_dict(data, path) -> LFTFile:
         chk.fail("partition", "missing (required for kind generalized_plant)")
     if partition is not None:
         partition = _read_partition(chk, partition, inputs, outputs)
-    return LFTFile(lft, kind, name, trim, meta, partition, path)
+    validation = data.get("validation")
+    if validation is not None:
+        validation = _read_validation(chk, validation, outputs)
+    return LFTFile(lft, kind, name, trim, meta, partition, path, bounds, validation)
 
 
 def _read_partition(chk, partition, inputs, outputs):

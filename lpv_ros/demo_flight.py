@@ -357,15 +357,17 @@ def plot_closed_loop(arr, t, hq, path, info):
 def record_validation_flight(controller_file, out_dir, validation_model, *, model="f16",
                              mach=0.6, altitude_m=4572.0, rate_hz=100.0, amplitude=0.02,
                              frequencies_hz=tuple(0.2 * k for k in range(1, 26)),
-                             period_s=5.0, duration_s=40.0, delta_bound=0.2, noise_std=2e-4,
+                             period_s=5.0, duration_s=40.0, noise_std=2e-4,
                              seed=3, storage="mcap"):
     """Multisine flight over DDS with the live validator, recorded to a rosbag2 directory.
 
     plant_node, pilot_node (periodic multisine), scheduler_node and
-    validator_node (``validation_model``) run in lockstep; the recorder's
-    samples of ``/flight/mach``, ``/flight/altitude``, ``/flight/pitch_rate``
-    and ``/control/elevator_cmd`` (what travelled over DDS) are written to
-    ``out_dir/flight_bag`` stamped with the simulation time.
+    validator_node (``validation_model``, which states its own uncertainty
+    bound) run in lockstep; the recorder's samples of ``/flight/mach``,
+    ``/flight/altitude``, ``/flight/pitch_rate`` and ``/control/elevator_cmd``
+    (what travelled over DDS) are written to ``out_dir/flight_bag`` stamped
+    with the simulation time, with the pilot's excitation message
+    (``/pilot/excitation``: period, lines, amplitude).
 
     Returns
     -------
@@ -375,9 +377,10 @@ def record_validation_flight(controller_file, out_dir, validation_model, *, mode
     """
     from rclpy.parameter import Parameter
 
-    from lpv_design.validation.data import write_bag
+    from lpv_design.validation.data import write_flight_bag
     from lpv_ros.offline import ensure_trim_schedule
     from lpv_ros.validator_node import ValidatorNode
+    from sim_nodes.profiles import make_profile
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -394,8 +397,7 @@ def record_validation_flight(controller_file, out_dir, validation_model, *, mode
         pilot_extra={"frequencies_hz": [float(f) for f in frequencies_hz]})
     vparams = {"model_file": str(validation_model), "use_sim_time": True,
                "window_s": duration_s - 2 * period_s, "period_s": float(period_s),
-               "evaluate_every_s": float(period_s), "delta_bound": float(delta_bound),
-               "mach_tol": 0.02, "altitude_tol": 200.0}
+               "evaluate_every_s": float(period_s)}
 
     def factory(ctx):
         return ValidatorNode("validator", context=ctx, parameter_overrides=[
@@ -421,9 +423,9 @@ def record_validation_flight(controller_file, out_dir, validation_model, *, mode
         live = verdict(h.rec) or verdict(h.rec, final=True)
         arr = h.rec.arrays(n)
     t = np.arange(n) / rate_hz
-    write_bag(bag, {"mach": (t, arr["mach"]), "altitude": (t, arr["altitude"]),
-                    "pitch_rate": (t, arr["q"]), "elevator_cmd": (t, arr["elevator"])},
-              storage=storage)
+    excitation = make_profile("multisine", amplitude, 0.0, 1e6, frequencies_hz).excitation()
+    write_flight_bag(bag, t, arr["mach"], arr["altitude"], arr["q"], arr["elevator"],
+                     excitation=excitation, storage=storage)
     return {"bag": str(bag), "samples": int(n), "validator": live,
             "wall_time_s": round(time.perf_counter() - t_wall, 3),
             "excitation": {"amplitude_rad_s": amplitude, "period_s": period_s,

@@ -65,6 +65,28 @@ def simulate_closed_loop(runtime: ControllerRuntime, plant_config: PlantConfig, 
                             theta=np.array(cols[8], float))
 
 
+def record_flight(path, runtime: ControllerRuntime, plant_config: PlantConfig, profile, n,
+                  storage="mcap"):
+    """Fly :func:`simulate_closed_loop` and record it as the demo records its flight.
+
+    The bag holds the flight topics and, for a periodic multisine profile,
+    the pilot's excitation message (:func:`lpv_design.validation.data.
+    write_flight_bag`, the writer :func:`lpv_ros.demo_flight.record_validation_flight`
+    uses for the DDS flight).
+
+    Returns
+    -------
+    ClosedLoopRecord
+    """
+    from lpv_design.validation.data import write_flight_bag
+
+    rec = simulate_closed_loop(runtime, plant_config, profile, n)
+    exc = profile.excitation() if hasattr(profile, "excitation") else None
+    write_flight_bag(path, rec.t, rec.mach, rec.altitude_m, rec.q, rec.elevator_cmd,
+                     excitation=exc, storage=storage)
+    return rec
+
+
 def ensure_trim_schedule(controller_file, out_dir, xcg=0.30):
     """The controller file with a trim schedule: itself when it has one, else a copy with the
     nonlinear F-16 trim table (:func:`sim_nodes.plant_sim.f16_trim_schedule`) added.

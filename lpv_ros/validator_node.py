@@ -1,8 +1,13 @@
 """``validator_node``: live data-based model (in)validation (thin shell over
 :class:`lpv_design.validation.live.LiveValidator`).
 
-Subscribes ``/flight/mach``, ``/flight/altitude``, ``/flight/pitch_rate`` and
-``/control/elevator_cmd`` (std_msgs/Float64; names are parameters), keeps a
+The hypothesis is the model file's: its uncertainty blocks' ``bound`` (or
+``weights_file``), its noise spec or the model-free estimate, a frozen
+model's operating point; a model file without a bound stops the node at
+start-up with the reason. Subscribes ``/flight/mach``, ``/flight/altitude``,
+``/flight/pitch_rate`` and ``/control/elevator_cmd`` (std_msgs/Float64;
+names are parameters) and the pilot's ``/pilot/excitation`` (period and
+lines of the multisine, used instead of ``period_s`` once received), keeps a
 sliding window of ``window_s`` (samples paired by arrival order, sample
 ``k`` at ``k dt``: one command per measurement as in lockstep), and every
 ``evaluate_every_s`` (node clock; sim time with ``use_sim_time``) hands a
@@ -32,12 +37,14 @@ from pathlib import Path
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
-from std_msgs.msg import Float64
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_msgs.msg import Float64, String
 
 from lpv_design.errors import LPVError
 from lpv_ros.ros_common import DATA_QOS, check_choices, declare, kv, run_node
 
-STRUCTURES = ("full", "structured")
+STRUCTURES = ("auto", "full", "structured")
+NOISE_SOURCES = ("auto", "spec", "data")
 RECORD = ("never", "always", "on_error")
 _LEVEL = {"OK": DiagnosticStatus.OK, "WARN": DiagnosticStatus.WARN,
           "ERROR": DiagnosticStatus.ERROR, "STALE": DiagnosticStatus.STALE}
@@ -52,8 +59,8 @@ class ValidatorNode(Node):
         ro = dict(read_only=True)
         P["model_file"] = declare(self, "model_file", "", "lpv-lft/1 plant with uncertainty "
                                   "blocks (scheduling blocks frozen at the window means)", **ro)
-        P["weights_file"] = declare(self, "weights_file", "", "lpv-weights/1 file (empty: "
-                                    "delta_bound / noise_gain)", **ro)
+        P["weights_file"] = declare(self, "weights_file", "", "lpv-weights/1 file (empty: the "
+                                    "model file's block bounds)", **ro)
         P["model_output"] = declare(self, "model_output", "", "model output compared with the "
                                     "pitch rate (empty: the only one)", **ro)
         for role, topic in (("mach", "/flight/mach"), ("altitude", "/flight/altitude"),
@@ -63,32 +70,39 @@ class ValidatorNode(Node):
                                          "(std_msgs/Float64)", **ro)
         P["gamma_topic"] = declare(self, "gamma_topic", "/validation/gamma",
                                    "gamma_max output topic", **ro)
+        P["excitation_topic"] = declare(self, "excitation_topic", "/pilot/excitation",
+                                        "pilot's lpv-excitation/1 message (std_msgs/String)",
+                                        **ro)
         P["dt"] = declare(self, "dt", 0.01, "sample time of the flight topics, s",
                           float_range=(1e-4, 10.0), **ro)
         P["window_s"] = declare(self, "window_s", 30.0, "sliding window, s",
                                 float_range=(0.1, 3600.0), **ro)
-        P["period_s"] = declare(self, "period_s", 5.0, "excitation (multisine) period, s; 0 = "
-                                "detect", float_range=(0.0, 600.0), **ro)
+        P["period_s"] = declare(self, "period_s", 5.0, "excitation (multisine) period until an "
+                                "excitation message arrives, s; 0 = detect",
+                                float_range=(0.0, 600.0), **ro)
         P["transient_periods"] = declare(self, "transient_periods", 1, "leading periods of the "
                                          "window discarded", int_range=(0, 100), **ro)
         P["evaluate_every_s"] = declare(self, "evaluate_every_s", 5.0, "evaluation interval "
                                         "(node clock), s", float_range=(0.01, 3600.0), **ro)
-        P["mach_tol"] = declare(self, "mach_tol", 0.01, "steadiness: max |Mach - mean|",
+        P["mach_tol"] = declare(self, "mach_tol", 0.0, "steadiness: max |Mach - mean| (or - "
+                                "operating point); 0 = the model file's tolerance, else 0.01",
                                 float_range=(0.0, 1.0))
-        P["altitude_tol"] = declare(self, "altitude_tol", 30.0, "steadiness: max |h - mean|, m",
+        P["altitude_tol"] = declare(self, "altitude_tol", 0.0, "steadiness: max |h - mean| (or "
+                                    "- operating point), m; 0 = the model file's, else 30",
                                     float_range=(0.0, 1e5))
         P["min_input_rms"] = declare(self, "min_input_rms", 1e-4, "excitation: min RMS of the "
                                      "command deviation, rad", float_range=(0.0, 1.0))
         P["min_frequencies"] = declare(self, "min_frequencies", 5, "excitation: min excited "
                                        "bins", int_range=(1, 100000))
-        P["delta_bound"] = declare(self, "delta_bound", 1.0, "|W_Delta| without weights file",
-                                   float_range=(0.0, 1e6))
-        P["noise_gain"] = declare(self, "noise_gain", 1.0, "noise bound gain without weights "
-                                  "file", float_range=(1e-6, 1e6))
+        P["noise_source"] = declare(self, "noise_source", "auto", "noise bound: sensor spec "
+                                    "(model/weights file), model-free from the data, or auto",
+                                    choices=NOISE_SOURCES)
+        P["noise_gain"] = declare(self, "noise_gain", 1.0, "noise bound gain",
+                                  float_range=(1e-6, 1e6))
         P["alpha"] = declare(self, "alpha", 1e-3, "noise coverage false-alarm probability",
                              float_range=(1e-12, 0.5))
-        P["structure"] = declare(self, "structure", "full", "uncertainty structure",
-                                 choices=STRUCTURES)
+        P["structure"] = declare(self, "structure", "auto", "uncertainty structure (auto: "
+                                 "real blocks tested as real)", choices=STRUCTURES)
         P["warn_level"] = declare(self, "warn_level", 0.9, "WARN when gamma_max exceeds this",
                                   float_range=(1e-3, 1.0))
         P["record_dir"] = declare(self, "record_dir", "", "directory for window bags (empty: "
@@ -102,11 +116,8 @@ class ValidatorNode(Node):
 
         if not P["model_file"]:
             raise LPVError("validator_node: parameter model_file is required")
-        self.model = read_lft(P["model_file"]).lft
-        self.weights = None
-        if P["weights_file"]:
-            from lpv_design.validation.weights import read_weights
-            self.weights = read_weights(P["weights_file"])
+        self.model_file = read_lft(P["model_file"])
+        self.excitation = None            # the pilot's, once received
         self.window = SampleWindow(int(round(P["window_s"] / P["dt"])))
         self._validator()                 # fail early on a bad model/config
         self.counters = {"evaluations": 0, "skipped": 0, "recorded": 0}
@@ -119,6 +130,10 @@ class ValidatorNode(Node):
             self.create_subscription(Float64, P[f"{role}_topic"],
                                      lambda m, r=role: self.window.add(r, m.data), DATA_QOS,
                                      callback_group=group)
+        latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                             durability=DurabilityPolicy.TRANSIENT_LOCAL)
+        self.create_subscription(String, P["excitation_topic"], self._on_excitation, latched,
+                                 callback_group=group)
         self._gamma_pub = self.create_publisher(Float64, P["gamma_topic"], 10)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
         self._eval_timer = self.create_timer(P["evaluate_every_s"], self._on_evaluate)
@@ -131,15 +146,27 @@ class ValidatorNode(Node):
 
         P = self.p
         cfg = LiveConfig(window_s=P["window_s"], dt=P["dt"], period_s=P["period_s"],
-                         n_transient=P["transient_periods"], mach_tol=P["mach_tol"],
-                         altitude_tol=P["altitude_tol"], min_input_rms=P["min_input_rms"],
-                         min_frequencies=P["min_frequencies"], delta_bound=P["delta_bound"],
-                         noise_gain=P["noise_gain"], alpha=P["alpha"],
-                         structure=P["structure"], warn_level=P["warn_level"])
-        return LiveValidator(self.model, cfg, self.weights, P["model_output"] or None)
+                         n_transient=P["transient_periods"], mach_tol=P["mach_tol"] or None,
+                         altitude_tol=P["altitude_tol"] or None,
+                         min_input_rms=P["min_input_rms"], min_frequencies=P["min_frequencies"],
+                         noise_source=P["noise_source"], noise_gain=P["noise_gain"],
+                         alpha=P["alpha"], structure=P["structure"],
+                         warn_level=P["warn_level"])
+        return LiveValidator(self.model_file, cfg, P["weights_file"] or None,
+                             P["model_output"] or None)
+
+    def _on_excitation(self, msg):
+        from lpv_design.errors import DataError
+        from lpv_design.validation.excitation import from_json
+
+        try:
+            self.excitation = from_json(msg.data, self.p["excitation_topic"])
+        except DataError as exc:
+            self.get_logger().warn(f"ignoring excitation message: {exc}")
 
     def _on_set_parameters(self, params):
-        res = check_choices(params, {"structure": STRUCTURES, "record": RECORD})
+        res = check_choices(params, {"structure": STRUCTURES, "record": RECORD,
+                                     "noise_source": NOISE_SOURCES})
         if res.successful:
             for prm in params:
                 if prm.name in self.p:
@@ -154,7 +181,7 @@ class ValidatorNode(Node):
                 return
             snap = self.window.snapshot(self.p["dt"])
             validator = self._validator()
-            self._pending = self._pool.submit(validator.evaluate, snap)
+            self._pending = self._pool.submit(validator.evaluate, snap, self.excitation)
 
     def _on_poll(self):
         with self._lock:
@@ -219,7 +246,10 @@ class ValidatorNode(Node):
                      kv("samples", min(self.window.counts().values())),
                      kv("evaluations", self.counters["evaluations"]),
                      kv("skipped", self.counters["skipped"]),
-                     kv("model_file", self.p["model_file"])]
+                     kv("model_file", self.p["model_file"]),
+                     kv("excitation", "none received" if self.excitation is None else
+                        f"{self.excitation.period_s:g} s, "
+                        f"{len(self.excitation.frequencies_hz)} lines")]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()
         arr.status = [st]

@@ -11,3 +11,4 @@ pilot_node:
     mode: "timer"                   # timer | clock (one command per /clock message)
     rate_hz: 100.0
     topic: "/pilot/pitch_rate_cmd"
+    excitation_topic: "/pilot/excitation"   # periodic multisine described here (JSON, latched)

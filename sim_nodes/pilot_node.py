@@ -6,6 +6,12 @@ The profile math is :mod:`sim_nodes.profiles` (ROS-free). Modes:
            tick (sim time when ``use_sim_time`` is true).
 ``clock``  publish once per ``/clock`` message with ``t`` = that clock time
            (lockstep simulation: one command per plant sample, deterministic).
+
+A periodic multisine is also described on ``excitation_topic``
+(``/pilot/excitation``, std_msgs/String, one ``lpv-excitation/1`` JSON object,
+transient-local so late subscribers and bag recorders get it), published
+when the profile starts: period, frequencies and amplitude travel with a
+recorded flight (docs/validation.md).
 """
 
 from __future__ import annotations
@@ -13,8 +19,9 @@ from __future__ import annotations
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
-from std_msgs.msg import Float64
+from std_msgs.msg import Float64, String
 
 from lpv_ros.ros_common import (RELIABILITIES, check_choices, declare, declare_qos, kv,
                                 run_node, time_to_ns)
@@ -46,6 +53,9 @@ class PilotNode(Node):
         P["rate_hz"] = declare(self, "rate_hz", 100.0, "timer mode publish rate, Hz",
                                float_range=(0.1, 10000.0), **ro)
         P["topic"] = declare(self, "topic", "/pilot/pitch_rate_cmd", "output topic", **ro)
+        P["excitation_topic"] = declare(self, "excitation_topic", "/pilot/excitation",
+                                        "lpv-excitation/1 description of a periodic multisine "
+                                        "(std_msgs/String JSON, transient local)", **ro)
         pub_qos, sub_qos = declare_qos(self, P)
         self.add_on_set_parameters_callback(
             lambda params: check_choices(params, {"profile": KINDS, "mode": MODES,
@@ -55,6 +65,12 @@ class PilotNode(Node):
         self.published = 0
         self._t0 = None
         self._pub = self.create_publisher(Float64, P["topic"], pub_qos)
+        self.excitation = self.profile.excitation(P["topic"])
+        self._exc_pub, self.excitation_sent = None, False
+        if self.excitation is not None:
+            latched = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                                 durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self._exc_pub = self.create_publisher(String, P["excitation_topic"], latched)
         if P["mode"] == "clock":
             self._sub = self.create_subscription(Clock, "/clock", self._on_clock, sub_qos,
                                                  callback_group=MutuallyExclusiveCallbackGroup())
@@ -64,6 +80,10 @@ class PilotNode(Node):
         self._diag_timer = self.create_timer(1.0, self.publish_diagnostics)
 
     def _publish(self, t):
+        if self._exc_pub is not None and not self.excitation_sent and \
+                t >= self.excitation.start_s:
+            self._exc_pub.publish(String(data=self.excitation.to_json()))
+            self.excitation_sent = True          # once, when the excitation starts
         self._pub.publish(Float64(data=float(self.profile(t))))
         self.published += 1
         self.last_t = t

@@ -95,6 +95,23 @@ class Profile:
         return a * sum(math.sin(2.0 * math.pi * f * tau - math.pi * i * (i - 1) / n)
                        for i, f in enumerate(self.frequencies_hz, start=1)) / math.sqrt(n)
 
+    def excitation(self, signal="/pilot/pitch_rate_cmd"):
+        """The ``lpv-excitation/1`` description of a periodic multisine, else ``None``.
+
+        Periodic when the frequencies have a common period
+        (:func:`lpv_design.validation.excitation.common_period`); ``signal``
+        names the topic the profile is published on.
+        """
+        from lpv_design.validation.excitation import Excitation, common_period
+
+        if self.kind != "multisine":
+            return None
+        T = common_period(self.frequencies_hz)
+        if T is None:
+            return None
+        return Excitation(signal, self.amplitude, self.start_s, self.width_s,
+                          tuple(self.frequencies_hz), T)
+
     def sample(self, times):
         """Vectorised convenience: ``[self(t) for t in times]`` as an array."""
         return np.array([self(t) for t in np.asarray(times, dtype=float)])

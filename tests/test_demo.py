@@ -40,6 +40,36 @@ def test_demo_products_and_numbers(demo):
     assert len(val["frequencies"]) == len(val["gamma"]) > 10
 
 
+def test_readme_validation_command_on_the_demo_bag(demo, tmp_path):
+    """README: `lpv-design validate --model validation_model.yaml --bag flight_bag --json` on the
+    demo's own recording, no other flag: the hypothesis (design weight W_u on the input
+    uncertainty, operating point) is in the model file, the excitation in the bag. The
+    design model passes; models with another control power or an extra delay do not."""
+    from lpv_design.io import read_lft, write_lft
+    from lpv_design.validation.cases import with_input_change
+    from lpv_ros.validation_flights import validate
+
+    out, _ = demo
+    proc = subprocess.run([sys.executable, "-m", "lpv_design.cli", "validate", "--model",
+                           "validation_model.yaml", "--bag", "flight_bag", "--json"],
+                          cwd=out, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    res = json.loads(proc.stdout)
+    print(f"demo bag: gamma_max {res['gamma_max']:.4f} at {res['worst_frequency']:.3g} rad/s")
+    assert res["invalidated"] is False
+    assert res["excitation"]["source"] == "bag" and res["n_frequencies"] == 25
+    assert res["delta_bound"] == {"input_unc": {"num": [0.5, 2.0], "den": [1.0, 20.0]}}
+    assert res["noise_source"] == "data" and len(res["noise_bound"]) == 25
+    assert abs(res["flight_condition"]["mach"]["mean"] - 0.6) < 0.02
+    mf = read_lft(out / "validation_model.yaml")
+    for k, delay in ((10.0, 0), (3.0, 0), (1.5, 0), (0.5, 0), (-1.0, 0), (1.0, 5)):
+        path = write_lft(tmp_path / f"w{k}_{delay}.yaml", with_input_change(mf.lft, k, delay),
+                         kind="plant", name="wrong", bounds=mf.bounds, validation=mf.validation)
+        wrong = validate(path, out / "flight_bag")
+        print(f"effectiveness x {k}, delay {10 * delay} ms: gamma_max {wrong['gamma_max']:.3f}")
+        assert wrong["invalidated"] is True, (k, delay, wrong["gamma_max"])
+
+
 def test_demo_full_envelope_bank(demo):
     """The quick demo's 2x1 bank covers the full 5x5 grid with mu < 1 and flies over DDS."""
     out, res = demo

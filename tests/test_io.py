@@ -6,7 +6,7 @@ import yaml
 
 from lpv_design.errors import ModelFileError
 from lpv_design.io import read_lft, write_lft
-from lpv_design.lft import Block, LFTSystem
+from lpv_design.lft import Block, LFTSystem, Signal
 from lpv_design.problems.f16_pitch import paper_lpv_model
 
 
@@ -137,3 +137,37 @@ def test_uncertainty_blocks_round_trip(tmp_path):
     assert [(b.kind, b.n_in, b.n_out) for b in back.blocks] == [("complex_full", 1, 2),
                                                                   ("real_scalar", 2, 2)]
     assert np.array_equal(back.D, D)
+
+
+def test_validation_hypothesis_round_trip_and_errors(tmp_path):
+    """Block bounds (number or weight) and the validation section survive a round trip;
+    every malformed entry names its field."""
+    blocks = [Block.uncertainty("du", "complex_scalar"), Block.uncertainty("dr", "real_scalar")]
+    D = np.zeros((3, 3))
+    lft = LFTSystem(np.zeros((0, 0)), np.zeros((0, 3)), np.zeros((3, 0)), D, blocks,
+                    [Signal("u", "rad")], [Signal("q", "rad/s")])
+    bounds = {"du": {"num": [0.5, 2.0], "den": [1.0, 20.0]}, "dr": 0.2}
+    val = {"noise_std": {"q": 2e-4}, "operating_point": {"mach": 0.6, "altitude": 4572.0},
+           "operating_tolerance": {"mach": 0.02, "altitude": 200.0}}
+    path = write_lft(tmp_path / "h.yaml", lft, kind="plant", bounds=bounds, validation=val)
+    back = read_lft(path)
+    assert back.bounds == bounds and back.validation == val
+    assert read_lft(write_lft(tmp_path / "n.yaml", lft)).bounds == {}
+    bad = [
+        (lambda d: d["blocks"][1].__setitem__("bound", -0.1), r"blocks\[1\]\.bound.*>= 0"),
+        (lambda d: d["blocks"][0]["bound"].__setitem__("den", [1.0, -20.0]),
+         r"blocks\[0\]\.bound\.den.*left half plane"),
+        (lambda d: d["blocks"][0]["bound"].__setitem__("num", [1.0, 0.0, 0.0]), "improper"),
+        (lambda d: d["blocks"][0].__setitem__("bound", "big"), r"blocks\[0\]\.bound"),
+        (lambda d: d["validation"]["noise_std"].__setitem__("alpha", 1e-4),
+         r"validation\.noise_std\.alpha.*not a model output"),
+        (lambda d: d["validation"]["operating_tolerance"].pop("mach"),
+         r"validation\.operating_tolerance.*differ"),
+        (lambda d: d["validation"].__setitem__("colour", 1), r"validation.*unknown keys"),
+        (lambda d: d["validation"]["noise_std"].__setitem__("q", 0.0), r"noise_std\.q.*> 0"),
+    ]
+    for mutate, pattern in bad:
+        with pytest.raises(ModelFileError, match=pattern):
+            read_lft(_mutated(path, tmp_path, mutate))
+    with pytest.raises(ValueError, match="not uncertainty blocks"):
+        write_lft(tmp_path / "x.yaml", lft, bounds={"mach": 0.1})

@@ -105,3 +105,51 @@ def test_non_finite_and_non_monotonic(tmp_path):
         D._check_signal("x", "/y", *raw.signals["y"])
     with pytest.raises(DataError, match="not a rosbag2 directory"):
         D.read_bag(tmp_path)
+
+
+def test_excitation_travels_with_the_bag(tmp_path):
+    from lpv_design.validation import excitation as X
+    from sim_nodes.profiles import make_profile
+
+    freqs = tuple(0.2 * k for k in range(1, 26))
+    exc = make_profile("multisine", 0.02, 1.5, 1e6, freqs).excitation()
+    assert exc.period_s == pytest.approx(5.0) and exc.signal == "/pilot/pitch_rate_cmd"
+    assert make_profile("step", 0.1).excitation() is None
+    assert make_profile("multisine", 0.1, 0.0, 10.0, (0.2, 0.2 * 2 ** 0.5)).excitation() is None
+    N, bins = exc.lines(0.01)
+    assert N == 500 and bins.tolist() == list(range(1, 26))
+    sig = _signals(400)
+    D.write_bag(tmp_path / "bag", sig, t_origin_ns=T0, excitation=(exc, 1.5))
+    got, stamp = D.read_excitation(tmp_path / "bag")
+    assert got == exc and stamp == T0 + 1_500_000_000
+    D.write_bag(tmp_path / "plain", sig)
+    assert D.read_excitation(tmp_path / "plain") is None
+    assert D.load(tmp_path / "bag").n == 400          # the extra topic does not disturb reading
+    # malformed messages name the field
+    for patch, field in (({"format": "x"}, "format"), ({"period_s": -1.0}, "period_s"),
+                         ({"frequencies_hz": [0.3]}, "frequencies_hz"),
+                         ({"kind": "chirp"}, "kind")):
+        with pytest.raises(DataError, match=field):
+            X.from_dict({**exc.to_dict(), **patch}, "test")
+    with pytest.raises(DataError, match="not valid JSON"):
+        X.from_json("{", "test")
+    with pytest.raises(DataError, match="Nyquist"):
+        exc.lines(0.1)
+    with pytest.raises(DataError, match="whole number"):
+        exc.lines(0.003)
+    assert X.common_period([0.5, 0.75]) == pytest.approx(4.0)
+
+
+def test_period_detection_tolerates_closed_loop_and_says_what_it_found():
+    from lpv_design.validation.frequency import multisine
+    from lpv_design.validation.offline import detect_period
+
+    rng = np.random.default_rng(1)
+    x = multisine(500, 0.01, np.arange(1, 26), 1.0, n_periods=8)
+    # the fed-back, non-periodic part of a closed-loop command: correlation ~0.98 (< 0.995)
+    u = x + 0.12 * np.convolve(rng.standard_normal(x.size), np.ones(5) / 5, "same")
+    c = np.corrcoef(u[:-500], u[500:])[0, 1]
+    assert 0.95 < c < 0.995
+    assert detect_period(u, 0.01) == 500
+    with pytest.raises(DataError, match=r"best correlations .* at lag \d+ \(.* s\)"):
+        detect_period(rng.standard_normal(3000), 0.01)

@@ -203,3 +203,127 @@ def test_property_closed_form_and_monotone(G, U, Y, wd, ww):
     assert g2 <= g * (1 + 1e-9)
     g3 = F.gamma_full_block(_forms_siso(arr[0], 3 * arr[1], 3 * arr[2], wd, 3 * ww)).gamma[0]
     assert g3 == pytest.approx(g, rel=1e-6)
+
+
+def _forms_real(G, U, Y, wd, ww):
+    f = _forms_siso(G, U, Y, wd, ww)
+    return F._Forms(f.Lxi, f.Leta, f.Lw, (F.BlockSpec("d", "real_scalar", 1, 1),))
+
+
+def test_full_block_exact_where_the_multiplier_optimum_is_extreme():
+    # issue 15: the golden-section search was fixed to logit(s) in [-25, 25] on unscaled forms;
+    # with small data (rad) and a small noise bound the optimal multiplier lies outside and the
+    # certified level came out low. Check against the closed form over data scales 1..1e-4,
+    # Delta bounds 0.2..5 and noise bounds 1e-3..1e-8.
+    rng = np.random.default_rng(7)
+    nf = 40
+    G = rng.standard_normal(nf) + 1j * rng.standard_normal(nf)
+    U0 = rng.standard_normal(nf) + 1j * rng.standard_normal(nf)
+    old_worst = 1.0
+    for scale in (1.0, 1e-2, 1e-4):
+        U = scale * U0
+        for wd in (0.2, 1.0, 5.0):
+            for ww in (1e-3, 1e-6, 1e-8):
+                Y = G * U * (1.2 + 0.1j) + 0.3 * ww * (rng.standard_normal(nf)
+                                                       + 1j * rng.standard_normal(nf))
+                forms = _forms_siso(G, U, Y, wd, ww)
+                res = F.gamma_full_block(forms)
+                closed = np.abs(Y - G * U) / (np.abs(G) * wd * np.abs(U) + ww)
+                # squared forms: double precision limits the agreement once the noise bound
+                # is below 1e-7 of the data (2e-4 at 1e-8, still below the verdict tol 1e-3)
+                rtol = 1e-6 if ww / scale >= 1e-6 else 3e-4
+                np.testing.assert_allclose(res.gamma, closed, rtol=rtol,
+                                           err_msg=f"scale {scale} wd {wd} ww {ww}")
+                assert np.all(res.gamma_upper <= closed * (1 + max(rtol, 1e-5)))
+                if scale == 1e-4 and ww == 1e-8:
+                    # the old search on the same forms: best level over its bracket
+                    Xi, H, W = (F._gram(L) for L in (forms.Lxi, forms.Leta, forms.Lw))
+                    E = np.zeros_like(Xi)
+                    E[:, -1, -1] = 1.0
+                    best = np.full(nf, -np.inf)
+                    for r in np.linspace(-25, 25, 501):
+                        t = 1 / (1 + np.exp(-r))
+                        best = np.maximum(best, F._pencil_level(t * Xi + (1 - t) * W,
+                                                                t * H + (1 - t) * E)[0])
+                    old_worst = min(old_worst, float(np.min(np.sqrt(np.maximum(best, 0))
+                                                            / closed)))
+    assert old_worst < 0.95, old_worst          # the old bracket could not reach the optimum
+
+
+def test_real_scalar_closed_form_against_brute_force():
+    # one real scalar outside the loop: gamma = min over REAL d of max(|d|, |eps + c d|)
+    rng = np.random.default_rng(3)
+    nf = 30
+    G = rng.standard_normal(nf) + 1j * rng.standard_normal(nf)
+    U = rng.standard_normal(nf) + 1j * rng.standard_normal(nf)
+    Y = G * U * (1 + 0.3 * rng.standard_normal(nf) * np.exp(1j * rng.uniform(-1, 1, nf)))
+    for wd, ww in ((0.2, 0.05), (1.0, 1e-4), (0.05, 2.0), (0.0, 0.3)):
+        forms = _forms_real(G, U, Y, wd, ww)
+        assert F.real_scalar_closed_form(forms)
+        res = F.gamma_real_scalar(forms)
+        d = np.linspace(-40, 40, 400001)
+        for i in range(0, nf, 3):
+            r = Y[i] - G[i] * U[i] * (1 + wd * d)
+            brute = np.min(np.maximum(np.abs(d), np.abs(r) / ww))
+            assert res.gamma[i] <= brute * (1 + 1e-9) + 1e-12
+            assert res.gamma[i] >= brute * (1 - 1e-3)
+            # the witness is real and reproduces the data at its level
+            dn = res.witness_delta[i][0, 0]
+            assert dn.imag == 0 and abs(dn) <= res.gamma[i] * (1 + 1e-9)
+            w = Y[i] - G[i] * U[i] * (1 + wd * dn.real)
+            assert abs(w) / ww <= res.gamma[i] * (1 + 1e-9)
+        # real >= complex relaxation; and it agrees with the structured S-procedure bounds
+        full = F.gamma_full_block(forms)
+        assert np.all(res.gamma >= full.gamma * (1 - 1e-9))
+    sdp = F.gamma_sdp(_forms_real(G[:4], U[:4], Y[:4], 0.2, 0.05), witness=True)
+    exact = F.gamma_real_scalar(_forms_real(G[:4], U[:4], Y[:4], 0.2, 0.05)).gamma
+    assert np.all(sdp.gamma <= exact * (1 + 2e-3)) and np.all(sdp.gamma_upper >= exact * (1 - 1e-6))
+
+
+def _closed_loop_record(sig=2e-3, P=8, N=400, k=5.0, seed=2):
+    """LTI plant under proportional feedback, periodic reference on 12 lines, output noise."""
+    A = np.array([[-1.0, 1.0], [-4.0, -1.2]])
+    B = np.array([[0.0], [2.0]])
+    Ad, Bd = cases.zoh(A, B, 0.01)
+    r = F.multisine(N, 0.01, np.arange(1, 13), 0.1, seed=1, n_periods=P)
+    rng = np.random.default_rng(seed)
+    x = np.zeros(2)
+    u, y = np.empty(r.size), np.empty(r.size)
+    for i in range(r.size):
+        y[i] = x[1] + sig * rng.standard_normal()
+        u[i] = k * (r[i] - y[i])
+        x = Ad @ x + Bd[:, 0] * u[i]
+    return u, y, N, P
+
+
+def test_model_free_noise_and_excited_lines_in_closed_loop():
+    u, y, N, P = _closed_loop_record()
+    fd = F.frequency_data(u, y, 0.01, N, n_transient=1)
+    # only the reference lines: the fed-back noise in the other bins is not "excitation"
+    assert fd.bins.tolist() == list(range(1, 13))
+    true = 2e-3 / np.sqrt(N * (P - 1))
+    est = F.noise_sigma(fd)[:, 0]
+    ratio = np.sqrt(np.mean(est ** 2)) / true
+    assert 0.75 < ratio < 1.25, ratio
+    # the scatter of Y alone sees the noise through the loop (|S| < 1 at these lines): low
+    assert np.sqrt(np.mean(fd.sigma_Y[:, 0] ** 2)) / true < 0.8 * ratio
+    # open loop (the same input every period) the model-free estimate equals sigma_Y
+    rec = cases.synthetic_record(noise_std=2e-4, n_periods=4)
+    fo = F.frequency_data(rec["u"], rec["y"], rec["dt"], rec["period"], 1)
+    np.testing.assert_allclose(F.noise_sigma(fo), fo.sigma_Y, rtol=1e-6)
+
+
+def test_detrend_removes_drift_and_keeps_periodic_signals():
+    u, y, N, P = _closed_loop_record(sig=1e-4)
+    ramp = 1e-3 * np.arange(u.size) * 0.01            # 1e-3 per s drift on both signals
+    ref = F.frequency_data(u, y, 0.01, N, 1, bins=np.arange(1, 13))
+    drift = F.frequency_data(u + ramp, y + 0.5 * ramp, 0.01, N, 1, bins=ref.bins)
+    fixed = F.frequency_data(u + ramp, y + 0.5 * ramp, 0.01, N, 1, bins=ref.bins, detrend=True)
+    err_drift = np.max(np.abs(drift.Y - ref.Y))
+    err_fixed = np.max(np.abs(fixed.Y - ref.Y))
+    assert err_fixed < 0.05 * err_drift and err_fixed < 3 * np.max(ref.sigma_Y)
+    # an exactly periodic record is left unchanged (the period means do not drift)
+    x = F.multisine(N, 0.01, [3, 5], 1.0, n_periods=4)
+    a = F.frequency_data(x, x, 0.01, N, 1, bins=[3, 5])
+    b = F.frequency_data(x, x, 0.01, N, 1, bins=[3, 5], detrend=True)
+    np.testing.assert_allclose(b.U, a.U, atol=1e-15)

@@ -101,22 +101,35 @@ def _fly(controller, out, validation_model, mach=0.6, altitude_m=4572.0):
     return json.loads(proc.stdout)
 
 
-def _validation_model(model_file, out):
-    """Design model frozen at the flight condition + actuator + gyro filter + elevator_eff block."""
+def write_validation_model(model_file, weights_file, path, mach=0.6, altitude_m=4572.0):
+    """The design model as a validation hypothesis, written to ``path``.
+
+    Design model frozen at the flight condition + actuator + gyro filter
+    (the simulation's sampling), with the design's own uncertainty: a
+    complex input-multiplicative block bounded by the D-K-D weight
+    ``W_u(s)`` of ``weights_file``; operating point = the flight condition,
+    within 0.02 Mach / 200 m (the drift of a 40 s multisine flight under the
+    pitch-rate controller). ``lpv-design validate`` needs no other flag.
+    """
     import numpy as np
 
     from lpv_design.io import read_lft, write_lft
+    from lpv_design.problems.f16_design import load_weights
     from lpv_design.validation.cases import linearised_f16_model
 
-    frozen = read_lft(model_file).lft.evaluate({"mach": 0.6, "altitude": 4572.0})
-    A = np.asarray(frozen.A)
-    B = np.asarray(frozen.B)
-    m = linearised_f16_model(airframe=(A, B), sensor_corner=100.0)
-    path = out / "validation_model.yaml"
-    write_lft(path, m, kind="plant", name="f16_design_model_at_M0.6_h4572m",
-              meta={"source": str(model_file), "frozen_at": {"mach": 0.6, "altitude_m": 4572.0},
-                    "uncertainty": "elevator_eff: input multiplicative, normalised"})
-    return path
+    frozen = read_lft(model_file).lft.evaluate({"mach": mach, "altitude": altitude_m})
+    m = linearised_f16_model(airframe=(np.asarray(frozen.A), np.asarray(frozen.B)),
+                             sensor_corner=100.0, block=("input_unc", "complex_scalar"))
+    num, den = load_weights(weights_file).uncertainty_weight
+    return write_lft(path, m, kind="plant", name=f"f16_design_model_at_M{mach:g}_h{altitude_m:g}m",
+                     bounds={"input_unc": {"num": [float(x) for x in num],
+                                           "den": [float(x) for x in den]}},
+                     validation={"operating_point": {"mach": mach, "altitude": altitude_m},
+                                 "operating_tolerance": {"mach": 0.02, "altitude": 200.0}},
+                     meta={"source": str(model_file), "weights": str(weights_file),
+                           "frozen_at": {"mach": mach, "altitude_m": altitude_m},
+                           "uncertainty": "input_unc: complex input multiplicative, bounded "
+                                          "by the design weight W_u(s)"})
 
 
 def _run_f16(args, out, stages):
@@ -142,16 +155,12 @@ def _run_f16(args, out, stages):
     s["analyze"] = stages.run("verification: frozen-grid HQ and mu", lambda: _cli(
         ["analyze", "--controller", k_red, "--model", model_file, "--weights", weights,
          "--envelope-fraction", frac, "--figures", out]))
-    vmodel = _validation_model(model_file, out)
-
-    def s_period():
-        return s["flight"]["validation_flight"]["excitation"]["period_s"]
-
+    vmodel = write_validation_model(model_file, weights, out / "validation_model.yaml")
     s["flight"] = stages.run("flights over ROS 2 (plant, pilot, scheduler, validator)",
                              lambda: _fly(k_red, out, vmodel))
     s["validation"] = stages.run("offline validation of the recorded bag", lambda: _cli(
-        ["validate", "--model", vmodel, "--bag", out / "flight_bag", "--delta-bound", "0.2",
-         "--period", s_period(), "--allow-unsteady", "--plot", out / "validation_gamma.png"]))
+        ["validate", "--model", vmodel, "--bag", out / "flight_bag",
+         "--plot", out / "validation_gamma.png"]))
     (out / "validation.json").write_text(json.dumps(_plain(s["validation"]), indent=2))
     if args.bank != "none":
         s["bank"] = _run_bank(args.bank, model_file, weights, out / "bank", stages, quick)

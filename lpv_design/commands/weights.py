@@ -58,10 +58,13 @@ def run(args):
         notes.extend(f"{bag}: {n}" for n in rn.notes)
     machs = [rn.schedule for _, rn in fds]
     # weights are designed at one frozen model: all runs must share the condition
+    from lpv_design.commands.validate import tolerances
+
+    tols = tolerances(args, mf)
     ref = fds[0][1].schedule
     for _, rn in fds[1:]:
         for k, v in rn.schedule.items():
-            tol = {"mach": args.mach_tol, "altitude": args.altitude_tol}.get(k, 0.0)
+            tol = tols.get(k, 0.0)
             if abs(v - ref[k]) > tol:
                 raise LPVError(f"runs at different flight conditions: {k} {v:.6g} vs {ref[k]:.6g} "
                                f"(tolerance {tol:g}); design weights per condition")

@@ -17,6 +17,8 @@ zero-order-hold input at ``dt``, plus seeded white measurement noise.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from lpv_design.discretize import zoh
@@ -324,8 +326,78 @@ def nonlinear_record(effectiveness=1.2, *, mach=0.6, altitude_m=ALT0_M, dt=0.01,
             "period": period}
 
 
+@functools.lru_cache(maxsize=16)
+def _f16_linearisation(mach, altitude_m):
+    """(A, B_elevator) of the nonlinear F-16 trimmed in level flight (cached per condition)."""
+    from sim_nodes.models.f16 import F16Model
+    from sim_nodes.models.f16_trim import linearize, trim_level
+
+    model = F16Model(0.30)
+    lin = linearize(model, trim_level(model, mach=mach, altitude_m=altitude_m))
+    A = np.asarray(lin.A)
+    B = np.asarray(lin.B)[:, [lin.input_index["elevator"]]]
+    A.flags.writeable = False
+    B.flags.writeable = False
+    return A, B
+
+
+def scale_short_period(A, factor):
+    """``A`` with its short-period eigenvalue pair scaled by ``factor`` (same damping ratio).
+
+    The short period is the complex pair with the largest imaginary part;
+    eigenvectors and the other modes are kept
+    (``A' = A + V (Lambda' - Lambda) V^-1``, real for a conjugate pair).
+    """
+    A = np.asarray(A, float)
+    lam, V = np.linalg.eig(A)
+    k = int(np.argmax(np.abs(lam.imag)))
+    if lam[k].imag == 0:
+        raise ValueError("no oscillatory mode to scale")
+    pair = [k, int(np.argmin(np.abs(lam - np.conj(lam[k]))))]
+    d = np.zeros_like(lam)
+    d[pair] = (factor - 1.0) * lam[pair]
+    out = A + (V @ np.diag(d) @ np.linalg.inv(V))
+    return np.real_if_close(out, tol=1e6).real
+
+
+def with_input_change(model, effectiveness=1.0, delay=0):
+    """Discrete LFT with its physical input scaled by ``effectiveness`` and delayed ``delay`` samples.
+
+    The block channels are untouched, so an input-multiplicative block
+    stays ``G_new (1 + delta)`` with ``G_new = effectiveness z^-delay G``
+    (wrong-model cases: a control power or a transport delay the plant does
+    not have).
+    """
+    nxi = model.n_block_in
+    A, B, C, D = (np.asarray(x, float).copy() for x in (model.A, model.B, model.C, model.D))
+    B[:, nxi:] *= effectiveness
+    D[:, nxi:] *= effectiveness
+    if delay:
+        if model.dt is None or model.ninputs != 1:
+            raise ValueError("input delay needs a discrete model with one physical input")
+        n, d = A.shape[0], int(delay)
+        bu, du = B[:, nxi:].copy(), D[:, nxi:].copy()
+        A2 = np.zeros((n + d, n + d))
+        A2[:n, :n] = A
+        A2[:n, n + d - 1] = bu[:, 0]                 # the delayed input drives the plant
+        A2[n + 1:, n:n + d - 1] = np.eye(d - 1)      # shift register
+        B2 = np.zeros((n + d, B.shape[1]))
+        B2[:n, :nxi] = B[:, :nxi]
+        B2[n, nxi] = 1.0
+        C2 = np.hstack([C, np.zeros((C.shape[0], d))])
+        C2[:, n + d - 1] = du[:, 0]
+        D2 = D.copy()
+        D2[:, nxi:] = 0.0
+        A, B, C, D = A2, B2, C2, D2
+        states = tuple(model.states) + tuple(f"delay{i + 1}" for i in range(d))
+    else:
+        states = tuple(model.states)
+    return LFTSystem(A, B, C, D, model.blocks, model.inputs, model.outputs, states, model.dt)
+
+
 def linearised_f16_model(mach=0.6, altitude_m=ALT0_M, dt=0.01, airframe=None,
-                         sensor_corner=None):
+                         sensor_corner=None, block=("elevator_eff", "real_scalar"),
+                         short_period_scale=1.0):
     """Discrete LFT of the linearised nonlinear F-16 + actuator, with ``elevator_eff``.
 
     Matches the simulation's sampling: airframe ZOH-discretised with the
@@ -343,24 +415,26 @@ def linearised_f16_model(mach=0.6, altitude_m=ALT0_M, dt=0.01, airframe=None,
         :class:`sim_nodes.models.sensors.FirstOrderSensor`:
         ``s_{k+1} = s_k + g (q_{k+1} - s_k)``, ``g = 1 - exp(-corner dt)``,
         ``y_k = s_k`` (``plant_node``'s default is 100 rad/s). ``None``: no filter.
+    block : (name, kind)
+        The input-multiplicative uncertainty block: a real effectiveness
+        (default) or e.g. ``("input_unc", "complex_scalar")``, the design's
+        complex input-multiplicative uncertainty.
+    short_period_scale : float
+        Scales the airframe's short-period eigenvalues
+        (:func:`scale_short_period`; wrong-model cases).
     """
     from sim_nodes.models.f16 import STATE_NAMES
 
     if airframe is None:
-        from sim_nodes.models.f16 import F16Model
-        from sim_nodes.models.f16_trim import linearize, trim_level
-
-        model = F16Model(0.30)
-        tp = trim_level(model, mach=mach, altitude_m=altitude_m)
-        lin = linearize(model, tp)
-        A = np.asarray(lin.A)
-        B = np.asarray(lin.B)[:, [lin.input_index["elevator"]]]
+        A, B = _f16_linearisation(float(mach), float(altitude_m))
         iq = STATE_NAMES.index("q")
         states = list(STATE_NAMES)
     else:
         A, B = (np.asarray(a, float) for a in airframe)
         iq = 1
         states = [f"s{i}" for i in range(A.shape[0])]
+    if short_period_scale != 1.0:
+        A = scale_short_period(A, short_period_scale)
     n = A.shape[0]
     Ad, Bd = zoh(A, B, dt)
     a = float(np.exp(-20.2 * dt))
@@ -388,7 +462,7 @@ def linearised_f16_model(mach=0.6, altitude_m=ALT0_M, dt=0.01, airframe=None,
         C2[1, m] = 1.0
         nA, nB, nC = A2, B2, C2
         names = names + ("gyro",)
-    return LFTSystem(nA, nB, nC, nD, (Block.uncertainty("elevator_eff", "real_scalar"),),
+    return LFTSystem(nA, nB, nC, nD, (Block.uncertainty(*block),),
                      (Signal("elevator", "rad"),), (Signal("q", "rad/s"),), names, dt)
 
 
@@ -503,3 +577,44 @@ def paper_lpv_sim_record(effectiveness=1.2, *, T=300, mach=0.55, mach_rate=0.05,
         h.append(out.altitude_m)
         out = sim.step(effectiveness * m[k])
     return {"u": m, "y": np.array(y), "mach": np.array(ma), "altitude": np.array(h), "dt": dt}
+
+
+# ---------------------------------------------------------------------------
+# wrong-model matrix on recorded closed-loop flights (docs/validation.md)
+# ---------------------------------------------------------------------------
+#: (id, label, effectiveness, delay [samples], short-period scale, bound, invalidated?)
+MATRIX = (
+    ("true", "true model", 1.0, 0, 1.0, 0.1, False),
+    ("true20", "true model", 1.0, 0, 1.0, 0.2, False),
+    ("eff0.9", "effectiveness x 0.9", 0.9, 0, 1.0, 0.2, False),
+    ("eff1.1", "effectiveness x 1.1", 1.1, 0, 1.0, 0.2, False),
+    ("eff0.5", "effectiveness x 0.5", 0.5, 0, 1.0, 0.1, True),
+    ("eff0.8", "effectiveness x 0.8", 0.8, 0, 1.0, 0.1, True),
+    ("eff1.25", "effectiveness x 1.25", 1.25, 0, 1.0, 0.1, True),
+    ("eff1.5", "effectiveness x 1.5", 1.5, 0, 1.0, 0.1, True),
+    ("eff2", "effectiveness x 2", 2.0, 0, 1.0, 0.1, True),
+    ("eff10", "effectiveness x 10", 10.0, 0, 1.0, 0.1, True),
+    ("sign", "sign flip (x -1)", -1.0, 0, 1.0, 0.1, True),
+    ("delay30", "input delay 30 ms", 1.0, 3, 1.0, 0.1, True),
+    ("delay80", "input delay 80 ms", 1.0, 8, 1.0, 0.1, True),
+    ("wsp0.7", "short-period frequency x 0.7", 1.0, 0, 0.7, 0.1, True),
+    ("wsp1.4", "short-period frequency x 1.4", 1.0, 0, 1.4, 0.1, True),
+)
+
+
+def matrix_model(row, mach, altitude_m, dt=0.01, sensor_corner=100.0):
+    """The model of one :data:`MATRIX` row at a flight condition.
+
+    The true model is the plant's own linearisation with actuator and gyro
+    filter (:func:`linearised_f16_model`) and a real ``elevator_eff`` block;
+    the wrong ones change its control power, add an input delay or scale its
+    short-period frequency.
+
+    Returns
+    -------
+    LFTSystem
+    """
+    _, _, eff, delay, wsp, _, _ = row
+    base = linearised_f16_model(mach, altitude_m, dt=dt, sensor_corner=sensor_corner,
+                                short_period_scale=wsp)
+    return with_input_change(base, eff, delay) if (eff != 1.0 or delay) else base

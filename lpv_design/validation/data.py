@@ -377,7 +377,49 @@ def load(path, topics=None, resample=None, **kwargs):
     return align(read_record(path, topics), resample=resample, **kwargs)
 
 
-def write_bag(path, signals, topics=None, storage="mcap", t_origin_ns=0):
+def read_excitation(path):
+    """The excitation message recorded in a bag (:mod:`lpv_design.validation.excitation`).
+
+    Returns
+    -------
+    (Excitation, int) or None
+        The last message on the excitation topic and its bag time stamp
+        [ns since epoch] (the start of the excitation); ``None`` for a CSV
+        file or a bag without that topic.
+
+    Raises
+    ------
+    DataError
+        The topic has another message type or an invalid message.
+    """
+    from rosbags.rosbag2 import Reader
+    from rosbags.rosbag2.errors import ReaderError
+
+    from lpv_design.validation import excitation as X
+
+    path = Path(path)
+    if not (path / "metadata.yaml").exists():
+        return None
+    store = _typestore()
+    try:
+        with Reader(path) as reader:
+            conns = [c for c in reader.connections if c.topic == X.EXCITATION_TOPIC]
+            if not conns:
+                return None
+            if conns[0].msgtype != X.STRING:
+                raise DataError(f"bag {path}: topic {X.EXCITATION_TOPIC!r} has type "
+                                f"{conns[0].msgtype}, expected {X.STRING}")
+            last = None
+            for conn, stamp, raw in reader.messages(connections=conns):
+                last = (stamp, store.deserialize_cdr(raw, conn.msgtype).data)
+    except ReaderError as exc:
+        raise DataError(f"bag {path}: unreadable: {exc}") from exc
+    if last is None:
+        return None
+    return X.from_json(last[1], f"bag {path}: {X.EXCITATION_TOPIC}"), int(last[0])
+
+
+def write_bag(path, signals, topics=None, storage="mcap", t_origin_ns=0, excitation=None):
     """Write Float64 topics to a new rosbag2 directory.
 
     Parameters
@@ -393,8 +435,14 @@ def write_bag(path, signals, topics=None, storage="mcap", t_origin_ns=0):
     storage : {"mcap", "sqlite3"}
     t_origin_ns : int
         Bag time [ns] of ``t = 0`` (stamps = origin + round(t * 1e9)).
+    excitation : (Excitation, float), optional
+        The excitation and the time [s] it starts at: written as one
+        ``std_msgs/msg/String`` message on the excitation topic stamped at
+        that time (what the pilot publishes when it starts).
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
+
+    from lpv_design.validation import excitation as X
 
     plugins = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
     if storage not in plugins:
@@ -411,6 +459,10 @@ def write_bag(path, signals, topics=None, storage="mcap", t_origin_ns=0):
         topic = topics.get(role, f"/{role}")
         stamps = int(t_origin_ns) + np.round(t * 1e9).astype(np.int64)
         events.extend((int(s), k, topic, float(x)) for s, x in zip(stamps, v))
+    if excitation is not None:
+        exc, t0 = excitation
+        events.append((int(t_origin_ns) + int(round(float(t0) * 1e9)), -1, X.EXCITATION_TOPIC,
+                       exc.to_json()))
     events.sort()
     path = Path(path)
     with Writer(path, version=9, storage_plugin=plugins[storage]) as writer:
@@ -418,9 +470,37 @@ def write_bag(path, signals, topics=None, storage="mcap", t_origin_ns=0):
         for role in signals:
             topic = topics.get(role, f"/{role}")
             conns[topic] = writer.add_connection(topic, FLOAT64, typestore=store)
+        if excitation is not None:
+            conns[X.EXCITATION_TOPIC] = writer.add_connection(X.EXCITATION_TOPIC, X.STRING,
+                                                              typestore=store)
         for stamp, _, topic, x in events:
-            writer.write(conns[topic], stamp, store.serialize_cdr(msgcls(data=x), FLOAT64))
+            if topic == X.EXCITATION_TOPIC:
+                raw = store.serialize_cdr(store.types[X.STRING](data=x), X.STRING)
+            else:
+                raw = store.serialize_cdr(msgcls(data=x), FLOAT64)
+            writer.write(conns[topic], stamp, raw)
     return path
+
+
+def write_flight_bag(path, t, mach, altitude, pitch_rate, elevator_cmd, excitation=None,
+                     storage="mcap"):
+    """A recorded flight as a rosbag2 on the default topics (demo and offline flights).
+
+    Parameters
+    ----------
+    t : ndarray
+        Sample times [s] (the bag's time stamps).
+    mach, altitude, pitch_rate, elevator_cmd : ndarray
+        Per-sample values (SI).
+    excitation : Excitation, optional
+        Written stamped at ``excitation.start_s`` (the pilot's time base is
+        the flight's ``t``).
+    """
+    sig = uniform_signals(t, mach=mach, altitude=altitude, pitch_rate=pitch_rate,
+                          elevator_cmd=elevator_cmd)
+    return write_bag(path, sig, storage=storage,
+                     excitation=None if excitation is None else (excitation,
+                                                                 excitation.start_s))
 
 
 def write_csv(path, signals, topics=None, time_column="time"):

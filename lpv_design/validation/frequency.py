@@ -248,24 +248,75 @@ class FrequencyData:
     Yp: np.ndarray | None = None
 
 
-def noise_sigma(model, data):
-    """Per-bin noise std of the averaged output coefficients, shape (nf, ny).
+def noise_sigma(data):
+    """Model-free per-bin noise std of the averaged output coefficients, shape (nf, ny).
 
-    From the period-to-period scatter of the nominal-model residual
-    ``E_p = Y_p - M22 U_p`` when the per-period spectra are kept (closed-loop
-    data: the input varies from period to period with the fed-back noise,
-    and the scatter of ``Y_p`` alone would count that plant response as
-    noise); otherwise ``data.sigma_Y``. Open loop (``U_p`` all equal) both
-    agree.
+    From the period-to-period scatter of the residual of the data's own
+    nonparametric frequency response ``G_k = Ybar_k / Ubar_k`` (one input):
+    ``E_p = Y_p - G_k U_p``. The tested model is not used, so every
+    candidate model is judged against the same noise bound. In closed loop
+    the input varies from period to period with the fed-back noise; the
+    scatter of ``Y_p`` alone would count that plant response as noise,
+    while ``E_p`` removes it (for a line whose excitation dominates its
+    scatter, ``E_p - Ebar`` is the output noise to first order). Open loop
+    (``U_p`` all equal) it equals ``data.sigma_Y``. Without per-period
+    spectra, ``data.sigma_Y``.
+
+    Raises
+    ------
+    DataError
+        More than one input (a single periodic experiment does not identify
+        a MIMO frequency response).
     """
     if data.Up is None or data.Yp is None or data.n_periods < 2:
         return data.sigma_Y
-    md = model.discretize(data.dt)
-    M = md.response(data.omega)
-    M22 = M[:, md.n_eta:, md.n_xi:]
-    E = data.Yp - np.einsum("fij,pfj->pfi", M22, data.Up)
+    if data.U.shape[1] != 1:
+        raise DataError(f"model-free noise estimate needs one input, data have "
+                        f"{data.U.shape[1]}; give the noise bound (sensor spec or weights file)")
+    G = data.Y / data.U                                       # (nf, ny)
+    E = data.Yp - G[None, :, :] * data.Up                     # (P, nf, ny), mean 0
     P = data.n_periods
-    return np.sqrt(np.sum(np.abs(E - E.mean(axis=0)) ** 2, axis=0) / (P - 1) / P)
+    return np.sqrt(np.sum(np.abs(E) ** 2, axis=0) / (P - 1) / P)
+
+
+def excited_bins(Fu, period, rel_threshold=1e-3, alpha=1e-3):
+    """DFT bins carrying the periodic excitation, from per-period input spectra.
+
+    A bin is excited when its period-averaged input coefficient exceeds
+    ``rel_threshold`` times the largest one and, with two or more periods,
+    when it is significantly non-zero against its own period-to-period
+    scatter: ``|Ubar|^2 / s^2`` (``s^2`` the estimated variance of the mean)
+    is ``F(2, 2(P-1))``-distributed for a bin holding only zero-mean
+    circular noise, and the threshold is its ``1 - alpha/n`` quantile over
+    the ``n`` candidate bins. In closed loop the fed-back noise fills every
+    bin of the command; only the excited lines pass.
+
+    Parameters
+    ----------
+    Fu : ndarray, shape (P, N//2+1, nu)
+        Per-period input DFT coefficients (bin 0 = DC).
+    period : int
+        ``N`` [samples] (DC and Nyquist are never candidates).
+
+    Returns
+    -------
+    ndarray of int
+    """
+    from scipy.stats import f as f_dist
+
+    P = Fu.shape[0]
+    Um = Fu.mean(axis=0)
+    mag = np.abs(Um).max(axis=1)
+    cand = np.arange(1, (int(period) - 1) // 2 + 1)
+    if cand.size == 0 or not mag[cand].max() > 0:
+        return cand[:0]
+    keep = mag[cand] > rel_threshold * mag[cand].max()
+    if P >= 2:
+        var = np.sum(np.abs(Fu[:, cand] - Um[cand]) ** 2, axis=0) / (P - 1) / P   # (n, nu)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            ratio = np.where(var > 0, np.abs(Um[cand]) ** 2 / var, np.inf).max(axis=1)
+        keep &= ratio > f_dist.isf(alpha / cand.size, 2, 2 * (P - 1))
+    return cand[keep]
 
 
 def multisine(period, dt, bins, amplitude=1.0, seed=0, n_periods=1):
@@ -299,7 +350,8 @@ def multisine(period, dt, bins, amplitude=1.0, seed=0, n_periods=1):
     return np.tile(x, n_periods)
 
 
-def frequency_data(u, y, dt, period, n_transient=1, bins=None, rel_threshold=1e-3):
+def frequency_data(u, y, dt, period, n_transient=1, bins=None, rel_threshold=1e-3,
+                   detrend=False, alpha=1e-3):
     """Period-averaged frequency data from periodic-excitation records.
 
     Parameters
@@ -315,8 +367,14 @@ def frequency_data(u, y, dt, period, n_transient=1, bins=None, rel_threshold=1e-
     n_transient : int
         Leading periods discarded (transient of the plant).
     bins : sequence of int, optional
-        Bins to use; default: those where some input coefficient exceeds
-        ``rel_threshold`` times the largest one (DC and Nyquist excluded).
+        Bins to use (e.g. the lines the excitation is known to carry);
+        default: :func:`excited_bins` (``rel_threshold``, ``alpha``).
+    detrend : bool
+        Remove a linear drift from each signal before the transform. Its
+        slope is fitted to the per-period means (the periodic part has the
+        same mean in every period, so the fit sees only the drift); a
+        drift left in would leak into every period alike, like a periodic
+        component, and the period-to-period scatter would not see it.
 
     Returns
     -------
@@ -347,17 +405,32 @@ def frequency_data(u, y, dt, period, n_transient=1, bins=None, rel_threshold=1e-
     start = int(n_transient) * period
     seg_u = u[start:start + used * period].reshape(used, period, -1)
     seg_y = y[start:start + used * period].reshape(used, period, -1)
+    if detrend and used >= 2:
+        ramp = np.arange(used * period).reshape(used, period)[:, :, None]
+        p = np.arange(used) - (used - 1) / 2
+
+        def _slope(seg):                  # per sample, from the period means (P, nch)
+            means = seg.mean(axis=1)
+            return (p @ (means - means.mean(axis=0))) / (p @ p) / period
+
+        slopes = [_slope(seg_u), _slope(seg_y)]
+        seg_u = seg_u - slopes[0][None, None, :] * ramp
+        seg_y = seg_y - slopes[1][None, None, :] * ramp
+        notes.append("linear drift removed (slope fitted to the period means): input "
+                     + ", ".join(f"{x / dt:.3g}" for x in slopes[0]) + " /s, output "
+                     + ", ".join(f"{x / dt:.3g}" for x in slopes[1]) + " /s")
     Fu = np.fft.rfft(seg_u, axis=1) / period     # (P, N/2+1, nu)
     Fy = np.fft.rfft(seg_y, axis=1) / period
     Um = Fu.mean(axis=0)
     Ym = Fy.mean(axis=0)
     if bins is None:
-        mag = np.abs(Um).max(axis=1)
-        cand = np.arange(1, (period - 1) // 2 + 1)
-        bins = cand[mag[cand] > rel_threshold * mag[cand].max()]
+        bins = excited_bins(Fu, period, rel_threshold, alpha)
         if bins.size == 0:
             raise DataError("no excited frequency found in the input")
     bins = np.asarray(bins, dtype=int)
+    if bins.size == 0 or bins.min() < 1 or bins.max() > (period - 1) // 2:
+        raise DataError(f"excited bins must lie in 1..{(period - 1) // 2} for a period of "
+                        f"{period} samples, got {bins.tolist()[:5]}...")
     if used >= 2:
         sig = np.sqrt(np.sum(np.abs(Fy[:, bins] - Ym[bins]) ** 2, axis=0) / (used - 1) / used)
         # check periodicity of the input: excitation must repeat period to period
@@ -557,8 +630,12 @@ class GammaResult:
         return self.gamma_upper - self.gamma
 
 
-def _witness_level(forms, x, structure=None):
-    """Level of the explicit witness ``x = [xi; t]`` (rescaled to t = 1)."""
+def _witness_level(forms, x, structure=None, deltas=True):
+    """Level of the explicit witness ``x = [xi; t]`` (rescaled to t = 1).
+
+    Returns ``(level, deltas)``; ``deltas`` (the ``Delta_n`` matrices) is
+    ``None`` when not requested.
+    """
     nf = x.shape[0]
     t = x[:, -1]
     good = np.abs(t) > 1e-12 * np.linalg.norm(x, axis=1)
@@ -568,7 +645,6 @@ def _witness_level(forms, x, structure=None):
     w = np.einsum("fij,fj->fi", forms.Lw, x)
     structure = forms.structure if structure is None else structure
     level = np.linalg.norm(w, axis=1)
-    deltas = []
     i0 = j0 = 0
     blocks = []
     for b in structure:
@@ -580,15 +656,95 @@ def _witness_level(forms, x, structure=None):
             r = np.where(nx <= 1e-300, 0.0, nx / ne)
         level = np.maximum(level, r)
         blocks.append((sx, se))
+    level = np.where(good, level, np.inf)
+    if not deltas:
+        return level, None
+    out = []
     for f in range(nf):
         d = np.zeros((xi.shape[1], eta.shape[1]), complex)
         for sx, se in blocks:
             ne2 = np.vdot(eta[f, se], eta[f, se]).real
             if ne2 > 0:
                 d[sx, se] = np.outer(xi[f, sx], np.conj(eta[f, se])) / ne2
-        deltas.append(d)
-    level = np.where(good, level, np.inf)
-    return level, tuple(deltas)
+        out.append(d)
+    return level, tuple(out)
+
+
+def _best_witness(forms, x0, others, gamma):
+    """Smallest explicit full-block witness level among ``x0`` and combinations.
+
+    At an optimum where both constraints are active the singular direction
+    of the pencil jumps (a kink of the level in the multiplier): the
+    eigenvector on either side satisfies one constraint only, and the exact
+    witness is a combination. Where the one-sided eigenvectors leave a gap
+    above ``gamma``, the combinations ``xa + c xb`` are tried on a grid of
+    complex ``c``; every candidate is an explicit ``(Delta, w)`` reproducing
+    the data, so the smallest level is a valid upper bound.
+    """
+    structure = full_block(forms.structure)
+    best, _ = _witness_level(forms, x0, structure, deltas=False)
+    xbest = x0.copy()
+    xa, xb = others
+
+    def consider(x, idx):
+        sub = _Forms(forms.Lxi[idx], forms.Leta[idx], forms.Lw[idx], forms.structure)
+        lev, _ = _witness_level(sub, x, structure, deltas=False)
+        upd = lev < best[idx]
+        best[idx[upd]] = lev[upd]
+        xbest[idx[upd]] = x[upd]
+
+    every = np.arange(best.size)
+    consider(xa, every)
+    consider(xb, every)
+    idx = np.where(best > gamma * (1 + 1e-6))[0]
+    if idx.size:
+        for rho in np.logspace(-3, 3, 13):
+            for th in np.linspace(0, 2 * np.pi, 8, endpoint=False):
+                consider(xa[idx] + rho * np.exp(1j * th) * xb[idx], idx)
+    return best, xbest
+
+
+def _polish_witness(forms, f, x, target):
+    """Nelder-Mead on ``xi`` from the witness ``x`` (frequency ``f``), full block.
+
+    Used where the eigenvector witness is inaccurate: with a tiny noise
+    bound the noise constraint needs ``xi`` to a relative accuracy the
+    eigenvector of the badly scaled pencil does not carry. The level is
+    computed directly from the affine maps, so every candidate is exact.
+    """
+    from scipy.optimize import minimize
+
+    x = x / x[-1]
+    xi0 = x[:-1]
+    n = xi0.size
+    scale = max(np.linalg.norm(xi0), 1e-300)
+    Lx, Le, Lw = forms.Lxi[f], forms.Leta[f], forms.Lw[f]
+
+    def cand(p):
+        return np.concatenate([xi0 + scale * (p[:n] + 1j * p[n:]), [1.0]])
+
+    def level(p):
+        v = cand(p)
+        xi, eta, w = Lx @ v, Le @ v, Lw @ v
+        ne = np.linalg.norm(eta)
+        nx = np.linalg.norm(xi)
+        r = 0.0 if nx == 0 else (nx / ne if ne > 0 else np.inf)
+        return max(r, np.linalg.norm(w))
+
+    p = np.zeros(2 * n)
+    best = level(p)
+    step = 1e-3
+    for _ in range(6):
+        res = minimize(level, p, method="Nelder-Mead",
+                       options={"xatol": 1e-15, "fatol": 1e-16 * best, "maxiter": 400,
+                                "initial_simplex": np.vstack([p] + [p + step * e for e in
+                                                                    np.eye(2 * n)])})
+        if res.fun < best:
+            best, p = float(res.fun), res.x
+        if best <= target * (1 + 1e-7):
+            break
+        step *= 1e-2
+    return best, cand(p)
 
 
 def gamma_full_block(forms, iters=80):
@@ -599,62 +755,169 @@ def gamma_full_block(forms, iters=80):
     generalised eigenvalue, the outer function is quasi-concave); the
     eigenvector at the optimum is the explicit witness.
 
+    Each constraint is first scaled by its own size (the uncertainty pair by
+    ``sqrt(tr Xi tr H)``, the noise pair by ``sqrt(tr W tr E)``): a positive
+    scaling of a constraint leaves the certificate set unchanged but centres
+    the optimal multiplier. Where the optimum still lies at an end of the
+    bracket (extreme noise / uncertainty ratios), the bracket is moved
+    outward and the search repeated until the optimum is interior or the
+    multiplier reaches ``logit(s) = +-700`` (one constraint alone).
+
     Parameters
     ----------
     forms : _Forms
         From :func:`build_forms`.
     iters : int
-        Golden-section iterations (interval 50 shrinks by 0.618 each).
+        Golden-section iterations per bracket (a bracket of width 60 shrinks
+        by 0.618 each).
+
+    Returns
+    -------
+    GammaResult
+    """
+    from scipy.special import expit
+
+    t0 = time.perf_counter()
+    Xi = _gram(forms.Lxi)
+    H = _gram(forms.Leta)
+    W = _gram(forms.Lw)
+    nf, m = Xi.shape[0], forms.m
+    tr = [np.real(np.trace(X, axis1=1, axis2=2)) for X in (Xi, H, W)]
+    a = np.sqrt(np.maximum(tr[0], 1e-300) * np.maximum(tr[1], 1e-300))[:, None, None]
+    b = np.sqrt(np.maximum(tr[2], 1e-300))[:, None, None]          # tr E = 1
+    Xi, H = Xi / a, H / a
+    W = W / b
+    E = np.zeros((nf, m, m))
+    E[:, -1, -1] = 1.0
+    E = E / b
+
+    def level(r, idx):
+        s = expit(r)[:, None, None]
+        return _pencil_level(s * Xi[idx] + (1 - s) * W[idx], s * H[idx] + (1 - s) * E[idx])
+
+    def search(lo, hi, idx):
+        phi = (math.sqrt(5) - 1) / 2
+        xa = hi - phi * (hi - lo)
+        xb = lo + phi * (hi - lo)
+        fa, _ = level(xa, idx)
+        fb, _ = level(xb, idx)
+        for _ in range(iters):
+            left = fa >= fb           # maximum in [lo, xb]
+            hi = np.where(left, xb, hi)
+            lo = np.where(left, lo, xa)
+            na = hi - phi * (hi - lo)
+            nb = lo + phi * (hi - lo)
+            fn, _ = level(np.where(left, na, nb), idx)
+            xa, xb, fa, fb = (np.where(left, na, xb), np.where(left, xa, nb),
+                              np.where(left, fn, fb), np.where(left, fa, fn))
+        return np.where(fa >= fb, xa, xb)
+
+    limit = 700.0
+    every = np.arange(nf)
+    r_best = search(np.full(nf, -30.0), np.full(nf, 30.0), every)
+    # optimum at an end of the bracket: scan outward on a geometric grid (the level is
+    # quasi-concave in the multiplier), then search again between the neighbours of the
+    # best grid point
+    edge = np.abs(r_best) > 29.0
+    if edge.any():
+        idx = every[edge]
+        sign = np.sign(r_best[idx])
+        offs = np.concatenate([[0.0], 2.0 ** np.arange(0, 10)])
+        pts = np.clip(r_best[idx][:, None] + sign[:, None] * offs[None, :], -limit, limit)
+        vals = np.stack([level(pts[:, j], idx)[0] for j in range(offs.size)], axis=1)
+        k = np.argmax(vals, axis=1)
+        rows = np.arange(idx.size)
+        a = pts[rows, np.maximum(k - 1, 0)]
+        b = np.where(k + 1 < offs.size, pts[rows, np.minimum(k + 1, offs.size - 1)],
+                     sign * limit)
+        r_best[idx] = search(np.minimum(a, b), np.maximum(a, b), idx)
+    best_g = np.full(nf, -np.inf)
+    best_x = np.zeros((nf, m), complex)
+    # the end points (one multiplier only) as candidates too
+    for r in (r_best, np.full(nf, -limit), np.full(nf, limit)):
+        g, x = level(r, every)
+        upd = g > best_g
+        best_g = np.where(upd, g, best_g)
+        best_x = np.where(upd[:, None], x, best_x)
+    gamma = np.sqrt(np.maximum(best_g, 0.0))
+    upper, xw = _best_witness(forms, best_x, [level(r_best + h, every)[1]
+                                              for h in (-1e-3, 1e-3)], gamma)
+    for f in np.where(upper > gamma * (1 + 1e-6))[0]:
+        lev, x = _polish_witness(forms, f, xw[f], gamma[f])
+        if lev < upper[f]:
+            upper[f], xw[f] = lev, x
+    upper, deltas = _witness_level(forms, xw, full_block(forms.structure))
+    return GammaResult(np.asarray([]), gamma, np.maximum(upper, gamma), "full-block-eig",
+                       time.perf_counter() - t0, deltas)
+
+
+# ---------------------------------------------------------------------------
+# one real scalar block outside any loop: exact closed form
+# ---------------------------------------------------------------------------
+def real_scalar_closed_form(forms):
+    """True when the structure is one real scalar channel with ``M11 = 0``.
+
+    That is a real parameter outside any feedback loop of the model (e.g.
+    an input-multiplicative effectiveness ``G (1 + delta)``); the real
+    level then has the closed form of :func:`gamma_real_scalar`.
+    """
+    st = forms.structure
+    return (len(st) == 1 and st[0].kind == "real_scalar" and st[0].n_xi == 1
+            and bool(np.all(forms.Leta[:, 0, 0] == 0)))
+
+
+def gamma_real_scalar(forms):
+    """Exact level for one real scalar block outside any loop (vectorised).
+
+    With ``M11 = 0`` the block sees ``eta = b`` (data only), so ``xi = d b``
+    with a *real* normalised ``d`` and the normalised noise is the affine
+    ``w(d) = eps + c d``. The level is
+
+        gamma = min_{d real} max(|d|, ||eps + c d||),
+
+    a one-dimensional convex problem: its minimum lies at ``d = 0``, at the
+    least-squares point ``d = -Re(c^H eps)/||c||^2`` or where the two terms
+    cross (roots of ``(||c||^2 - 1) d^2 + 2 Re(c^H eps) d + ||eps||^2``);
+    all candidates are evaluated. Certified and attained: ``gamma_upper ==
+    gamma`` and ``d`` is the witness.
+
+    Parameters
+    ----------
+    forms : _Forms
+        With :func:`real_scalar_closed_form` true.
 
     Returns
     -------
     GammaResult
     """
     t0 = time.perf_counter()
-    Xi = _gram(forms.Lxi)
-    H = _gram(forms.Leta)
-    W = _gram(forms.Lw)
-    nf, m = Xi.shape[0], forms.m
-    E = np.zeros((m, m))
-    E[-1, -1] = 1.0
-
-    def level(r):
-        s = (1.0 / (1.0 + np.exp(-r)))[:, None, None]
-        return _pencil_level(s * Xi + (1 - s) * W, s * H + (1 - s) * E)
-
-    lo = np.full(nf, -25.0)
-    hi = np.full(nf, 25.0)
-    phi = (math.sqrt(5) - 1) / 2
-    a = hi - phi * (hi - lo)
-    b = lo + phi * (hi - lo)
-    fa, _ = level(a)
-    fb, _ = level(b)
-    for _ in range(iters):
-        left = fa >= fb           # maximum in [lo, b]
-        hi = np.where(left, b, hi)
-        lo = np.where(left, lo, a)
-        na = hi - phi * (hi - lo)
-        nb = lo + phi * (hi - lo)
-        new = np.where(left, na, nb)
-        fn, _ = level(new)
-        b_new = np.where(left, a, nb)
-        fb_new = np.where(left, fa, fn)
-        a_new = np.where(left, na, b)
-        fa_new = np.where(left, fn, fb)
-        a, b, fa, fb = a_new, b_new, fa_new, fb_new
-    r_best = np.where(fa >= fb, a, b)
-    # the end points (one multiplier only) as candidates too
-    cands = [r_best, np.full(nf, -25.0), np.full(nf, 25.0)]
-    best_g = np.full(nf, -np.inf)
-    best_x = np.zeros((nf, m), complex)
-    for r in cands:
-        g, x = level(r)
-        upd = g > best_g
-        best_g = np.where(upd, g, best_g)
-        best_x = np.where(upd[:, None], x, best_x)
-    gamma = np.sqrt(np.maximum(best_g, 0.0))
-    upper, deltas = _witness_level(forms, best_x, full_block(forms.structure))
-    return GammaResult(np.asarray([]), gamma, np.maximum(upper, gamma), "full-block-eig",
+    if not real_scalar_closed_form(forms):
+        raise ValueError("gamma_real_scalar needs one real scalar block with M11 = 0")
+    b = forms.Leta[:, 0, 1]                                 # eta (nf,)
+    c = forms.Lw[:, :, 0] * b[:, None]                      # (nf, ny)
+    eps = forms.Lw[:, :, 1]
+    cc = np.sum(np.abs(c) ** 2, axis=1)
+    ce = np.real(np.sum(np.conj(c) * eps, axis=1))
+    ee = np.sum(np.abs(eps) ** 2, axis=1)
+    cands = [np.zeros_like(cc), np.where(cc > 0, -ce / np.where(cc > 0, cc, 1.0), 0.0)]
+    a2 = cc - 1.0
+    disc = ce ** 2 - a2 * ee
+    sq = np.sqrt(np.maximum(disc, 0.0))
+    lin = np.abs(a2) < 1e-14
+    for sgn in (1.0, -1.0):
+        with np.errstate(divide="ignore", invalid="ignore"):
+            r = np.where(lin, np.where(ce != 0, -ee / (2 * np.where(ce != 0, ce, 1.0)), 0.0),
+                         (-ce + sgn * sq) / np.where(lin, 1.0, a2))
+        cands.append(np.where(disc >= 0, r, 0.0))
+    D = np.stack(cands, axis=1)                             # (nf, 6)
+    wn = np.linalg.norm(eps[:, None, :] + c[:, None, :] * D[:, :, None], axis=2)
+    val = np.maximum(np.abs(D), wn)
+    k = np.argmin(val, axis=1)
+    rows = np.arange(D.shape[0])
+    gamma = val[rows, k]
+    d = D[rows, k]
+    deltas = tuple(np.array([[complex(x)]]) for x in d)
+    return GammaResult(np.asarray([]), gamma, gamma.copy(), "real-scalar-exact",
                        time.perf_counter() - t0, deltas)
 
 
@@ -1237,16 +1500,37 @@ class FrequencyValidation:
     tol: float
     solve_time_s: float
     notes: tuple = ()
+    gamma_relaxed: np.ndarray | None = None
+    structure: str = "full"
 
     def summary(self):
         """JSON-ready dict (CLI output)."""
-        return {"invalidated": bool(self.invalidated), "gamma_max": float(self.gamma_max),
-                "frequencies": self.omega.tolist(), "gamma": self.gamma.tolist(),
-                "gamma_upper": [float(x) if np.isfinite(x) else None for x in self.gamma_upper],
-                "method": self.method, "solve_time_s": float(self.solve_time_s),
-                "tolerance": self.tol,
-                "inconclusive_frequencies": self.omega[self.inconclusive].tolist(),
-                "notes": list(self.notes)}
+        out = {"invalidated": bool(self.invalidated), "gamma_max": float(self.gamma_max),
+               "frequencies": self.omega.tolist(), "gamma": self.gamma.tolist(),
+               "gamma_upper": [float(x) if np.isfinite(x) else None for x in self.gamma_upper],
+               "method": self.method, "structure": self.structure,
+               "solve_time_s": float(self.solve_time_s), "tolerance": self.tol,
+               "inconclusive_frequencies": self.omega[self.inconclusive].tolist(),
+               "notes": list(self.notes)}
+        if self.gamma_relaxed is not None:
+            out["gamma_complex_relaxation"] = self.gamma_relaxed.tolist()
+            out["gamma_complex_relaxation_max"] = float(np.max(self.gamma_relaxed))
+        return out
+
+
+def resolve_structure(structure, blocks):
+    """``"auto"`` -> ``"structured"`` when some block is a real scalar, else ``"full"``.
+
+    Parameters
+    ----------
+    structure : {"auto", "full", "structured"}
+    blocks : sequence of BlockSpec
+    """
+    if structure == "auto":
+        return "structured" if any(b.kind == "real_scalar" for b in blocks) else "full"
+    if structure not in ("full", "structured"):
+        raise ValueError(f"structure must be 'auto', 'full' or 'structured', got {structure!r}")
+    return structure
 
 
 def validate(model, data, wdelta=1.0, wnoise=None, structure="full", tol=1e-3,
@@ -1264,9 +1548,14 @@ def validate(model, data, wdelta=1.0, wnoise=None, structure="full", tol=1e-3,
         estimated from the period-to-period scatter (smoothed over 5 bins)
         times the coverage factor :func:`noise_coverage` for
         ``coverage_alpha``.
-    structure : {"full", "structured"}
-        One full complex block over all channels (exact) or the model's own
-        blocks (sufficient condition, gap reported).
+    structure : {"auto", "full", "structured"}
+        One full complex block over all channels (exact for that relaxation)
+        or the model's own blocks: the exact closed form for one real scalar
+        outside any loop (:func:`gamma_real_scalar`), otherwise the
+        S-procedure (sufficient condition, gap reported). ``auto``: the
+        model's blocks when one of them is real (:func:`resolve_structure`).
+        With the model's blocks the full-block level is kept as
+        ``gamma_relaxed`` (what the complex relaxation would admit).
     tol : float
         Invalidated iff ``max gamma > 1 + tol`` (covers the bisection and
         eigenvalue tolerances, which are below ``rtol``).
@@ -1281,7 +1570,7 @@ def validate(model, data, wdelta=1.0, wnoise=None, structure="full", tol=1e-3,
     t0 = time.perf_counter()
     notes = list(data.notes)
     if wnoise is None:
-        sig = noise_sigma(model, data)
+        sig = noise_sigma(data)
         if not np.isfinite(sig).all():
             raise DataError("noise level cannot be estimated from fewer than 2 periods; "
                             "give the noise weight explicitly")
@@ -1290,6 +1579,8 @@ def validate(model, data, wdelta=1.0, wnoise=None, structure="full", tol=1e-3,
         notes.append(f"noise bound = {c:.3f} x estimated per-bin noise std (coverage "
                      f"alpha={coverage_alpha:g} over {data.omega.size} bins)")
     forms = build_forms(model, data, wdelta, wnoise)
+    structure = resolve_structure(structure, forms.structure)
+    relaxed = None
     if structure == "full":
         if method in ("auto", "eig"):
             res = gamma_full_block(forms)
@@ -1299,14 +1590,19 @@ def validate(model, data, wdelta=1.0, wnoise=None, structure="full", tol=1e-3,
                             upper=gamma_full_block(forms).gamma_upper)
         else:
             raise ValueError(f"method must be auto, eig, sdp or sdp-naive, got {method!r}")
-    elif structure == "structured":
-        full = gamma_full_block(forms)
-        res = gamma_sdp(forms, rtol=max(rtol, tol), reuse=method != "sdp-naive",
-                        lower=full.gamma)
-        notes.append(f"structured S-procedure: certified lower bound; witness gap max "
-                     f"{float(np.max(res.gap)):.3g}")
     else:
-        raise ValueError(f"structure must be 'full' or 'structured', got {structure!r}")
+        full = gamma_full_block(forms)
+        relaxed = full.gamma
+        if real_scalar_closed_form(forms):
+            res = gamma_real_scalar(forms)
+            notes.append("real parameter outside any loop: exact real level (closed form)")
+        else:
+            res = gamma_sdp(forms, rtol=max(rtol, tol), reuse=method != "sdp-naive",
+                            lower=full.gamma)
+            notes.append(f"structured S-procedure: certified lower bound; witness gap max "
+                         f"{float(np.max(res.gap)):.3g}")
+        notes.append(f"complex relaxation (one full complex block) would give gamma_max "
+                     f"{float(np.max(relaxed)):.4g}")
     if res.n_failed:
         notes.append(f"{res.n_failed} of {res.n_solves + res.n_failed} SDP solves stopped early "
                      f"(counted as 'no certificate': gamma stays a proven lower bound)")
@@ -1314,10 +1610,12 @@ def validate(model, data, wdelta=1.0, wnoise=None, structure="full", tol=1e-3,
     gmax = float(np.max(gamma)) if gamma.size else 0.0
     inconc = (gamma <= 1 + tol) & (res.gamma_upper > 1 + tol)
     return FrequencyValidation(data.omega, gamma, res.gamma_upper, bool(gmax > 1 + tol), inconc,
-                               gmax, res.method, tol, time.perf_counter() - t0, tuple(notes))
+                               gmax, res.method, tol, time.perf_counter() - t0, tuple(notes),
+                               relaxed, structure)
 
 
 __all__ = ["BlockSpec", "FrozenModel", "FrequencyData", "FrequencyValidation", "GammaResult",
-           "ValidationSolverError", "build_forms", "frequency_data", "frozen_model",
-           "full_block", "gamma_full_block", "gamma_sdp", "multisine", "noise_coverage",
-           "structured_witness", "validate", "LPVError"]
+           "ValidationSolverError", "build_forms", "excited_bins", "frequency_data",
+           "frozen_model", "full_block", "gamma_full_block", "gamma_real_scalar", "gamma_sdp",
+           "multisine", "noise_coverage", "noise_sigma", "real_scalar_closed_form",
+           "resolve_structure", "structured_witness", "validate", "LPVError"]

@@ -4,14 +4,25 @@
 it collects the flight topics into :class:`SampleWindow` and hands a snapshot
 to :meth:`LiveValidator.evaluate` on a worker thread.
 
+The hypothesis is the model file's (:mod:`lpv_design.validation.hypothesis`):
+its blocks' uncertainty bounds (or a weights file), the sensor noise spec or
+the model-free noise estimate, and a frozen model's operating point. A
+model file without an uncertainty bound is rejected when the validator is
+built.
+
 Readiness (all parameters of :class:`LiveConfig`): the window holds
-``window_s`` of samples, the flight condition is steady (largest deviation
-of Mach / altitude from their window means within ``mach_tol`` /
-``altitude_tol``), and the excitation is rich enough (RMS of the input
-deviation at least ``min_input_rms`` and at least ``min_frequencies``
-excited bins). Verdict levels: ``OK`` (gamma_max <= warn_level), ``WARN``
-(warn_level < gamma_max <= 1 + tol: consistent, but close to the bound),
-``ERROR`` (invalidated), ``STALE`` (not evaluated: the reason says why).
+``window_s`` of samples, the flight condition is steady (scheduled model:
+largest deviation of Mach / altitude from their window means; frozen model
+with an operating point: from that point; within ``mach_tol`` /
+``altitude_tol``, by default the model file's ``operating_tolerance``), and
+the excitation is rich enough (RMS of the input deviation at least
+``min_input_rms`` and at least ``min_frequencies`` excited lines). The
+lines are those of the pilot's excitation message when one was received,
+else the significantly excited bins of the command
+(:func:`lpv_design.validation.frequency.excited_bins`). Verdict levels:
+``OK`` (gamma_max <= warn_level), ``WARN`` (warn_level < gamma_max <= 1 +
+tol: consistent, but close to the bound), ``ERROR`` (invalidated),
+``STALE`` (not evaluated: the reason says why).
 """
 
 from __future__ import annotations
@@ -26,6 +37,7 @@ import numpy as np
 
 from lpv_design.errors import LPVError
 from lpv_design.validation import frequency as F
+from lpv_design.validation.offline import DETECT_REL, STEADY_TOL, detect_period
 
 LEVELS = ("OK", "WARN", "ERROR", "STALE")
 
@@ -41,21 +53,22 @@ class LiveConfig:
     dt : float
         Sample time [s].
     period_s : float
-        Excitation period [s]; 0 = detect from the input.
+        Excitation period [s] when no excitation message is received;
+        0 = detect from the input.
     n_transient : int
         Leading periods of the window discarded.
-    mach_tol, altitude_tol : float
-        Steadiness tolerances (Mach [1], altitude [m]).
+    mach_tol, altitude_tol : float or None
+        Steadiness tolerances (Mach [1], altitude [m]); ``None``: the model
+        file's ``validation.operating_tolerance``, else 0.01 / 30 m.
     min_input_rms : float
         Smallest RMS of the input deviation [rad] accepted as excitation.
     min_frequencies : int
-        Smallest number of excited bins.
-    rel_excitation : float
-        A bin is excited when its input coefficient exceeds this fraction of
-        the largest one (closed loop: the fed-back noise spreads the input).
-    delta_bound, noise_gain, alpha : float
-        Weights when no weights file is given (see ``lpv-design validate``).
-    structure : {"full", "structured"}
+        Smallest number of excited lines.
+    noise_source : {"auto", "spec", "data"}
+        See :func:`lpv_design.validation.hypothesis.hypothesis`.
+    noise_gain, alpha : float
+        Noise bound = gain x coverage(alpha) x noise std.
+    structure : {"auto", "full", "structured"}
     warn_level : float
         ``gamma_max`` above this (and <= 1 + tol) gives WARN.
     tol : float
@@ -66,15 +79,14 @@ class LiveConfig:
     dt: float = 0.01
     period_s: float = 5.0
     n_transient: int = 1
-    mach_tol: float = 0.01
-    altitude_tol: float = 30.0
+    mach_tol: float | None = None
+    altitude_tol: float | None = None
     min_input_rms: float = 1e-4
     min_frequencies: int = 5
-    rel_excitation: float = 0.01
-    delta_bound: float = 1.0
+    noise_source: str = "auto"
     noise_gain: float = 1.0
     alpha: float = 1e-3
-    structure: str = "full"
+    structure: str = "auto"
     warn_level: float = 0.9
     tol: float = 1e-3
 
@@ -86,10 +98,15 @@ class LiveConfig:
         if self.period_s < 0 or (self.period_s and self.window_s < 2 * self.period_s):
             raise LPVError(f"window_s={self.window_s} must hold at least 2 periods of "
                            f"period_s={self.period_s}")
-        if self.structure not in ("full", "structured"):
-            raise LPVError(f"structure={self.structure!r} must be 'full' or 'structured'")
+        if self.structure not in ("auto", "full", "structured"):
+            raise LPVError(f"structure={self.structure!r} must be 'auto', 'full' or "
+                           f"'structured'")
         if not 0 < self.warn_level <= 1:
             raise LPVError(f"warn_level={self.warn_level} must be in (0, 1]")
+        for name in ("mach_tol", "altitude_tol"):
+            v = getattr(self, name)
+            if v is not None and not v > 0:
+                raise LPVError(f"{name}={v!r} must be > 0 (or None: the model file's)")
 
 
 @dataclass(frozen=True)
@@ -158,25 +175,42 @@ class LiveValidator:
 
     Parameters
     ----------
-    model_lft : LFTSystem
-        Plant with uncertainty blocks; scheduling blocks (``mach``,
-        ``altitude``) frozen at each window's means.
+    model_file : LFTFile
+        Plant with uncertainty blocks and their bounds (or a weights file);
+        scheduling blocks (``mach``, ``altitude``) frozen at each window's
+        means.
     config : LiveConfig
-    weights : WeightsFile, optional
+    weights_file : str, optional
+        ``lpv-weights/1`` file (uncertainty weight and noise spec).
     output : str, optional
         Model output to compare with the pitch rate (if it has several).
+
+    Raises
+    ------
+    LPVError
+        No uncertainty bound (see :func:`lpv_design.validation.hypothesis.hypothesis`),
+        or not a one-input one-output model with uncertainty blocks.
     """
 
-    def __init__(self, model_lft, config, weights=None, output=None):
-        self.model = model_lft if (model_lft.noutputs == 1 or output is None) \
-            else model_lft.select(outputs=[output])
+    def __init__(self, model_file, config, weights_file=None, output=None):
+        from lpv_design.validation.hypothesis import hypothesis
+
+        lft = model_file.lft
+        self.model = lft if (lft.noutputs == 1 or output is None) else lft.select(outputs=[output])
         if self.model.noutputs != 1 or self.model.ninputs != 1:
             raise LPVError(f"model must have one input and one output, has "
                            f"{self.model.ninputs}/{self.model.noutputs}")
         if not self.model.uncertainty_blocks:
             raise LPVError("model has no uncertainty blocks")
         self.config = config
-        self.weights = weights
+        self.hypothesis = hypothesis(model_file, weights_file, None, config.noise_source,
+                                     config.noise_gain, config.alpha)
+        tol = dict(STEADY_TOL)
+        tol.update(self.hypothesis.operating_tolerance or {})
+        for role, v in (("mach", config.mach_tol), ("altitude", config.altitude_tol)):
+            if v is not None:
+                tol[role] = v
+        self.tolerance = tol
 
     def readiness(self, w):
         """(ready, reason) for a snapshot dict from :meth:`SampleWindow.snapshot`."""
@@ -185,19 +219,34 @@ class LiveValidator:
         if w is None or w["t"].size < need:
             have = 0 if w is None else w["t"].size
             return False, f"window filling: {have}/{need} samples"
-        for role, tol in (("mach", c.mach_tol), ("altitude", c.altitude_tol)):
-            v = w[role]
-            dev = float(np.max(np.abs(v - v.mean())))
-            if dev > tol:
-                return False, f"flight condition not steady: {role} deviates {dev:.4g} from " \
-                              f"its mean (tolerance {tol:g})"
+        point = self.hypothesis.operating_point or {}
+        for role in ("mach", "altitude"):
+            v, tol = w[role], self.tolerance[role]
+            if role in point:
+                dev = float(np.max(np.abs(v - point[role])))
+                if dev > tol:
+                    return False, (f"flight condition off the model's operating point: {role} "
+                                   f"deviates {dev:.4g} from {point[role]:g} (tolerance {tol:g})")
+            else:
+                dev = float(np.max(np.abs(v - v.mean())))
+                if dev > tol:
+                    return False, f"flight condition not steady: {role} deviates {dev:.4g} " \
+                                  f"from its mean (tolerance {tol:g})"
         rms = float(np.std(w["elevator_cmd"]))
         if rms < c.min_input_rms:
             return False, f"excitation too weak: input RMS {rms:.3g} rad < {c.min_input_rms:g}"
         return True, "ready"
 
-    def evaluate(self, w):
-        """Verdict for one snapshot (never raises for data problems: STALE with the reason)."""
+    def evaluate(self, w, excitation=None):
+        """Verdict for one snapshot (never raises for data problems: STALE with the reason).
+
+        Parameters
+        ----------
+        w : dict
+            From :meth:`SampleWindow.snapshot`.
+        excitation : Excitation, optional
+            The pilot's excitation message: its period and lines are used.
+        """
         from lpv_design.errors import DataError
 
         ok, reason = self.readiness(w)
@@ -207,27 +256,28 @@ class LiveValidator:
         t0 = time.perf_counter()
         try:
             u, y = w["elevator_cmd"], w["pitch_rate"]
-            if c.period_s > 0:
+            bins = None
+            if excitation is not None:
+                N, bins = excitation.lines(c.dt)
+            elif c.period_s > 0:
                 N = int(round(c.period_s / c.dt))
             else:
-                from lpv_design.validation.offline import detect_period
-                N = detect_period(u)
+                N = detect_period(u, c.dt)
             P = u.size // N
             u, y = u[-P * N:], y[-P * N:]
-            fd = F.frequency_data(u, y, c.dt, N, n_transient=c.n_transient,
-                                  rel_threshold=c.rel_excitation)
+            fd = F.frequency_data(u, y, c.dt, N, n_transient=c.n_transient, bins=bins,
+                                  detrend=True, alpha=c.alpha, rel_threshold=DETECT_REL)
             if fd.omega.size < c.min_frequencies:
-                return Verdict("STALE", f"excitation too narrow: {fd.omega.size} bins < "
+                return Verdict("STALE", f"excitation too narrow: {fd.omega.size} lines < "
                                         f"{c.min_frequencies}")
             sched = {b.name: float(np.mean(w[b.name])) for b in self.model.scheduling_blocks}
             fm = F.frozen_model(self.model, sched)
-            if self.weights is not None:
-                wd, wn = self.weights.delta_weight(fd.omega), self.weights.noise_bound(fd)
-            else:
-                cov = F.noise_coverage(fd.omega.size, c.alpha, 1)
-                wd = c.delta_bound
-                wn = c.noise_gain * cov * F.smooth_sigma(F.noise_sigma(fm, fd))
-            res = F.validate(fm, fd, wdelta=wd, wnoise=wn, structure=c.structure, tol=c.tol)
+            wd = self.hypothesis.delta_weight(fd.omega, [b.name for b in fm.structure])
+            wn, _ = self.hypothesis.noise_weight(fd, list(fm.outputs))
+            structure = c.structure
+            if structure == "auto" and self.hypothesis.structure is not None:
+                structure = self.hypothesis.structure
+            res = F.validate(fm, fd, wdelta=wd, wnoise=wn, structure=structure, tol=c.tol)
         except (DataError, LPVError, ValueError, np.linalg.LinAlgError) as exc:
             return Verdict("STALE", f"evaluation failed: {exc}")
         g = float(res.gamma_max)
@@ -238,6 +288,7 @@ class LiveValidator:
         else:
             level, msg = "OK", f"consistent: gamma_max {g:.4g}"
         worst = float(fd.omega[int(np.argmax(res.gamma))])
-        return Verdict(level, msg + f" at {worst:.3g} rad/s", g, bool(res.invalidated),
-                       int(fd.omega.size), sched, time.perf_counter() - t0,
+        return Verdict(level, msg + f" at {worst:.3g} rad/s ({res.method})", g,
+                       bool(res.invalidated), int(fd.omega.size), sched,
+                       time.perf_counter() - t0,
                        (w["t"], w["elevator_cmd"], w["pitch_rate"], w["mach"], w["altitude"]))

@@ -57,9 +57,10 @@ class MinimalWeights:
     noise_gain: float = 1.0
 
 
-def _noise_bound(fd, alpha, gain, model=None):
+def _noise_bound(fd, alpha, gain):
+    """Model-free noise bound (:func:`lpv_design.validation.frequency.noise_sigma`)."""
     c = F.noise_coverage(fd.omega.size, alpha, fd.Y.shape[1])
-    sig = fd.sigma_Y if model is None else F.noise_sigma(model, fd)
+    sig = F.noise_sigma(fd)
     if not np.isfinite(sig).all():
         raise DataError("weight design needs >= 2 averaged periods per run to estimate the noise")
     return gain * c * F.smooth_sigma(sig)
@@ -125,7 +126,7 @@ def minimal_weights(model, runs, mode="delta", coverage_alpha=1e-3, noise_gain=1
         raise DataError("weight design needs at least one run")
     per_w, per_om, per_sig = [], [], []
     for fd in runs:
-        wn = _noise_bound(fd, coverage_alpha, noise_gain, model)
+        wn = _noise_bound(fd, coverage_alpha, noise_gain)
         if mode == "delta":
             req = required_delta_weight(model, fd, wn)
         elif mode == "scale":
@@ -264,6 +265,7 @@ class WeightsFile:
     noise_gain: float
     data: dict
     meta: dict
+    structure: str = "full"
 
     def delta_weight(self, omega):
         """``|W_Delta(j omega)|`` at omega [rad/s]."""
@@ -293,6 +295,7 @@ def write_weights(path, weight, minimal, blocks, name="weights", outputs=("q",),
             "num": [float(x) for x in num],
             "den": [float(x) for x in den],
             "fit": dict(fit_stats or {}),
+            "structure": "full",     # designed as the bound of one full complex block
         },
         "noise": {
             "outputs": list(outputs),
@@ -354,5 +357,9 @@ def read_weights(path):
     if not (gain >= 0 and np.isfinite(gain)) or not (sigma > 0 and np.isfinite(sigma)):
         raise ModelFileError(f"{path}: need uncertainty.gain >= 0 and noise.sigma_per_sample > 0, "
                              f"got {gain}, {sigma}")
+    structure = unc.get("structure", "full")
+    if structure not in ("full", "structured"):
+        raise ModelFileError(f"{path}: field 'uncertainty.structure' must be 'full' or "
+                             f"'structured', got {structure!r}")
     return WeightsFile(FittedWeight(gain, zeros, poles), tuple(unc.get("blocks", ())), sigma,
-                       alpha, ngain, raw.get("data", {}), raw.get("meta", {}))
+                       alpha, ngain, raw.get("data", {}), raw.get("meta", {}), structure)
