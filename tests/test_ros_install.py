@@ -157,7 +157,8 @@ def test_readme_ros2_run_lines_under_env_i(tmp_path):
         "build/demo/validation_model.yaml": tmp_path / "model.yaml",
     }
     write_lft(demo_files["build/demo/validation_model.yaml"],
-              linearised_f16_model(sensor_corner=100.0), kind="plant", name="f16_lin")
+              linearised_f16_model(sensor_corner=100.0), kind="plant", name="f16_lin",
+              bounds={"elevator_eff": 0.1})    # like the demo's: its bound is in the file
     lines = readme_ros2_run_lines()
     assert {exe for _, exe, _ in lines} == set(ros_layout.CONSOLE_SCRIPTS)
     procs = {}

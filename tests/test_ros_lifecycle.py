@@ -198,7 +198,8 @@ def four_nodes(tmp_path_factory):
     d = tmp_path_factory.mktemp("params")
     ctrl = write_pi_controller(d / "pi.yaml", trim=trim_table(), kp=2.0, ki=8.0)
     model = d / "model.yaml"
-    write_lft(model, linearised_f16_model(sensor_corner=100.0), kind="plant", name="f16_lin")
+    write_lft(model, linearised_f16_model(sensor_corner=100.0), kind="plant", name="f16_lin",
+              bounds={"elevator_eff": 0.1})    # the hypothesis is in the file (issue 15)
 
     def validator(ctx):
         return ValidatorNode(context=ctx,

@@ -183,6 +183,8 @@ def hypothesis(model_file, weights_file=None, delta_bound=None, noise_source="au
     val = model_file.validation or {}
     weights, bounds = None, None
     spec, origin = val.get("noise_std"), f"{where}: validation.noise_std"
+    if weights_file is not None and delta_bound is not None:
+        raise LPVError("give either a weights file or --delta-bound, not both")
     if weights_file is not None:
         from lpv_design.validation.weights import read_weights
 
@@ -208,7 +210,8 @@ def hypothesis(model_file, weights_file=None, delta_bound=None, noise_source="au
             raise LPVError(f"{where}: no uncertainty bound for block(s) {missing}: a model is "
                            f"validated with its uncertainty size, and none is assumed. Add "
                            f"'bound: B' (or a weight {{num, den}}) to the block in the model "
-                           f"file, or pass --weights FILE or --delta-bound B")
+                           f"file, or give a weights file (--weights, weights_file) or an "
+                           f"explicit --delta-bound B")
         bounds = {b: model_file.bounds[b] for b in blocks}
         source = f"{where}: " + ", ".join(f"{b} bound {_describe(v)}" for b, v in bounds.items())
     if noise_source == "data":
