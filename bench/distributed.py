@@ -108,7 +108,8 @@ def soak(controller=None, seconds=600.0, rate_hz=200.0, loss=0.01, workdir=None)
 
     workdir = Path(workdir or tempfile.mkdtemp(prefix="lpv_soak_"))
     model = workdir / "validation_model.yaml"
-    write_lft(model, linearised_f16_model(sensor_corner=100.0), kind="plant", name="f16_lin")
+    write_lft(model, linearised_f16_model(sensor_corner=100.0), kind="plant", name="f16_lin",
+              bounds={"elevator_eff": 0.1})    # validator_node needs the bound in the file
     cfg = LoopConfig(controller_file=_controller(controller), rate_hz=rate_hz,
                      validator_model=str(model), profile="multisine", amplitude=0.02,
                      width_s=1e6, frequencies_hz=tuple(0.2 * k for k in range(1, 11)),
