@@ -6,8 +6,7 @@
   one command per plant sample) and a :mod:`sim_nodes.loop_probe`;
 * host ``control``: ``scheduler_node`` (``trigger: feedback``: one output
   sample per pitch-rate sample, the watchdog timer for the fail-safe) and a
-  probe (what the controller's host sees: its commands,
-  /diagnostics);
+  probe (what the controller's host sees: its commands, /diagnostics);
 * host ``ground`` (optional): ``validator_node``.
 
 Every data topic crosses the impaired link (UDPv4 only). QoS of the run
@@ -67,7 +66,8 @@ def _ros_args(params):
         if isinstance(v, bool):
             v = "true" if v else "false"
         elif isinstance(v, list):
-            v = "[" + ",".join(repr(float(x)) for x in v) + "]"
+            v = "[" + ",".join(str(x) if isinstance(x, str) else repr(float(x))
+                               for x in v) + "]"
         out += ["-p", f"{k}:={v}"]
     return out
 
@@ -115,7 +115,8 @@ class DistributedLoop:
                 "diagnostics_period_s": c.diagnostics_period_s,
                 "input_stamp_topic": "/control/input_stamp", **qos})
             self._start("control", "control_probe", "sim_nodes.loop_probe", {
-                "out_file": str(self.dir / "control.events"), "qos_reliability": "reliable"})
+                "out_file": str(self.dir / "control.events"), "qos_reliability": "reliable",
+                "record": ["elevator_cmd", "diagnostics"]})
             self._start("plant", "plant_probe", "sim_nodes.loop_probe", {
                 "out_file": str(self.dir / "plant.events"), "qos_reliability": c.reliability})
             self._start("plant", "pilot_node", "sim_nodes.pilot_node", {
@@ -158,9 +159,8 @@ class DistributedLoop:
     # ------------------------------------------------------------ during the run
     def impair(self, **fields):
         """Set the link impairment (:class:`sim_nodes.hosts.Impairment` fields); returns the
-        wall time (ns, CLOCK_REALTIME: the probes' clock) at which it took effect."""
-        self.hosts.impair(**fields)
-        return time.time_ns()
+        time (ns, CLOCK_REALTIME: the probes' clock) at which the switch applied it."""
+        return self.hosts.impair(**fields)["applied_ns"]
 
     def alive(self):
         """Names of nodes that exited (with their return code); {} while all run."""
@@ -282,7 +282,9 @@ def link_cut_stats(control_events, plant_events, cut_ns, restore_ns):
     before = v[(t >= cut_ns - 2_000_000_000) & (t < cut_ns)]
     during = v[(t >= cut_ns) & (t < restore_ns)]
     after = v[t >= restore_ns]
-    trim = float(first_err[4].get("trim_rad", "nan")) if first_err else float("nan")
+    # the trim held at the end of the cut: the last ERROR report published during it
+    held = [d for d in err if d[0] < restore_ns]
+    trim = float(held[-1][4].get("trim_rad", "nan")) if held else float("nan")
     steps = np.abs(np.diff(np.concatenate([during[-1:], after])))
     k = int(np.argmax(steps > 0)) if np.any(steps > 0) else steps.size   # first change
     pr, pv = plant_events["e"][:, 1], plant_events["e_value"]

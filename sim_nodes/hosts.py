@@ -4,7 +4,8 @@ Every host is a network namespace with one interface ``eth0`` (10.<net>.0.<k>/24
 default route on it, so DDS multicast discovery and unicast data go over UDP on
 that interface) attached by a veth pair to a *link* namespace. There a
 userspace switch (:func:`switch_main`, ``python -m sim_nodes.hosts switch``)
-forwards every Ethernet frame from one port to the others through a seeded
+forwards every Ethernet frame (to the port that has the destination address, as
+a learning switch; multicast and unknown to all other ports) through a seeded
 impairment: fixed delay, uniform jitter (``delay ± jitter``; frames may
 reorder, as with ``tc netem``), random loss, and a cut (drop everything). It
 is used instead of ``tc netem`` because kernels without ``sch_netem``
@@ -84,22 +85,26 @@ class Switch:
             s.setblocking(False)
             self.socks[name] = s
         self.queue = []          # (due, seq, port, frame)
+        self.ports = {}          # learnt source MAC -> port
         self._seq = 0
         self.stats = {"frames_in": 0, "forwarded": 0, "lost": 0, "cut": 0}
 
-    def receive(self, name, now):
-        """Drain one port; queue each frame for every other port (or drop it)."""
+    def receive(self, name):
+        """Drain one port; queue each frame (delay from its own arrival) or drop it."""
         s = self.socks[name]
         while True:
             try:
                 frame, addr = s.recvfrom(65535)
             except BlockingIOError:
                 return
+            now = time.monotonic()
             if addr[2] == _PACKET_OUTGOING:
                 continue
             self.stats["frames_in"] += 1
+            self.ports[frame[6:12]] = name
+            dst = None if frame[0] & 1 else self.ports.get(frame[:6])
             imp = self.imp
-            for other in self.socks:
+            for other in self.socks if dst is None else (dst,):
                 if other == name:
                     continue
                 if imp.cut:
@@ -131,7 +136,7 @@ class Switch:
         msg = json.loads(line)
         if "set" in msg:
             self.imp = Impairment(**{**asdict(self.imp), **msg["set"]}).check()
-        return {"impairment": asdict(self.imp), **self.stats}
+        return {"impairment": asdict(self.imp), "applied_ns": time.time_ns(), **self.stats}
 
     def run(self, control):
         """Forward until ``control`` (a text stream of JSON lines; replies on stdout) closes."""
@@ -142,7 +147,6 @@ class Switch:
             nxt = self.send_due(now)
             timeout = None if nxt is None else max(0.0, nxt - time.monotonic())
             ready, _, _ = select.select([ctl, *fds], [], [], timeout)
-            now = time.monotonic()
             for fd in ready:
                 if fd == ctl:
                     line = control.readline()
@@ -155,7 +159,7 @@ class Switch:
                     sys.stdout.write(json.dumps(reply) + "\n")
                     sys.stdout.flush()
                 else:
-                    self.receive(fds[fd], now)
+                    self.receive(fds[fd])
 
 
 def tx_checksum_off(interface):
@@ -319,7 +323,8 @@ class Hosts:
         return reply
 
     def impair(self, **fields):
-        """Change the impairment (``delay_s``, ``jitter_s``, ``loss``, ``cut``); returns stats."""
+        """Change the impairment (``delay_s``, ``jitter_s``, ``loss``, ``cut``); returns the
+        stats and ``applied_ns``, the switch's ``CLOCK_REALTIME`` when it took effect."""
         return self._ask({"set": fields})
 
     def stats(self):

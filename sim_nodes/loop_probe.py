@@ -4,8 +4,9 @@ Subscribes (callbacks with message info: DDS source and reception timestamps,
 integer ns of ``CLOCK_REALTIME`` of the writing and the receiving host)
 ``/flight/pitch_rate``, ``/control/elevator_cmd``, the scheduler's
 ``input_stamp_topic`` (std_msgs/Header: stamp = source time of the pitch-rate
-sample a command was computed from) and ``/diagnostics``, and appends one line
-per message to ``out_file`` (flushed every 0.2 s)::
+sample a command was computed from) and ``/diagnostics`` (parameter ``record``:
+a subset), and appends one line per message to ``out_file`` (flushed every
+0.2 s)::
 
     q <source_ns> <received_ns> <value>
     e <source_ns> <received_ns> <value>
@@ -28,6 +29,8 @@ from std_msgs.msg import Float64, Header
 
 from lpv_ros.ros_common import RELIABILITIES, data_qos, declare, run_node, time_to_ns
 
+RECORD = ("pitch_rate", "elevator_cmd", "input_stamp", "diagnostics")
+
 
 class LoopProbe(Node):
     """Event recorder (see module docstring)."""
@@ -40,16 +43,24 @@ class LoopProbe(Node):
                       choices=RELIABILITIES, **ro)
         stamp = declare(self, "input_stamp_topic", "/control/input_stamp",
                         "the scheduler's input stamp topic", **ro)
+        topics = declare(self, "record", list(RECORD), "what to record", **ro)
+        bad = set(topics) - set(RECORD)
+        if bad:
+            raise ValueError(f"loop_probe: record {sorted(bad)} not in {list(RECORD)}")
         if not out:
             raise ValueError("loop_probe: parameter out_file is required")
         self._f = open(out, "a", buffering=1 << 16)
         qos = data_qos(rel)
-        self.create_subscription(Float64, "/flight/pitch_rate",
-                                 lambda m, i: self._float("q", m, i), qos)
-        self.create_subscription(Float64, "/control/elevator_cmd",
-                                 lambda m, i: self._float("e", m, i), qos)
-        self.create_subscription(Header, stamp, self._stamp, qos)
-        self.create_subscription(DiagnosticArray, "/diagnostics", self._diag, 50)
+        if "pitch_rate" in topics:
+            self.create_subscription(Float64, "/flight/pitch_rate",
+                                     lambda m, i: self._float("q", m, i), qos)
+        if "elevator_cmd" in topics:
+            self.create_subscription(Float64, "/control/elevator_cmd",
+                                     lambda m, i: self._float("e", m, i), qos)
+        if "input_stamp" in topics:
+            self.create_subscription(Header, stamp, self._stamp, qos)
+        if "diagnostics" in topics:
+            self.create_subscription(DiagnosticArray, "/diagnostics", self._diag, 50)
         self.create_timer(0.2, self._f.flush)
 
     def _float(self, tag, msg, info):
