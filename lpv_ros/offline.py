@@ -2,7 +2,10 @@
 
 The same objects and the same per-sample order as the ROS nodes in lockstep
 (plant output at ``t_k`` -> pilot command at ``t_k`` -> controller sample ->
-plant step), so a lockstep ROS run reproduces it sample for sample.
+plant step), so a lockstep ROS run reproduces it sample for sample. The pilot
+is a command profile of time (``pilot_node``) or an outer loop
+(:class:`sim_nodes.autopilot.Autopilot`, ``autopilot_node``: pitch-rate and
+throttle commands from the measured state).
 """
 
 from __future__ import annotations
@@ -12,6 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from lpv_ros.runtime import ControllerRuntime
+from sim_nodes.autopilot import state_inputs
 from sim_nodes.plant_sim import PlantConfig, PlantSim
 
 
@@ -28,9 +32,11 @@ class ClosedLoopRecord:
     clamped: np.ndarray       #: bool
     limited: np.ndarray       #: bool
     theta: np.ndarray         #: (n, nblocks)
+    throttle: np.ndarray      #: applied over the sample (NaN: plant without engine)
 
 
-def simulate_closed_loop(runtime: ControllerRuntime, plant_config: PlantConfig, profile, n):
+def simulate_closed_loop(runtime: ControllerRuntime, plant_config: PlantConfig, profile, n,
+                         autopilot=None):
     """Run ``n`` samples of the closed loop.
 
     Parameters
@@ -38,9 +44,12 @@ def simulate_closed_loop(runtime: ControllerRuntime, plant_config: PlantConfig, 
     runtime : ControllerRuntime or lpv_ros.bank_runtime.BankRuntime
         Fresh runtime (its ``dt`` must equal the plant's).
     plant_config : PlantConfig
-    profile : callable ``t [s] -> pitch-rate command [rad/s]``
+    profile : callable ``t [s] -> pitch-rate command [rad/s]``, or None with ``autopilot``
     n : int
         Number of controller samples.
+    autopilot : sim_nodes.autopilot.Autopilot, optional
+        Outer loop: pitch-rate and throttle commands from each plant output
+        (what ``autopilot_node`` does with ``/flight/state``); replaces ``profile``.
 
     Returns
     -------
@@ -50,19 +59,28 @@ def simulate_closed_loop(runtime: ControllerRuntime, plant_config: PlantConfig, 
     if abs(runtime.dt - plant_config.dt_ns / 1e9) > 1e-15:
         raise ValueError(f"runtime dt={runtime.dt} s differs from the plant dt="
                          f"{plant_config.dt_ns / 1e9} s")
+    if (profile is None) == (autopilot is None):
+        raise ValueError("give exactly one of profile and autopilot")
     out = plant.output()
     runtime.prime(out.mach, out.altitude_m)
     rows = []
     for _ in range(int(n)):
-        r = float(profile(out.t_ns / 1e9))
+        throttle = None
+        if autopilot is None:
+            r = float(profile(out.t_ns / 1e9))
+        else:
+            cmd = autopilot.step(*state_inputs(out.state))
+            r, throttle = cmd.pitch_rate_cmd, cmd.throttle
         res = runtime.step(out.mach, out.altitude_m, r, out.pitch_rate)
+        out_next = plant.step(res.elevator, throttle)
         rows.append((out.t_ns / 1e9, out.pitch_rate, r, res.elevator, out.mach, out.altitude_m,
-                     res.clamped, res.limited, res.theta))
-        out = plant.step(res.elevator)
+                     res.clamped, res.limited, res.theta, out_next.state[-1]))
+        out = out_next
     cols = list(zip(*rows))
     return ClosedLoopRecord(*(np.array(c) for c in cols[:6]),
                             clamped=np.array(cols[6], bool), limited=np.array(cols[7], bool),
-                            theta=np.array(cols[8], float))
+                            theta=np.array(cols[8], float), throttle=np.array(cols[9], float))
+
 
 
 def record_flight(path, runtime: ControllerRuntime, plant_config: PlantConfig, profile, n,

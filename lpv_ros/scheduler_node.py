@@ -51,6 +51,7 @@ from lpv_design.errors import LPVError, ModelFileError
 from lpv_ros.ros_common import (RELIABILITIES, check_choices, declare, declare_qos, kv,
                                 run_node)
 from lpv_ros.bank_runtime import BankRuntime, continue_from, make_runtime
+from lpv_ros.rate_monitor import MONITORED, RateMonitor, runtime_rate_bounds
 from lpv_ros.runtime import Limits
 
 INPUT_KEYS = ("mach", "altitude", "pitch_rate", "pitch_rate_cmd")
@@ -100,6 +101,10 @@ class SchedulerNode(Node):
                              ("pitch_rate_cmd_topic", "/pilot/pitch_rate_cmd"),
                              ("elevator_cmd_topic", "/control/elevator_cmd")):
             P[key] = declare(self, key, default, f"topic name ({key[:-6]})", read_only=True)
+        P["rate_filter_s"] = declare(self, "rate_filter_s", 1.0, "time constant of the "
+                                     "filtered Mach/altitude rate estimates checked against "
+                                     "the controller's meta.rate_bounds, s", read_only=True,
+                                     float_range=(0.01, 100.0))
         P["input_stamp_topic"] = declare(self, "input_stamp_topic", "", "std_msgs/Header per "
                                          "output sample, stamp = DDS source time of the "
                                          "pitch-rate sample it used (loop latency at the "
@@ -109,6 +114,7 @@ class SchedulerNode(Node):
 
         self._lock = threading.RLock()
         self.runtime = None
+        self.rates = None             # RateMonitor of the configured controller
         self.state_label = "unconfigured"
         self.last_error = ""
         self._subs = []
@@ -204,6 +210,7 @@ class SchedulerNode(Node):
         mach, alt = self._sched_values()
         new = continue_from(self._make_runtime(path, P), old, mach, alt, float(u[0]),
                             float(u[1]))
+        self.rates.bounds = runtime_rate_bounds(new)
         self.runtime = new
         self.counters["reloads"] += 1
         self.get_logger().info(f"controller reloaded from {path} ({self._describe(new)})")
@@ -236,12 +243,14 @@ class SchedulerNode(Node):
     def on_configure(self, state):
         try:
             rt = self._make_runtime(self.p["controller_file"])
+            rates = RateMonitor(runtime_rate_bounds(rt), self.p["rate_filter_s"])
         except (ModelFileError, LPVError, ValueError) as exc:
             self.last_error = str(exc)
             self.get_logger().error(f"configure failed: {exc}")
             return TransitionCallbackReturn.FAILURE
         with self._lock:
             self.runtime = rt
+            self.rates = rates
             self.last_error = ""
         P = self.p
         self._pub = self.create_lifecycle_publisher(Float64, P["elevator_cmd_topic"],
@@ -297,6 +306,7 @@ class SchedulerNode(Node):
         self._dds_stale = {}
         with self._lock:
             self.runtime = None
+            self.rates = None
         self.state_label = "unconfigured"
         return TransitionCallbackReturn.SUCCESS
 
@@ -349,6 +359,8 @@ class SchedulerNode(Node):
             self._source_ns[key] = info["source_timestamp"]
             self._dds_stale.pop(key, None)
             self._fresh[key] = True
+            if key in MONITORED and self.rates is not None:
+                self._check_rate(key, value)
             if self.state_label != "active":
                 return
             trig = self.p["trigger"]
@@ -356,6 +368,13 @@ class SchedulerNode(Node):
                     or (trig == "feedback" and key == "pitch_rate"
                         and all(v is not None for v in self._values.values()))):
                 self._control_sample()
+
+    def _check_rate(self, key, value):
+        """Update the filtered rate of ``key``; WARN beyond the certified bound (lock held)."""
+        warning = self.rates.update(key, self._stamps[key] / 1e9, value)
+        if warning:
+            self._period_flags.add(f"{key} rate beyond the certified bound")
+            self.get_logger().warn(warning, throttle_duration_sec=1.0)
 
     def _on_timer(self):
         with self._lock:
@@ -495,6 +514,8 @@ class SchedulerNode(Node):
             if r is not None:
                 vals += [kv("elevator_cmd_rad", repr(r.elevator)), kv("trim_rad", repr(r.trim)),
                          kv("theta", list(r.theta)), kv("clamped", r.clamped)]
+            if self.rates is not None:
+                vals += [kv(k, v) for k, v in self.rates.values()]
             if self.last_error:
                 vals.append(kv("last_error", self.last_error))
             st.values = vals

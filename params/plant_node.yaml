@@ -11,7 +11,7 @@ plant_node:
     noise_std: 0.0                  # pitch-rate sensor noise, rad/s
     seed: 0
     sensor_corner: 100.0            # gyro filter corner, rad/s
-    throttle: -1.0                  # -1 = trim throttle
+    throttle: -1.0                  # initial throttle; -1 = trim throttle
     lpv_trim: "f16"                 # f16_paper_lpv trim elevator: f16 | zero
     mach_rate: 0.0                  # f16_paper_lpv prescribed dMach/dt, 1/s
     climb_rate: 0.0                 # f16_paper_lpv prescribed dh/dt, m/s
@@ -25,3 +25,4 @@ plant_node:
     pitch_rate_topic: "/flight/pitch_rate"
     state_topic: "/flight/state"
     elevator_cmd_topic: "/control/elevator_cmd"
+    throttle_cmd_topic: "/control/throttle_cmd"   # f16 throttle 0..1 (0.77 military, 1 full afterburner)

@@ -5,7 +5,9 @@ Publishes ``/clock`` (rosgraph_msgs/Clock, sim time ``t_k = k dt``),
 sensor output] (std_msgs/Float64) and ``/flight/state``
 (std_msgs/Float64MultiArray, layout :data:`sim_nodes.plant_sim.STATE_LAYOUT`,
 labelled in ``layout.dim[0].label``); subscribes ``/control/elevator_cmd``
-[rad, total deflection].
+[rad, total deflection] and ``/control/throttle_cmd`` [throttle 0..1, f16
+only; applied from the next step on, in lockstep too; out-of-range or
+non-finite commands are rejected, counted and WARNed].
 
 Modes (``mode``):
 
@@ -36,7 +38,8 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from lpv_design.errors import LPVError
-from lpv_ros.ros_common import RELIABILITIES, check_choices, declare, declare_qos, kv, run_node
+from lpv_ros.ros_common import (RELIABILITIES, check_choices, data_qos, declare, declare_qos, kv,
+                                run_node)
 from sim_nodes.plant_sim import LPV_TRIMS, MODELS, STATE_LAYOUT, PlantConfig, PlantSim
 
 MODES = ("realtime", "lockstep")
@@ -88,7 +91,8 @@ class PlantNode(Node):
                              ("altitude_topic", "/flight/altitude"),
                              ("pitch_rate_topic", "/flight/pitch_rate"),
                              ("state_topic", "/flight/state"),
-                             ("elevator_cmd_topic", "/control/elevator_cmd")):
+                             ("elevator_cmd_topic", "/control/elevator_cmd"),
+                             ("throttle_cmd_topic", "/control/throttle_cmd")):
             P[key] = declare(self, key, default, f"topic name ({key[:-6]})", **ro)
         pub_qos, sub_qos = declare_qos(self, P)
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -105,10 +109,12 @@ class PlantNode(Node):
         self.sim = PlantSim(cfg)
         self._lock = threading.Lock()
         self.command = self.sim.trim_elevator
+        self.throttle_cmd = None           # None: keep the plant's throttle
         self.started = P["mode"] == "realtime"
         self.counters = {"steps": 0, "commands": 0, "ignored_commands": 0,
                          "rejected_commands": 0, "command_deadline_missed": 0,
-                         "command_liveliness_lost": 0}
+                         "command_liveliness_lost": 0, "throttle_commands": 0,
+                         "rejected_throttle_commands": 0}
         self.command_event = ""       # last DDS event on the command topic, cleared by a command
         self._pubs = {k: self.create_publisher(Float64, P[f"{k}_topic"], pub_qos)
                       for k in ("mach", "altitude", "pitch_rate")}
@@ -120,6 +126,12 @@ class PlantNode(Node):
             callback_group=MutuallyExclusiveCallbackGroup(),
             event_callbacks=SubscriptionEventCallbacks(deadline=self._on_cmd_deadline,
                                                        liveliness=self._on_cmd_liveliness))
+        # the throttle is an outer-loop command: the node's reliability and depth, no
+        # deadline or liveliness lease requested (its staleness is not monitored)
+        self._throttle_sub = self.create_subscription(
+            Float64, P["throttle_cmd_topic"], self._on_throttle,
+            data_qos(P["qos_reliability"], depth=P["qos_depth"]),
+            callback_group=MutuallyExclusiveCallbackGroup())
         self._step_srv = self.create_service(Trigger, "~/step", self._on_step_srv)
         self._start_srv = self.create_service(Trigger, "~/start", self._on_start_srv)
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -165,7 +177,7 @@ class PlantNode(Node):
         if self.p["max_steps"] and self.counters["steps"] >= self.p["max_steps"]:
             return False
         try:
-            out = self.sim.step(self.command)
+            out = self.sim.step(self.command, self.throttle_cmd)
         except (LPVError, ValueError, ArithmeticError) as exc:
             self.get_logger().error(f"plant step failed: {exc}", throttle_duration_sec=1.0)
             return False
@@ -204,6 +216,17 @@ class PlantNode(Node):
                     self.counters["ignored_commands"] += 1
                     return
                 self._advance()
+
+    def _on_throttle(self, msg):
+        with self._lock:
+            value = float(msg.data)
+            self.counters["throttle_commands"] += 1
+            if not 0.0 <= value <= 1.0:          # also rejects NaN
+                self.counters["rejected_throttle_commands"] += 1
+                self.get_logger().warn(f"rejected throttle command {value!r} (valid: 0..1); "
+                                       f"holding {self.throttle_cmd}", throttle_duration_sec=1.0)
+            else:
+                self.throttle_cmd = value
 
     def _on_timer(self):
         with self._lock:
@@ -260,15 +283,18 @@ class PlantNode(Node):
         with self._lock:
             out = self.sim.output()
             st.message = f"{self.p['mode']}, k={out.k}, t={out.t:.3f} s"
-            if self.counters["rejected_commands"]:
+            rejected = self.counters["rejected_commands"] + \
+                self.counters["rejected_throttle_commands"]
+            if rejected:
                 st.level = DiagnosticStatus.WARN
-                st.message += f", {self.counters['rejected_commands']} rejected commands"
+                st.message += f", {rejected} rejected commands"
             if self.command_event:
                 st.level = DiagnosticStatus.WARN
                 st.message += f", {self.command_event}"
             st.values = [kv("mode", self.p["mode"]), kv("started", self.started),
                          kv("sim_time_s", repr(out.t)), kv("mach", repr(out.mach)),
-                         kv("altitude_m", repr(out.altitude_m))] + \
+                         kv("altitude_m", repr(out.altitude_m)),
+                         kv("throttle", repr(out.state[-1]))] + \
                         [kv(k, v) for k, v in self.counters.items()]
         arr = DiagnosticArray()
         arr.header.stamp = self.get_clock().now().to_msg()

@@ -5,7 +5,7 @@ Three plant models (``PlantConfig.model``):
 ``f16``
     The nonlinear Stevens & Lewis F-16 longitudinal model
     (:mod:`sim_nodes.models.f16`), trimmed in level flight at the initial
-    (Mach, altitude), throttle held at its trim value (or ``throttle``),
+    (Mach, altitude), throttle at its trim value (or ``throttle``) until commanded,
     integrated with RK4 (:func:`sim_nodes.models.f16_sim.rk4_step_book`), with
     the first-order elevator actuator (20.2 rad/s, +-25 deg, 60 deg/s) and the
     pitch-rate gyro (first-order filter, optional seeded white noise).
@@ -27,6 +27,11 @@ Three plant models (``PlantConfig.model``):
     trajectory; ``altitude_m`` is not used). ``noise_std`` is the pitch-rate
     noise standard deviation per 0.01 s sample.
 
+Throttle (f16 only): :meth:`PlantSim.step` takes an optional throttle
+command in [0, 1] (the book's throttle: 0.77 = military power, 1 = full
+afterburner; the engine's power lag follows it); without one the throttle
+stays where it is (the trim value or ``PlantConfig.throttle``).
+
 Timing: sample ``k`` is at ``t_k = k dt_ns`` ns (integer nanoseconds, so the
 ROS ``/clock`` carries it exactly). :meth:`PlantSim.output` is the
 measurement at ``t_k``; :meth:`PlantSim.step` holds the actuator deflection
@@ -37,7 +42,8 @@ command received at ``t_k`` (the order used by
 ``/flight/state`` layout (:data:`STATE_LAYOUT`, SI): ``t [s], mach [1],
 altitude [m], vt [m/s], alpha [rad], theta [rad], q [rad/s] (true),
 elevator [rad] (actuator deflection), elevator_cmd [rad] (last command),
-q_meas [rad/s]``; for ``f16_paper_lpv`` alpha, theta, q are deviations from
+q_meas [rad/s], throttle [0..1] (applied; NaN for the models without an
+engine)``; for ``f16_paper_lpv`` alpha, theta, q are deviations from
 trim and vt is Mach times the book speed of sound; for ``hl20`` theta is
 alpha + gamma and elevator the wing-flap deflection.
 """
@@ -55,7 +61,7 @@ from lpv_design.errors import TrimError
 MODELS = ("f16", "f16_paper_lpv", "hl20")
 LPV_TRIMS = ("zero", "f16")
 STATE_LAYOUT = ("t", "mach", "altitude_m", "vt_mps", "alpha_rad", "theta_rad", "q_rad_s",
-                "elevator_rad", "elevator_cmd_rad", "q_meas_rad_s")
+                "elevator_rad", "elevator_cmd_rad", "q_meas_rad_s", "throttle")
 #: trim-table grid of the f16_paper_lpv plant when Mach/altitude move
 TRIM_TABLE_MACH = (0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 TRIM_TABLE_ALT_M = (0.0, 1500.0, 3000.0, 4500.0, 6000.0, 7500.0, 9000.0)
@@ -328,14 +334,30 @@ class PlantSim:
                     else self.actuator.position)
         cmd = position if self.last_cmd is None else self.last_cmd
         t_ns = self.k * self.config.dt_ns
-        state = (t_ns / 1e9, mach, h, vt, al, th, q, position, cmd, self._q_meas)
+        throttle = self.throttle if self.config.model == "f16" else math.nan
+        state = (t_ns / 1e9, mach, h, vt, al, th, q, position, cmd, self._q_meas, throttle)
         return PlantOutput(self.k, t_ns, float(mach), float(h), float(self._q_meas), state)
 
-    def step(self, elevator_cmd) -> PlantOutput:
-        """Advance one step under the total elevator command [rad]; return the new output."""
+    def step(self, elevator_cmd, throttle=None) -> PlantOutput:
+        """Advance one step; return the new output.
+
+        Parameters
+        ----------
+        elevator_cmd : float
+            Total elevator command, rad.
+        throttle : float, optional
+            Throttle command in [0, 1], held from now on (f16 only; the other models have
+            no engine and ignore it). None keeps the current throttle.
+        """
         cmd = float(elevator_cmd)
         if not math.isfinite(cmd):
             raise ValueError(f"elevator_cmd must be finite, got {elevator_cmd!r}")
+        if throttle is not None:
+            thr = float(throttle)
+            if not 0.0 <= thr <= 1.0:        # also rejects NaN
+                raise ValueError(f"throttle must be in [0, 1], got {throttle!r}")
+            if self.config.model == "f16":
+                self.throttle = thr
         dt = self._dt
         if self.config.model == "hl20":
             meas = self.hl20.step(cmd, dt)
