@@ -198,7 +198,7 @@ def run_envelope_flight(controller_file, out_dir, *, plan="full", duration_s=Non
     bounds, bounds_source = controller_rate_bounds(run_file)
     plant, _, sched = lockstep_params(run_file, mach=ap_params["mach0"],
                                       altitude_m=ap_params["altitude0_m"], rate_hz=rate_hz,
-                                      max_steps=n)
+                                      max_steps=n, plant_extra={"lockstep_autostart": False})
 
     def factory(ctx):
         return AutopilotNode("autopilot", context=ctx, parameter_overrides=[
@@ -207,6 +207,7 @@ def run_envelope_flight(controller_file, out_dir, *, plan="full", duration_s=Non
     t_wall = time.perf_counter()
     with LoopHarness(plant=plant, pilot=None, scheduler=sched,
                      extra_nodes=[("autopilot", factory)]) as h:
+        _start_when_connected(h, 30.0)
         h.wait_samples(n + 1, timeout=60.0 + 0.05 * n)
         h.wait_for(lambda r: len(r.data["elevator"]) >= n, 10.0, "last elevator command")
         arr = h.rec.arrays(n)
@@ -261,6 +262,29 @@ def run_envelope_flight(controller_file, out_dir, *, plan="full", duration_s=Non
                                                     out / "envelope_flight.png", result))
     (out / "envelope_flight.json").write_text(json.dumps(result, indent=2))
     return result
+
+
+#: (topic, subscribers, publishers) the lockstep loop needs before the first sample: a sample
+#: whose message finds no subscriber would stall it
+CONNECTIONS = (("/flight/state", 2, 1), ("/flight/pitch_rate", 2, 1),
+               ("/pilot/pitch_rate_cmd", 2, 1), ("/control/elevator_cmd", 2, 1),
+               ("/control/throttle_cmd", 1, 1))
+
+
+def _start_when_connected(h, timeout):
+    """Start the lockstep plant once every topic of :data:`CONNECTIONS` is connected."""
+    plant = h.nodes["plant"]
+    end = time.monotonic() + timeout
+    while True:
+        missing = [t for t, n_sub, n_pub in CONNECTIONS
+                   if plant.count_subscribers(t) < n_sub or plant.count_publishers(t) < n_pub]
+        if not missing:
+            break
+        if time.monotonic() > end:
+            raise TimeoutError(f"lockstep loop not connected after {timeout} s: {missing}")
+        time.sleep(0.05)
+    time.sleep(0.2)          # discovery seen; let the readers match
+    plant.start()
 
 
 def _last_values(diagnostics, name_part):

@@ -15,13 +15,14 @@ Flight path (pitch-rate command, rad/s)::
 ``gammadot`` is the filtered derivative of gamma (time constant
 ``gamma_rate_filter_s``, :class:`lpv_ros.rate_monitor.FilteredRate`). The inner
 loop makes q follow ``q_ap`` and gamma follows q through the path lag
-``T = 1/Z_alpha`` (0.7-2 s on the F-16 across the envelope):
+``T = -1/Z_alpha`` (nonlinear F-16 trims: 0.60-2.61 s over M 0.4-0.8 x
+5000-25000 ft, 1.20 s at M 0.45 / 6000 ft, 1.28 s at M 0.75 / 22000 ft):
 ``gamma/q ~ 1/(s (T s + 1))``, so with a fast inner loop the flight-path loop
 closes to ``T s^2 + (1 + k_d) s + k_gamma``: no steady gamma error in a steady
 climb, and the damping term keeps it damped over that range of ``T`` and with
 a slow inner loop (defaults ``k_gamma`` 0.6 /s, ``k_d`` 0.5: natural frequency
-0.63 rad/s and damping ratio 0.79 at ``T`` = 1.5 s, 0.55 rad/s and 0.68 at 2 s,
-0.93 rad/s and 1.16 at 0.7 s). The curvature feed-forward ``q_ff`` (the
+0.63 rad/s and damping ratio 0.79 at ``T`` = 1.5 s, 0.48 rad/s and 0.60 at
+2.61 s, 1.0 rad/s and 1.25 at 0.60 s). The curvature feed-forward ``q_ff`` (the
 reference's vertical acceleration) removes the loop's lag behind a changing
 climb angle (``(1 + k_d) / k_gamma`` = 2.5 s of it without). With the
 climb-rate feed-forward the altitude error decays at about ``k_h``, at most
