@@ -198,7 +198,8 @@ def run_envelope_flight(controller_file, out_dir, *, plan="full", duration_s=Non
     bounds, bounds_source = controller_rate_bounds(run_file)
     plant, _, sched = lockstep_params(run_file, mach=ap_params["mach0"],
                                       altitude_m=ap_params["altitude0_m"], rate_hz=rate_hz,
-                                      max_steps=n, plant_extra={"lockstep_autostart": False})
+                                      max_steps=n - 1,      # samples k = 0 .. n - 1
+                                      plant_extra={"lockstep_autostart": False})
 
     def factory(ctx):
         return AutopilotNode("autopilot", context=ctx, parameter_overrides=[
@@ -208,12 +209,12 @@ def run_envelope_flight(controller_file, out_dir, *, plan="full", duration_s=Non
     with LoopHarness(plant=plant, pilot=None, scheduler=sched,
                      extra_nodes=[("autopilot", factory)]) as h:
         _start_when_connected(h, 30.0)
-        h.wait_samples(n + 1, timeout=60.0 + 0.05 * n)
+        h.wait_samples(n, timeout=60.0 + 0.05 * n)
         h.wait_for(lambda r: len(r.data["elevator"]) >= n, 10.0, "last elevator command")
         arr = h.rec.arrays(n)
         t_engage = h.nodes["autopilot"].autopilot.t_engage
-        sched_diag = _last_values(h.rec.diagnostics, "scheduler")
-        ap_diag = _last_values(h.rec.diagnostics, "autopilot")
+        sched_diag = _final_diagnostics(h, "scheduler", n)
+        ap_diag = _final_diagnostics(h, "autopilot", n)
     wall = time.perf_counter() - t_wall
 
     from sim_nodes.plant_sim import STATE_LAYOUT
@@ -287,12 +288,22 @@ def _start_when_connected(h, timeout):
     plant.start()
 
 
-def _last_values(diagnostics, name_part):
-    """Values of the latest diagnostics status whose name contains ``name_part``."""
-    for _, name, _, _, vals in reversed(diagnostics):
-        if name_part in name:
-            return dict(vals)
-    return {}
+def _final_diagnostics(h, node, n, timeout=10.0):
+    """Values of node ``node``'s /diagnostics status after the whole flight.
+
+    Its periodic status runs on the (stopped) simulation clock, so the node publishes one
+    more now; waits until a status counting all ``n`` samples has arrived over DDS.
+    """
+    def final(rec):
+        for _, name, _, _, vals in reversed(rec.diagnostics):
+            if name.startswith(node):
+                vals = dict(vals)
+                return vals if int(vals.get("samples", -1)) >= n else None
+        return None
+
+    h.nodes[node].publish_diagnostics()
+    h.wait_for(lambda r: final(r) is not None, timeout, f"final {node} diagnostics")
+    return final(h.rec)
 
 
 def plot_envelope_flight(t, arr, throttle, ref, steps, path, info):

@@ -1,10 +1,11 @@
 """Envelope-crossing flight over real DDS (plant_node + scheduler_node + autopilot_node).
 
-* the short plan (25 s of an accelerating climb) with a scheduled PI controller that records
-  rate bounds: rosbag2 written and read back, the DDS run equals the offline simulation of
-  the same loop sample for sample (so the throttle reaches the plant in the same sample),
-  every doublet edge rated, the measured rates against the bounds, the scheduler's own
-  filtered estimate equal to the same filter run on the recorded data;
+* the short plan (25 s of an accelerating climb, ``-m slow``; its first 4 s in the default
+  suite) with a scheduled PI controller that records rate bounds: rosbag2 written and read
+  back, the DDS run equals the offline simulation of the same loop sample for sample (so
+  the throttle reaches the plant in the same sample), the measured rates against the
+  bounds, the scheduler's own filtered estimate equal to the same filter run on the
+  recorded data; in the full short plan every doublet edge rated;
 * scheduler_node WARNs while the measured Mach/altitude rate exceeds the controller's
   ``meta.rate_bounds`` and is OK again afterwards; no bounds, no check; a malformed entry
   keeps the node unconfigured naming the field;
@@ -46,14 +47,18 @@ def _pi(path, rate_bounds=RATE_BOUNDS, trim=None, **kw):
     return write_lft(path, pi_lft(**kw), kind="controller", name="test_pi", trim=trim, meta=meta)
 
 
-def test_short_envelope_flight_is_recorded_rated_and_equals_the_offline_loop(tmp_path):
+def _fly_and_compare(tmp_path, duration_s=None, overrides=None):
+    """Fly the short plan over DDS; check the bag, DDS == offline loop sample for sample and
+    the rates; returns the result, the offline record and the bag's time base."""
     ctrl, _ = ensure_trim_schedule(_pi(tmp_path / "pi.yaml", kp=2.0, ki=8.0), tmp_path)
-    res = run_envelope_flight(ctrl, tmp_path / "out", plan="short")
+    res = run_envelope_flight(ctrl, tmp_path / "out", plan="short", duration_s=duration_s,
+                              autopilot=overrides)
     print(json.dumps({k: res[k] for k in ("duration_s", "wall_time_s", "rates", "levels",
                                           "max_abs_steady_state_error", "tracking",
                                           "scheduler_rate_estimate")}, indent=1))
+    n = res["samples"]
     out = tmp_path / "out"
-    assert json.loads((out / "envelope_flight.json").read_text())["samples"] == 2500
+    assert json.loads((out / "envelope_flight.json").read_text())["samples"] == n
     assert (out / "envelope_flight.png").stat().st_size > 20_000
     assert res["rate_bounds"] == {"mach": 0.1, "altitude": 250.0}
     assert res["rate_bounds_source"] == "controller meta"
@@ -61,20 +66,19 @@ def test_short_envelope_flight_is_recorded_rated_and_equals_the_offline_loop(tmp
     # the bag, read back with the validation reader
     raw = read_bag(out / "flight_bag", BAG_TOPICS)
     t, q = raw.signals["pitch_rate"]
-    assert len(t) == 2500 and np.allclose(np.diff(t), 0.01, atol=1e-9)
+    assert len(t) == n and np.allclose(np.diff(t), 0.01, atol=1e-9)
     sig = {k: v[1] for k, v in raw.signals.items()}
 
     # independent computation: the same loop offline (PlantSim + runtime + Autopilot)
-    ap = build_autopilot(autopilot_parameters("short"))
+    ap = build_autopilot(autopilot_parameters("short", overrides))
     rec = simulate_closed_loop(ControllerRuntime(ctrl, 0.01),
                                PlantConfig(model="f16", mach=0.45, altitude_m=1828.8), None,
-                               2500, autopilot=ap)
+                               n, autopilot=ap)
     assert np.max(np.abs(sig["pitch_rate"] - rec.q)) < 1e-9
     assert np.max(np.abs(sig["pitch_rate_cmd"] - rec.q_cmd)) < 1e-9
     assert np.max(np.abs(sig["elevator_cmd"] - rec.elevator_cmd)) < 1e-9
     assert np.max(np.abs(sig["throttle"][1:] - rec.throttle[:-1])) < 1e-12
-    assert sig["throttle"].max() > 0.4                   # the autopilot really used it
-    assert sig["altitude"][-1] - sig["altitude"][0] > 400.0 and sig["mach"][-1] > 0.49
+    assert np.ptp(sig["throttle"]) > 0.05                # the autopilot really used it
 
     # rates from the bag against the bounds, and the scheduler's estimate
     mdot = np.max(np.abs(np.gradient(sig["mach"], t)))
@@ -82,7 +86,6 @@ def test_short_envelope_flight_is_recorded_rated_and_equals_the_offline_loop(tmp
     assert res["rates"]["mach"]["max_abs_rate"] == pytest.approx(mdot, rel=1e-12)
     assert res["rates"]["altitude"]["max_abs_rate"] == pytest.approx(hdot, rel=1e-12)
     assert res["rates"]["mach"]["within"] and res["rates"]["altitude"]["within"]
-    assert 0.002 < mdot < 0.01 and 20.0 < hdot < 60.0
     for key, series in (("mach_rate_per_s_max_abs", sig["mach"]),
                         ("altitude_rate_m_s_max_abs", sig["altitude"])):
         f = FilteredRate(1.0)
@@ -90,6 +93,27 @@ def test_short_envelope_flight_is_recorded_rated_and_equals_the_offline_loop(tmp
             f.update(tk, x)
         assert float(res["scheduler_rate_estimate"][key]) == pytest.approx(f.max_abs, rel=1e-6)
     assert res["scheduler_rate_estimate"]["rate_exceeded_samples"] == "0"
+    return res, rec, sig, t
+
+
+def test_start_of_the_climb_over_dds_equals_the_offline_loop(tmp_path):
+    """Default suite: the first 4 s of the short plan (climb and throttle under way)."""
+    res, rec, sig, t = _fly_and_compare(tmp_path, duration_s=4.0)
+    assert res["samples"] == 400 and res["steps"] == []
+    # the climb has begun (the speed first dips while the throttle comes up)
+    assert sig["altitude"][-1] - sig["altitude"][0] > 5.0
+    assert res["rates"]["altitude"]["max_abs_rate"] > 5.0
+
+
+@pytest.mark.slow
+def test_short_envelope_flight_is_recorded_rated_and_equals_the_offline_loop(tmp_path):
+    res, rec, sig, t = _fly_and_compare(tmp_path)
+    assert res["samples"] == 2500
+    assert sig["throttle"].max() > 0.4
+    assert sig["altitude"][-1] - sig["altitude"][0] > 400.0 and sig["mach"][-1] > 0.49
+    mdot = res["rates"]["mach"]["max_abs_rate"]
+    hdot = res["rates"]["altitude"]["max_abs_rate"]
+    assert 0.002 < mdot < 0.01 and 20.0 < hdot < 60.0
 
     # every doublet edge rated, independently of rate_steps: from the offline record
     assert [round(s["t"], 2) for s in res["steps"]] == [8.0, 11.0, 17.0, 20.0]
