@@ -18,7 +18,7 @@ pitch-rate doublets) fly in one process over real DDS
   positive = short of the command);
 * the measured max ``|dM/dt|`` and ``|dh/dt|`` (central differences of the
   recorded Mach and altitude) against the controller's ``meta.rate_bounds``
-  (or the given design bounds when the file records none), beside the peak
+  (required: a controller without them is refused), beside the peak
   rates the scheduler's own filtered estimate reported on ``/diagnostics``;
 * ``envelope_flight.json`` and the figure ``envelope_flight.png`` (q and
   q_cmd, elevator, Mach, altitude, throttle, Level per step).
@@ -48,8 +48,6 @@ PLANS = {
         "mach1": 0.55, "altitude1_m": 6000 * FT + 1000.0, "start_s": 1.0, "duration_s": 40.0,
         "blend_s": 5.0, "doublet_start_s": 8.0, "doublet_period_s": 9.0, "doublet_count": 2}},
 }
-#: design rate bounds used when the controller file records none (issue: mach 0.1, altitude 250)
-DEFAULT_RATE_BOUNDS = {"mach": 0.1, "altitude": 250.0}
 BAG_TOPICS = {"mach": "/flight/mach", "altitude": "/flight/altitude",
               "pitch_rate": "/flight/pitch_rate", "elevator_cmd": "/control/elevator_cmd",
               "pitch_rate_cmd": "/pilot/pitch_rate_cmd", "throttle": "/control/throttle_cmd"}
@@ -71,20 +69,18 @@ def autopilot_parameters(plan="full", overrides=None):
     return p
 
 
-def controller_rate_bounds(controller_file):
-    """``({name: bound}, source)``: the file's ``meta.rate_bounds``, else
-    :data:`DEFAULT_RATE_BOUNDS`."""
-    from lpv_design.bank import is_bank_file, read_bank
-    from lpv_design.io import read_lft
-    from lpv_ros.rate_monitor import parse_rate_bounds
+def flight_rate_bounds(controller_file):
+    """``{name: bound}`` the flight's rates are judged against: the controller file's
+    ``meta.rate_bounds`` (:func:`lpv_ros.rate_monitor.file_rate_bounds`, the bounds
+    ``scheduler_node`` checks). None recorded: ``ValueError`` naming the field."""
+    from lpv_ros.rate_monitor import file_rate_bounds
 
-    if is_bank_file(controller_file):
-        meta = read_bank(controller_file).meta
-    else:
-        meta = read_lft(controller_file).meta
-    if meta.get("rate_bounds") is not None:
-        return parse_rate_bounds(meta["rate_bounds"], str(controller_file)), "controller meta"
-    return dict(DEFAULT_RATE_BOUNDS), "none in the controller file: design bounds of issue 14"
+    bounds = file_rate_bounds(controller_file)
+    if not bounds:
+        raise ValueError(f"{controller_file}: field 'meta.rate_bounds': no finite bound "
+                         f"recorded; the envelope flight needs a rate-bounded controller "
+                         f"(lpv-design synth/dkd --rate-bounds ...)")
+    return bounds
 
 
 def rate_summary(t, mach, altitude_m, bounds):
@@ -194,8 +190,8 @@ def run_envelope_flight(controller_file, out_dir, *, plan="full", duration_s=Non
     plan_ap = build_autopilot(ap_params)        # validates the parameters before any node runs
     duration = float(PLANS[plan]["duration_s"] if duration_s is None else duration_s)
     n = int(round(duration * rate_hz))
+    bounds = flight_rate_bounds(controller_file)
     run_file, trim_source = ensure_trim_schedule(controller_file, out)
-    bounds, bounds_source = controller_rate_bounds(run_file)
     plant, _, sched = lockstep_params(run_file, mach=ap_params["mach0"],
                                       altitude_m=ap_params["altitude0_m"], rate_hz=rate_hz,
                                       max_steps=n - 1,      # samples k = 0 .. n - 1
@@ -245,7 +241,7 @@ def run_envelope_flight(controller_file, out_dir, *, plan="full", duration_s=Non
         "tracking": {"max_abs_mach_error": float(np.max(np.abs(ref[:, 0] - arr["mach"]))),
                      "max_abs_altitude_error_m": float(np.max(np.abs(ref[:, 1] -
                                                                      arr["altitude"])))},
-        "rate_bounds": bounds, "rate_bounds_source": bounds_source,
+        "rate_bounds": bounds,
         "rates": rate_summary(t, arr["mach"], arr["altitude"], bounds),
         "scheduler_rate_estimate": {k: sched_diag.get(k) for k in (
             "mach_rate_per_s_max_abs", "altitude_rate_m_s_max_abs", "mach_rate_per_s_bound",

@@ -89,13 +89,19 @@ def parse_rate_bounds(meta_bounds, source="controller file"):
 def runtime_rate_bounds(runtime):
     """Rate bounds of a loaded controller or bank runtime (``{}``: none recorded).
 
-    A bank uses the bank file's ``meta.rate_bounds``; without one, the tightest bound per
-    parameter over the patches that record one.
+    A bank: :func:`bank_rate_bounds`.
     """
     bank = getattr(runtime, "bank", None)
     if bank is None:
         lf = runtime.ctrl.lft_file
         return parse_rate_bounds(lf.meta.get("rate_bounds"), lf.path or runtime.ctrl.path)
+    return bank_rate_bounds(bank)
+
+
+def bank_rate_bounds(bank):
+    """Rate bounds of a :class:`lpv_design.bank.ControllerBank`: the bank file's
+    ``meta.rate_bounds``; without one, the tightest bound per parameter over the patches
+    that record one (``{}``: none)."""
     if "rate_bounds" in bank.meta:
         return parse_rate_bounds(bank.meta["rate_bounds"], str(bank.source))
     bounds = {}
@@ -103,6 +109,16 @@ def runtime_rate_bounds(runtime):
         for name, v in parse_rate_bounds(p.meta.get("rate_bounds"), str(p.path)).items():
             bounds[name] = min(v, bounds.get(name, math.inf))
     return bounds
+
+
+def file_rate_bounds(path):
+    """Rate bounds recorded in an ``lpv-lft/1`` controller or ``lpv-bank/1`` bank file."""
+    from lpv_design.bank import is_bank_file, read_bank
+    from lpv_design.io import read_lft
+
+    if is_bank_file(path):
+        return bank_rate_bounds(read_bank(path))
+    return parse_rate_bounds(read_lft(path).meta.get("rate_bounds"), str(path))
 
 
 @dataclass

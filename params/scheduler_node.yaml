@@ -15,6 +15,7 @@ scheduler_node:
     antiwindup: true
     autostart: true                 # configure + activate at start (no lifecycle manager)
     diagnostics_period_s: 1.0
+    rate_filter_s: 1.0              # s, filtered Mach/altitude rates checked against meta.rate_bounds
     mach_topic: "/flight/mach"
     altitude_topic: "/flight/altitude"
     pitch_rate_topic: "/flight/pitch_rate"

@@ -61,7 +61,6 @@ def _fly_and_compare(tmp_path, duration_s=None, overrides=None):
     assert json.loads((out / "envelope_flight.json").read_text())["samples"] == n
     assert (out / "envelope_flight.png").stat().st_size > 20_000
     assert res["rate_bounds"] == {"mach": 0.1, "altitude": 250.0}
-    assert res["rate_bounds_source"] == "controller meta"
 
     # the bag, read back with the validation reader
     raw = read_bag(out / "flight_bag", BAG_TOPICS)
@@ -262,6 +261,15 @@ def test_autopilot_parameters_are_ranged_match_the_params_file_and_fail_loudly()
                 context=ctx, parameter_overrides=[Parameter("blend_s", value=100.0)]))],
                          domain_id=default_domain_id(66)):
             pass
+
+
+def test_cli_refuses_a_controller_without_rate_bounds_with_one_line(tmp_path, capsys):
+    ctrl = _pi(tmp_path / "pi.yaml", rate_bounds=None, trim=trim_table())
+    assert main(["--controller", str(ctrl), "--out", str(tmp_path / "out"),
+                 "--plan", "short"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "meta.rate_bounds" in err[0] and str(ctrl) in err[0], err
+    assert not (tmp_path / "out" / "flight_bag").exists()
 
 
 def test_cli_rejects_a_bad_override_with_one_line(tmp_path, capsys):
