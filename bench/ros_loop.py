@@ -2,14 +2,15 @@
 
 Rows ("what | ours | baseline | ratio"), all measured in this run:
 
-* runtime step (``ControllerRuntime.step``, theta changing every sample so the
-  frozen ZOH is recomputed; and with ``theta_tolerance=0.01``), median and p99
-  in µs, against the median/p99 of a bare rclpy echo round trip (Float64 ping
-  -> echo node -> pong, same process, same executor) -- i.e. "how much of one
-  DDS hop does a controller sample cost";
+* runtime step (``ControllerRuntime.step``, theta changing every sample), median
+  and p99 in µs: the fast path (precomputed discrete LFT, the default) against
+  the exact zero-order hold per theta (``discretisation="exact"``, the old
+  step), same controller, same points;
 * round trip "plant" -> scheduler_node -> "plant": a pinger node publishes
   the four scheduler inputs and times the elevator command coming back
-  (scheduler in ``trigger: inputs`` mode), against the same echo baseline.
+  (scheduler in ``trigger: inputs`` mode, default discretisation), against
+  the median/p99 of a bare rclpy echo round trip (Float64 ping -> echo node
+  -> pong, same process, same executor).
 
 ``--soak``: 10 minutes of sim time at 200 Hz in lockstep (plant f16 +
 pilot + scheduler, in-process): RSS growth and dropped steps. Not part of the
@@ -59,11 +60,12 @@ def _stats_us(ns):
     return float(np.median(a)), float(np.percentile(a, 99))
 
 
-def runtime_step_cost(path, n=3000, theta_tolerance=0.0):
-    """Per-call wall time of ``ControllerRuntime.step`` [ns] along a slow Mach/altitude drift."""
+def runtime_step_cost(path, n=3000, discretisation="auto"):
+    """Per-call wall time of ``ControllerRuntime.step`` [ns] along a slow Mach/altitude drift
+    (theta changes every sample), and the runtime."""
     from lpv_ros.runtime import ControllerRuntime
 
-    rt = ControllerRuntime(path, 0.01, theta_tolerance=theta_tolerance)
+    rt = ControllerRuntime(path, 0.01, discretisation=discretisation)
     rt.prime(0.5, 3000.0)
     mach = np.linspace(0.5, 0.7, n)
     alt = np.linspace(3000.0, 6000.0, n)
@@ -74,7 +76,7 @@ def runtime_step_cost(path, n=3000, theta_tolerance=0.0):
         t0 = pc()
         rt.step(mach[k], alt[k], 0.05, q[k])
         out[k] = pc() - t0
-    return out[100:], rt.recomputations
+    return out[100:], rt
 
 
 class _Ctx:
@@ -226,25 +228,24 @@ def rows(controller=None, n_steps=3000, n_trips=500):
 
     blas_threads(1)        # as the nodes run (docs/nodes.md)
     path = controller_file(controller)
+    exact, _ = runtime_step_cost(path, n_steps, "exact")
+    fast, rt = runtime_step_cost(path, n_steps, "auto")
     echo = echo_round_trip(n_trips)
-    e_med, e_p99 = _stats_us(echo)
-    exact, rec_exact = runtime_step_cost(path, n_steps, 0.0)
-    cached, rec_cached = runtime_step_cost(path, n_steps, 0.01)
     trip = scheduler_round_trip(path, n_trips)
     out = []
-    for label, ns, extra in (("runtime step, exact frozen ZOH", exact,
-                              f"{rec_exact} recomputations"),
-                             ("runtime step, theta_tolerance 0.01", cached,
-                              f"{rec_cached} recomputations"),
-                             ("round trip inputs->scheduler_node->elevator (DDS)", trip, "")):
-        med, p99 = _stats_us(ns)
-        out.append({"what": f"{label}: median us ({extra or 'lockstep-style'})",
-                    "ours": round(med, 2), "baseline": round(e_med, 2),
-                    "ratio": round(med / e_med, 3)})
-        out.append({"what": f"{label}: p99 us", "ours": round(p99, 2),
-                    "baseline": round(e_p99, 2), "ratio": round(p99 / e_p99, 3)})
-    for r in out:
-        r["baseline_what"] = "bare rclpy echo round trip (same process, same executor)"
+    step = f"runtime step, theta changing every sample, {rt.discretisation} path"
+    trip_what = "round trip inputs->scheduler_node->elevator (DDS)"
+    for label, ours, base, base_what in (
+            (step, fast, exact, "exact zero-order hold per theta (old step), same points"),
+            (trip_what, trip, echo, "bare rclpy echo round trip (same process, same "
+                                    "executor)")):
+        for stat, i in (("median", 0), ("p99", 1)):
+            o, b = _stats_us(ours)[i], _stats_us(base)[i]
+            out.append({"what": f"{label}: {stat} us", "ours": round(o, 2),
+                        "baseline": round(b, 2), "ratio": round(o / b, 3),
+                        "baseline_what": base_what})
+    out.append({"what": f"discretisation used: {rt.discretisation_note}", "ours": "",
+                "baseline": "", "ratio": ""})
     return out
 
 

@@ -42,7 +42,8 @@ Per sample :meth:`BankRuntime.step`:
    alignment is a small correction. A standby patch starts (zero state aligned
    to the applied deviation, one Riccati solve) when the point enters its box
    and stops when the point leaves it. Cost: one extra frozen discretisation
-   and one Riccati recursion step per standby patch per overlap sample
+   (the fast path when the patch's check passed) and one Riccati recursion
+   step per standby patch per overlap sample
    (bench/bank.py); ``warm_start=False`` switches from zero state + alignment.
 """
 
@@ -70,8 +71,9 @@ class BankRuntime:
         ``lpv-bank/1`` file or a loaded bank.
     dt : float
         Sample time, s.
-    limits, theta_tolerance, antiwindup, aw_r
-        As for :class:`~lpv_ros.runtime.ControllerRuntime` (applied to every patch).
+    limits, theta_tolerance, antiwindup, aw_r, discretisation
+        As for :class:`~lpv_ros.runtime.ControllerRuntime` (applied to every patch;
+        each patch's fast path is checked on its own box).
     warm_start : bool
         Run standby patches in overlaps, conditioned on the applied deflection.
     align_horizon : int
@@ -99,7 +101,7 @@ class BankRuntime:
     """
 
     def __init__(self, bank, dt, *, limits=None, theta_tolerance=0.0, antiwindup=True,
-                 aw_r=1.0, warm_start=True, align_horizon=20):
+                 aw_r=1.0, discretisation="auto", warm_start=True, align_horizon=20):
         self.bank = bank if isinstance(bank, ControllerBank) else read_bank(bank)
         self.path = str(self.bank.source)
         runtimes = []
@@ -109,7 +111,8 @@ class BankRuntime:
             try:
                 runtimes.append(ControllerRuntime(load_controller(lf), dt, limits=limits,
                                                   theta_tolerance=theta_tolerance,
-                                                  antiwindup=antiwindup, aw_r=aw_r))
+                                                  antiwindup=antiwindup, aw_r=aw_r,
+                                                  discretisation=discretisation))
             except ModelFileError as exc:
                 raise ModelFileError(f"{self.path}: patch {p.name!r}: {exc}") from None
         self.runtimes = tuple(runtimes)
@@ -134,6 +137,19 @@ class BankRuntime:
     antiwindup = property(lambda self: self.runtimes[0].antiwindup,
                           lambda self, v: self._set_all("antiwindup", bool(v)))
     aw_r = property(lambda self: self.runtimes[0].aw_r)
+    requested_discretisation = property(lambda self: self.runtimes[0].requested_discretisation)
+
+    @property
+    def discretisation(self):
+        """``"fast"`` / ``"exact"`` when every patch uses that path, else ``"mixed"``."""
+        used = {rt.discretisation for rt in self.runtimes}
+        return used.pop() if len(used) == 1 else "mixed"
+
+    @property
+    def discretisation_note(self):
+        """Per patch: ``name: <its discretisation_note>``."""
+        return "; ".join(f"{n}: {rt.discretisation_note}" for n, rt in zip(self.names,
+                                                                          self.runtimes))
 
     @property
     def current(self):
@@ -313,7 +329,7 @@ class BankRuntime:
         (:func:`continue_from`); ``self`` is untouched on error."""
         new = make_runtime(controller, self.dt, limits=self.limits,
                            theta_tolerance=self.theta_tolerance, antiwindup=self.antiwindup,
-                           aw_r=self.aw_r)
+                           aw_r=self.aw_r, discretisation=self.requested_discretisation)
         return continue_from(new, self, mach, altitude_m, pitch_rate_cmd, pitch_rate)
 
 

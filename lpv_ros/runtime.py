@@ -9,14 +9,25 @@ Per sample ``k`` (period ``dt``) :meth:`ControllerRuntime.step` does:
 
 1. ``theta_i = clip((p_i - center_i) / half_range_i, -1, 1)`` from the
    measured Mach and altitude [m]; ``clamped`` tells whether a clip was active.
-2. Frozen controller at ``theta``: ``(A, B, C, D)(theta)`` (closed-form upper
-   LFT, checked against :meth:`LFTSystem.close` in the tests) and its
-   zero-order-hold discretisation ``Phi = e^{A dt}``, ``Gamma = int_0^dt e^{A s}
-   ds B`` from one matrix exponential of ``[[A, B], [0, 0]] dt``. This is exact
-   for frozen ``theta`` and inputs held over the sample. The discretisation is
-   cached: it is recomputed when ``max |theta - theta_cached| >
-   theta_tolerance`` (default 0: recompute whenever theta changes at all).
-   A discrete-time controller file must have ``dt`` equal to the runtime's.
+2. Discretised controller at ``theta``, by one of two paths
+   (``discretisation``):
+
+   * ``"exact"``: frozen controller ``(A, B, C, D)(theta)`` (closed-form
+     upper LFT, checked against :meth:`LFTSystem.close` in the tests) and its
+     zero-order-hold discretisation ``Phi = e^{A dt}``, ``Gamma = int_0^dt
+     e^{A s} ds B`` from one matrix exponential of ``[[A, B], [0, 0]] dt``:
+     exact for frozen ``theta`` and inputs held over the sample (~1 ms);
+   * ``"auto"`` (default): the fast path (:mod:`lpv_ros.fast_path`): a
+     discrete-time LFT precomputed at load, closed at ``theta`` by an
+     interpolated rational formula (~10 us). It equals the zero-order hold at
+     the envelope centre and follows it elsewhere; it is used only when
+     :func:`lpv_ros.fast_path.check_fast_path` passes at load, otherwise the
+     exact path runs and ``discretisation_note`` says why.
+
+   The result is cached: it is recomputed when ``max |theta -
+   theta_cached| > theta_tolerance`` (default 0: recompute whenever theta
+   changes at all). A discrete-time controller file must have ``dt`` equal
+   to the runtime's (its own matrices are used on both paths).
 3. ``delta = C x + D u`` with ``u = [pitch_rate_cmd, pitch_rate]`` (rad/s,
    ordered as in the file), the elevator deviation from trim [rad].
 4. ``trim`` = multilinear interpolation of the file's ``trim`` schedule
@@ -27,11 +38,15 @@ Per sample ``k`` (period ``dt``) :meth:`ControllerRuntime.step` does:
    rate of ``rate`` rad/s (``|total_k - total_{k-1}| <= rate dt``).
 6. State update with anti-windup by *conditioning on the limited output*
    (observer form): ``x+ = Phi x + Gamma u + L (delta_applied - delta)``,
-   where ``delta_applied = total - trim``. ``L`` is the steady-state Kalman
-   gain of ``(Phi, C)`` with ``Q = I``, ``R = aw_r`` (discrete Riccati), so
-   ``Phi - L C`` is Schur: while the output is limited the controller state
-   is driven by the deflection actually applied and stays bounded. When no
-   limit is active the correction is exactly zero (the linear controller).
+   where ``delta_applied = total - trim``. ``L`` is the Kalman gain of ``(Phi,
+   C)`` with ``Q = I``, ``R = aw_r``: at the first limited sample the
+   steady-state gain (stabilising solution of the discrete Riccati equation,
+   ``Phi - L C`` Schur, checked), then one step of the Riccati recursion per
+   limited sample (:func:`riccati_step`; at frozen theta it stays at the
+   steady state, as theta moves it follows at O(n^3) products instead of a
+   Riccati solve per sample). While the output is limited the controller
+   state is driven by the deflection actually applied and stays bounded. When
+   no limit is active the correction is exactly zero (the linear controller).
 
 Bumpless transfer (:meth:`ControllerRuntime.align`): the state is moved by the
 minimum-norm change that makes the controller output at the current inputs
@@ -41,9 +56,11 @@ fail-safe hold and on hot reload (:meth:`ControllerRuntime.reloaded`).
 
 from __future__ import annotations
 
+import bisect
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
@@ -52,12 +69,15 @@ from lpv_design.errors import LPVError, ModelFileError, WellPosednessError
 from lpv_design.io import LFTFile, read_lft
 from lpv_design.discretize import zoh
 from lpv_design.lft import ILL_POSED_COND
+from lpv_ros.fast_path import DiscreteLFT, check_fast_path
 
 #: physical input names of a pitch-rate controller file, and its output
 INPUT_NAMES = ("pitch_rate_cmd", "pitch_rate")
 OUTPUT_NAME = "elevator_cmd"
 #: scheduling block names understood by the runtime -> flight variable
 SCHEDULE_VARIABLES = {"mach": "mach", "altitude": "altitude_m"}
+#: values of ``ControllerRuntime(discretisation=...)``
+DISCRETISATIONS = ("auto", "exact")
 DEG = math.pi / 180.0
 
 
@@ -87,9 +107,8 @@ class Limits:
                 raise ValueError(f"Limits.{name} must be > 0 (inf allowed), got {v!r}")
 
 
-@dataclass(frozen=True)
-class StepResult:
-    """What one controller sample produced (SI units)."""
+class StepResult(NamedTuple):
+    """What one controller sample produced (SI units; a named tuple: cheap to create)."""
 
     elevator: float          #: total deflection command, rad (trim + applied deviation)
     delta: float             #: applied deviation from trim, rad
@@ -133,12 +152,17 @@ class TrimSchedule:
         return cls(tuple(lf.trim["parameters"]), axes,
                    np.asarray(values[OUTPUT_NAME], dtype=float))
 
+    def __post_init__(self):
+        # plain Python copies for the per-sample evaluation (no numpy call per sample)
+        object.__setattr__(self, "_axes", tuple(tuple(float(v) for v in a) for a in self.axes))
+        object.__setattr__(self, "_table", self.table.tolist())
+
     def __call__(self, point):
         """Interpolated value at ``point`` (mapping block name -> physical value), rad."""
-        table = self.table
-        for axis, name in zip(self.axes, self.parameters):
+        table = self._table
+        for axis, name in zip(self._axes, self.parameters):
             x = float(point[name])
-            n = axis.size
+            n = len(axis)
             if n == 1:
                 table = table[0]
                 continue
@@ -147,10 +171,17 @@ class TrimSchedule:
             elif x >= axis[-1]:
                 i, w = n - 2, 1.0
             else:
-                i = int(np.searchsorted(axis, x, side="right")) - 1
+                i = bisect.bisect_right(axis, x) - 1
                 w = (x - axis[i]) / (axis[i + 1] - axis[i])
-            table = (1.0 - w) * table[i] + w * table[i + 1]
+            table = _lerp(table[i], table[i + 1], w)
         return float(table)
+
+
+def _lerp(a, b, w):
+    """``(1 - w) a + w b`` for numbers or equally nested lists of numbers."""
+    if isinstance(a, list):
+        return [_lerp(x, y, w) for x, y in zip(a, b)]
+    return (1.0 - w) * a + w * b
 
 
 @dataclass(frozen=True, eq=False)
@@ -292,8 +323,14 @@ def frozen_matrices(ctrl: LoadedController, theta):
             ctrl.Cy + ctrl.Dyb @ QC, ctrl.Dyu + ctrl.Dyb @ QD)
 
 
-def antiwindup_gain(Phi, C, r=1.0):
-    """Observer gain ``L`` with ``Phi - L C`` Schur (discrete Riccati, ``Q = I``, ``R = r``).
+def antiwindup_riccati(Phi, C, r=1.0):
+    """Stabilising solution ``P`` of the discrete Riccati equation of ``(Phi, C)`` (``Q = I``,
+    ``R = r``) and its observer gain ``L = Phi P C' (C P C' + r)^-1``, ``Phi - L C`` Schur.
+
+    Returns
+    -------
+    P : (n, n) ndarray
+    L : (n, 1) ndarray
 
     Raises
     ------
@@ -313,7 +350,25 @@ def antiwindup_gain(Phi, C, r=1.0):
     if not rho < 1.0:
         raise RuntimeControllerError(f"anti-windup gain: Phi - L C has spectral radius "
                                      f"{rho:.6f} >= 1")
-    return L
+    return P, L
+
+
+def riccati_step(P, Phi, c, r):
+    """One step of the Kalman filter's Riccati recursion on ``(Phi, c)`` (``Q = I``, ``R = r``).
+
+    ``L = Phi P c / (c' P c + r)``, ``P+ = Phi P Phi' + I - (c' P c + r) L L'``; at the
+    stabilising solution of :func:`antiwindup_riccati` ``P+ = P`` and ``L`` is its gain.
+
+    Returns
+    -------
+    L : (n,) ndarray
+    P_next : (n, n) ndarray
+    """
+    PC = P @ c
+    S = float(c @ PC) + r
+    L = (Phi @ PC) / S
+    P = Phi @ P @ Phi.T + np.eye(P.shape[0]) - S * np.outer(L, L)
+    return L, 0.5 * (P + P.T)
 
 
 class ControllerRuntime:
@@ -334,6 +389,19 @@ class ControllerRuntime:
     aw_r : float
         ``R`` weight of the anti-windup Riccati design (larger = slower
         tracking of the applied output).
+    discretisation : {"auto", "exact"}
+        ``"auto"``: the fast path when its accuracy check passes at load,
+        else the exact zero-order hold; ``"exact"``: always the exact hold
+        (see module docstring).
+
+    Attributes
+    ----------
+    discretisation : {"fast", "exact"}
+        The path in use.
+    discretisation_note : str
+        Why, with the accuracy check's numbers (for logs and /diagnostics).
+    fast_check : lpv_ros.fast_path.AccuracyCheck or None
+        The load-time check (None for ``discretisation="exact"``).
 
     Notes
     -----
@@ -341,13 +409,16 @@ class ControllerRuntime:
     """
 
     def __init__(self, controller, dt, *, limits=None, theta_tolerance=0.0, antiwindup=True,
-                 aw_r=1.0):
+                 aw_r=1.0, discretisation="auto"):
         if not (isinstance(dt, (int, float)) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
         if not (math.isfinite(theta_tolerance) and theta_tolerance >= 0):
             raise ValueError(f"theta_tolerance must be >= 0, got {theta_tolerance!r}")
         if not (math.isfinite(aw_r) and aw_r > 0):
             raise ValueError(f"aw_r must be > 0, got {aw_r!r}")
+        if discretisation not in DISCRETISATIONS:
+            raise ValueError(f"discretisation must be one of {DISCRETISATIONS}, got "
+                             f"{discretisation!r}")
         self.ctrl = controller if isinstance(controller, LoadedController) \
             else load_controller(controller)
         self.dt = float(dt)
@@ -360,12 +431,47 @@ class ControllerRuntime:
         self.aw_r = float(aw_r)
         self.x = np.zeros(self.ctrl.nstates)
         self.last_elevator = None     # total deflection of the previous sample, rad
-        self.last_inputs = np.zeros(2)
+        self.last_inputs = (0.0, 0.0)
         self.last_theta = tuple(0.0 for _ in self.ctrl.blocks)
         self._cache_theta = None
-        self._cache = None            # (Phi, Gamma, C, D)
-        self._aw_cache = None         # (theta, L)
+        self._cache_M = None          # [[Phi, Gamma], [C, D]] at _cache_theta
+        self._kalman_P = None         # Riccati recursion of the output conditioning
         self.recomputations = 0
+        self._sched = tuple((SCHEDULE_VARIABLES[b.name] == "altitude_m", b.name, b.center,
+                             b.half_range) for b in self.ctrl.blocks)
+        self._n = self.ctrl.nstates
+        self._xu = np.zeros(self._n + 2)
+        self._select_discretisation(discretisation)
+
+    @property
+    def fast_lft(self):
+        """The :class:`~lpv_ros.fast_path.DiscreteLFT` in use (None on the exact path)."""
+        return self._fast
+
+    def _select_discretisation(self, requested):
+        self.requested_discretisation = requested
+        self._fast = self.fast_check = None
+        if requested == "exact":
+            self.discretisation = "exact"
+            self.discretisation_note = "exact zero-order hold per theta (requested)"
+            return
+        try:
+            dlft = DiscreteLFT(self.ctrl, self.dt)
+        except (WellPosednessError, np.linalg.LinAlgError) as exc:
+            self.discretisation = "exact"
+            self.discretisation_note = (f"exact zero-order hold per theta: fast path not "
+                                        f"usable ({exc})")
+            return
+        self.fast_check = check_fast_path(dlft)
+        if self.fast_check.passed:
+            self._fast = dlft
+            self.discretisation = "fast"
+            self.discretisation_note = ("fast path (precomputed discrete LFT): "
+                                        + self.fast_check.describe())
+        else:
+            self.discretisation = "exact"
+            self.discretisation_note = ("exact zero-order hold per theta: fast path check "
+                                        "failed: " + self.fast_check.describe())
 
     # ------------------------------------------------------------ scheduling
     def schedule(self, mach, altitude_m):
@@ -382,19 +488,19 @@ class ControllerRuntime:
         clamped : bool
         point : dict block name -> clamped physical value
         """
-        flight = {"mach": float(mach), "altitude_m": float(altitude_m)}
+        mach, altitude_m = float(mach), float(altitude_m)
         theta, point, clamped = [], {}, False
-        for b in self.ctrl.blocks:
-            value = flight[SCHEDULE_VARIABLES[b.name]]
+        for is_alt, name, center, half_range in self._sched:
+            value = altitude_m if is_alt else mach
             if not math.isfinite(value):
-                raise ValueError(f"scheduling value {SCHEDULE_VARIABLES[b.name]}={value!r} "
-                                 f"is not finite")
-            t = (value - b.center) / b.half_range
+                raise ValueError(f"scheduling value {'altitude_m' if is_alt else 'mach'}="
+                                 f"{value!r} is not finite")
+            t = (value - center) / half_range
             if t > 1.0 or t < -1.0:
                 clamped = True
                 t = 1.0 if t > 1.0 else -1.0
             theta.append(t)
-            point[b.name] = b.center + b.half_range * t
+            point[name] = center + half_range * t
         return tuple(theta), clamped, point
 
     def trim_at(self, point):
@@ -406,24 +512,40 @@ class ControllerRuntime:
 
         Returns the matrices and whether they were recomputed.
         """
-        if self._cache is not None:
-            dev = max((abs(a - b) for a, b in zip(theta, self._cache_theta)), default=0.0)
-            if dev <= self.theta_tolerance:
-                return self._cache, False
-        A, B, C, D = frozen_matrices(self.ctrl, theta)
-        if self.ctrl.dt is None:
-            Phi, Gam = zoh(A, B, self.dt)
+        M, recomputed = self._matrix(theta)
+        n = self._n
+        return (M[:n, :n], M[:n, n:], M[n:, :n], M[n:, n:]), recomputed
+
+    def _matrix(self, theta):
+        """``[[Phi, Gamma], [C, D]]`` at ``theta`` (cached) and whether it was recomputed."""
+        cached = self._cache_theta
+        if cached is not None:
+            if theta == cached:
+                return self._cache_M, False
+            if self.theta_tolerance > 0.0 and max(
+                    (abs(a - b) for a, b in zip(theta, cached)), default=0.0) \
+                    <= self.theta_tolerance:
+                return self._cache_M, False
+        if self._fast is not None:
+            M = self._fast.matrices(theta)
         else:
-            Phi, Gam = A, B
-        self._cache = (Phi, Gam, C, D)
+            A, B, C, D = frozen_matrices(self.ctrl, theta)
+            Phi, Gam = zoh(A, B, self.dt) if self.ctrl.dt is None else (A, B)
+            M = np.block([[Phi, Gam], [C, D]])
+        self._cache_M = M
         self._cache_theta = tuple(theta)
         self.recomputations += 1
-        return self._cache, True
+        return M, True
 
-    def _aw_gain(self, theta, Phi, C):
-        if self._aw_cache is None or self._aw_cache[0] != self._cache_theta:
-            self._aw_cache = (self._cache_theta, antiwindup_gain(Phi, C, self.aw_r))
-        return self._aw_cache[1]
+    def _conditioning_gain(self, Phi, C):
+        """Gain ``L`` of one conditioning step on the applied output (anti-windup in
+        :meth:`step`, standby tracking in :meth:`track`): the Riccati recursion, started at
+        the stabilising Riccati solution at the current theta."""
+        P = self._kalman_P
+        if P is None:
+            P, _ = antiwindup_riccati(Phi, C, self.aw_r)
+        L, self._kalman_P = riccati_step(P, Phi, C[0], self.aw_r)
+        return L
 
     # ------------------------------------------------------------ stepping
     def _limit(self, total):
@@ -447,32 +569,37 @@ class ControllerRuntime:
         -------
         StepResult
         """
-        u = np.array([float(pitch_rate_cmd), float(pitch_rate)])
-        if not np.all(np.isfinite(u)):
+        r, q = float(pitch_rate_cmd), float(pitch_rate)
+        if not (math.isfinite(r) and math.isfinite(q)):
             raise ValueError(f"controller inputs must be finite, got pitch_rate_cmd="
                              f"{pitch_rate_cmd!r}, pitch_rate={pitch_rate!r}")
         theta, clamped, point = self.schedule(mach, altitude_m)
-        (Phi, Gam, C, D), recomputed = self.discretised(theta)
-        delta_lin = float(C[0] @ self.x + D[0] @ u)
+        M, recomputed = self._matrix(theta)
+        n = self._n
+        xu = self._xu
+        xu[:n] = self.x
+        xu[n] = r
+        xu[n + 1] = q
+        out = M @ xu                       # [x+; delta] in one product
+        delta_lin = float(out[n])
         trim = self.trim_at(point)
         total = self._limit(trim + delta_lin)
         delta = total - trim
-        x_next = Phi @ self.x + Gam @ u
-        if not (math.isfinite(delta_lin) and np.all(np.isfinite(x_next))):
+        if not math.isfinite(float(out.sum())):
             # finite but absurd inputs (e.g. q = 1e308 rad/s) overflow the linear part:
             # reject the sample, keep the state (the node then holds trim and says so)
             raise ValueError(f"controller output/state not finite for pitch_rate_cmd="
                              f"{pitch_rate_cmd!r}, pitch_rate={pitch_rate!r}")
+        x_next = out[:n]
         limited = delta != delta_lin
-        if limited and self.antiwindup and self.ctrl.nstates:
-            L = self._aw_gain(theta, Phi, C)
-            x_next = x_next + L[:, 0] * (delta - delta_lin)
+        if limited and self.antiwindup and n:
+            x_next = x_next + self._conditioning_gain(M[:n, :n], M[n:, :n]) * (delta - delta_lin)
         self.x = x_next
         self.last_elevator = total
-        self.last_inputs = u
+        self.last_inputs = (r, q)
         self.last_theta = theta
         return StepResult(elevator=total, delta=delta, delta_linear=delta_lin, trim=trim,
-                          theta=theta, clamped=clamped, limited=bool(limited),
+                          theta=theta, clamped=clamped, limited=limited,
                           recomputed=recomputed)
 
     def hold_trim(self, mach, altitude_m):
@@ -542,12 +669,12 @@ class ControllerRuntime:
         discretisation: ``L = Phi P C' (C P C' + r)^-1``, ``x+ = Phi x + Gamma u
         + L (delta_applied - (C x + D u))`` with ``delta_applied = applied_total
         - trim`` (this controller's trim at its clamped point), ``P+ = Phi P Phi'
-        + I - L (C P C' + r) L'``, ``r = aw_r``. ``P`` starts (first call after
-        :meth:`track_reset`) at the stabilising solution of the discrete Riccati
-        equation at the current theta, so for frozen theta this is exactly the
-        anti-windup observer update of :meth:`step` (``Phi - L C`` Schur); as
-        theta moves one Riccati step per sample follows it (O(n^3) matrix
-        products instead of a Riccati solve per sample). The state stays
+        + I - L (C P C' + r) L'``, ``r = aw_r`` (:func:`riccati_step`, the same
+        recursion as the anti-windup of :meth:`step`). ``P`` starts (first call
+        after :meth:`track_reset`) at the stabilising solution of the discrete
+        Riccati equation at the current theta, so for frozen theta this is
+        exactly the anti-windup observer update (``Phi - L C`` Schur); as theta
+        moves one Riccati step per sample follows it. The state stays
         consistent with the inputs and the output follows the applied
         deviation. ``last_elevator`` is not changed (the standby controller
         commands nothing).
@@ -569,34 +696,19 @@ class ControllerRuntime:
         (Phi, Gam, C, D), _ = self.discretised(theta)
         err = float(applied_total) - self.trim_at(point) - float(C[0] @ self.x + D[0] @ u)
         x_next = Phi @ self.x + Gam @ u
-        n = self.ctrl.nstates
-        if n:
-            P = getattr(self, "_track_P", None)
-            if P is None:
-                try:
-                    P = scipy.linalg.solve_discrete_are(Phi.T, C.T, np.eye(n),
-                                                        np.atleast_2d(self.aw_r))
-                except (np.linalg.LinAlgError, ValueError) as exc:
-                    raise RuntimeControllerError(f"standby tracking: discrete Riccati "
-                                                 f"equation of (Phi, C) has no stabilising "
-                                                 f"solution ({exc})") from None
-            PC = P @ C[0]
-            S = float(C[0] @ PC) + self.aw_r
-            L = (Phi @ PC) / S
-            x_next = x_next + L * err
-            P = Phi @ P @ Phi.T + np.eye(n) - S * np.outer(L, L)
-            self._track_P = 0.5 * (P + P.T)
+        if self.ctrl.nstates:
+            x_next = x_next + self._conditioning_gain(Phi, C) * err
         if not (math.isfinite(err) and np.all(np.isfinite(x_next))):
             raise ValueError(f"standby controller state not finite for pitch_rate_cmd="
                              f"{pitch_rate_cmd!r}, pitch_rate={pitch_rate!r}")
         self.x = x_next
-        self.last_inputs = u
+        self.last_inputs = (float(u[0]), float(u[1]))
         self.last_theta = theta
         return err
 
     def track_reset(self):
-        """Forget the standby filter covariance (next :meth:`track` restarts from the DARE)."""
-        self._track_P = None
+        """Forget the conditioning covariance (next :meth:`track` restarts from the DARE)."""
+        self._kalman_P = None
 
     def reloaded(self, controller, mach, altitude_m, pitch_rate_cmd, pitch_rate):
         """A new runtime for ``controller`` that continues this one bumplessly.
@@ -609,7 +721,8 @@ class ControllerRuntime:
         """
         new = ControllerRuntime(controller, self.dt, limits=self.limits,
                                 theta_tolerance=self.theta_tolerance,
-                                antiwindup=self.antiwindup, aw_r=self.aw_r)
+                                antiwindup=self.antiwindup, aw_r=self.aw_r,
+                                discretisation=self.requested_discretisation)
         if new.ctrl.nstates == self.ctrl.nstates:
             new.x = self.x.copy()
         new.last_elevator = self.last_elevator
@@ -626,9 +739,11 @@ class ControllerRuntime:
         return self.last_elevator
 
     def reset(self):
-        """Zero state, forget the last output (next sample is not rate limited)."""
+        """Zero state, forget the last output (next sample is not rate limited) and the
+        conditioning covariance."""
         self.x = np.zeros(self.ctrl.nstates)
         self.last_elevator = None
+        self._kalman_P = None
 
 
 def controller_summary(ctrl: LoadedController):

@@ -52,7 +52,7 @@ from lpv_ros.ros_common import (RELIABILITIES, check_choices, declare, declare_q
                                 run_node)
 from lpv_ros.bank_runtime import BankRuntime, continue_from, make_runtime
 from lpv_ros.rate_monitor import MONITORED, RateMonitor, runtime_rate_bounds
-from lpv_ros.runtime import Limits
+from lpv_ros.runtime import DISCRETISATIONS, Limits
 
 INPUT_KEYS = ("mach", "altitude", "pitch_rate", "pitch_rate_cmd")
 TRIGGERS = ("timer", "inputs", "feedback")
@@ -90,6 +90,11 @@ class SchedulerNode(Node):
                                        "(normalised); 0 = exact", float_range=(0.0, 0.5))
         P["antiwindup"] = declare(self, "antiwindup", True, "condition the controller state "
                                   "on the limited output (observer anti-windup)")
+        P["discretisation"] = declare(self, "discretisation", "auto", "'auto': precomputed "
+                                      "discrete LFT (fast path) when its load-time accuracy "
+                                      "check passes, else exact zero-order hold per theta; "
+                                      "'exact': always the exact hold", read_only=True,
+                                      choices=DISCRETISATIONS)
         P["autostart"] = declare(self, "autostart", False, "configure and activate at start "
                                  "(for ros2 run without a lifecycle manager)", read_only=True)
         P["diagnostics_period_s"] = declare(self, "diagnostics_period_s", 1.0, "period of "
@@ -178,7 +183,8 @@ class SchedulerNode(Node):
     def _make_runtime(self, path, P=None):
         P = P or self.p
         return make_runtime(path, 1.0 / P["rate_hz"], limits=self._limits(P),
-                            theta_tolerance=P["theta_tolerance"], antiwindup=P["antiwindup"])
+                            theta_tolerance=P["theta_tolerance"], antiwindup=P["antiwindup"],
+                            discretisation=P["discretisation"])
 
     def _on_set_parameters(self, params):
         res = check_choices(params, {"trigger": TRIGGERS, "qos_reliability": RELIABILITIES})
@@ -187,33 +193,48 @@ class SchedulerNode(Node):
         new = dict(self.p)
         for prm in params:
             new[prm.name] = prm.value
-        with self._lock:
-            if self.runtime is not None:
-                try:
-                    if new["controller_file"] != self.p["controller_file"]:
-                        self._swap(new["controller_file"], new)
+        reload = new["controller_file"] != self.p["controller_file"]
+        try:
+            # load and check a new file before taking the lock: the control loop keeps running
+            # meanwhile (the fast path's accuracy check takes tens of ms per controller)
+            fresh = self._make_runtime(new["controller_file"], new) \
+                if reload and self.runtime is not None else None
+            with self._lock:
+                if self.runtime is not None:
+                    if reload:
+                        self._swap(fresh or self._make_runtime(new["controller_file"], new),
+                                   new["controller_file"])
                     else:
                         self.runtime.limits = self._limits(new)
                         self.runtime.theta_tolerance = new["theta_tolerance"]
                         self.runtime.antiwindup = new["antiwindup"]
-                except (LPVError, ValueError, OSError) as exc:
-                    self.counters["reload_failures"] += 1
-                    self.get_logger().error(f"controller reload rejected: {exc}")
-                    return SetParametersResult(successful=False, reason=str(exc))
-            self.p.update(new)
+                self.p.update(new)
+        except (LPVError, ValueError, OSError) as exc:
+            self.counters["reload_failures"] += 1
+            self.get_logger().error(f"controller reload rejected: {exc}")
+            return SetParametersResult(successful=False, reason=str(exc))
         return SetParametersResult(successful=True)
 
-    def _swap(self, path, P):
-        """Atomic, bumpless replacement of the runtime (caller holds the lock)."""
+    def _swap(self, fresh, path):
+        """Atomic, bumpless replacement of the runtime by ``fresh`` (caller holds the lock)."""
         old = self.runtime
         u = old.last_inputs
         mach, alt = self._sched_values()
-        new = continue_from(self._make_runtime(path, P), old, mach, alt, float(u[0]),
-                            float(u[1]))
+        new = continue_from(fresh, old, mach, alt, float(u[0]), float(u[1]))
         self.rates.bounds = runtime_rate_bounds(new)
         self.runtime = new
         self.counters["reloads"] += 1
         self.get_logger().info(f"controller reloaded from {path} ({self._describe(new)})")
+        self._log_discretisation(new)
+
+    def _log_discretisation(self, rt):
+        """Say which discretisation runs (a warning when the fast path was refused)."""
+        log = self.get_logger()
+        text = f"discretisation {rt.discretisation}: {rt.discretisation_note}"
+        if rt.discretisation != "fast" and rt.requested_discretisation == "auto":
+            log.warn(text)
+        else:
+            log.info(text)
 
     @staticmethod
     def _describe(rt):
@@ -223,20 +244,23 @@ class SchedulerNode(Node):
         return f"{rt.ctrl.name}, {rt.ctrl.nstates} states"
 
     def _on_reload(self, request, response):
-        with self._lock:
-            if self.runtime is None:
-                response.success = False
-                response.message = f"not configured (state {self.state_label})"
-                return response
-            try:
-                self._swap(self.p["controller_file"], self.p)
-                response.success = True
-                response.message = f"reloaded {self.p['controller_file']}"
-            except (LPVError, ValueError, OSError) as exc:
-                self.counters["reload_failures"] += 1
-                self.get_logger().error(f"controller reload failed: {exc}")
-                response.success = False
-                response.message = str(exc)
+        path = self.p["controller_file"]
+        try:
+            # loaded and checked outside the lock, as for the parameter (control keeps running)
+            fresh = self._make_runtime(path) if self.runtime is not None else None
+            with self._lock:
+                if self.runtime is None:
+                    response.success = False
+                    response.message = f"not configured (state {self.state_label})"
+                    return response
+                self._swap(fresh or self._make_runtime(path), path)
+            response.success = True
+            response.message = f"reloaded {path}"
+        except (LPVError, ValueError, OSError) as exc:
+            self.counters["reload_failures"] += 1
+            self.get_logger().error(f"controller reload failed: {exc}")
+            response.success = False
+            response.message = str(exc)
         return response
 
     # ------------------------------------------------------------ lifecycle
@@ -274,6 +298,7 @@ class SchedulerNode(Node):
         self.state_label = "inactive"
         self.get_logger().info(f"configured: {self._describe(rt)}, blocks "
                                f"{[b.name for b in rt.ctrl.blocks]} at {P['rate_hz']} Hz")
+        self._log_discretisation(rt)
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state):
@@ -506,7 +531,9 @@ class SchedulerNode(Node):
                          kv("controller_name", rt.ctrl.name),
                          kv("controller_states", rt.ctrl.nstates),
                          kv("active_patch", rt.active_patch if bank else ""),
-                         kv("patch_switches", rt.switches if bank else 0)]
+                         kv("patch_switches", rt.switches if bank else 0),
+                         kv("discretisation", rt.discretisation),
+                         kv("discretisation_note", rt.discretisation_note)]
                 if bank:
                     vals.append(kv("patches", list(rt.names)))
             vals += [kv(k, v) for k, v in self.counters.items()]

@@ -185,8 +185,11 @@ def test_no_chattering_for_a_point_oscillating_in_the_overlap(rand_bank, start, 
 
 
 def _bank_vs_single(full, bank, warm, n=600):
-    single = ControllerRuntime(full, 0.01, limits=NOLIM)
-    rt = BankRuntime(bank, 0.01, limits=NOLIM, warm_start=warm)
+    # exact zero-order hold: a function of the frozen system only, so the re-normalised
+    # copies discretise exactly like the full controller (the fast path is fitted at each
+    # patch's own centre and differs from the full controller's by ~1e-7 here)
+    single = ControllerRuntime(full, 0.01, limits=NOLIM, discretisation="exact")
+    rt = BankRuntime(bank, 0.01, limits=NOLIM, warm_start=warm, discretisation="exact")
     machs = _ramp(n, 0.45, 0.75)
     alts = np.linspace(2000.0, 7000.0, n)
     r, q = _inputs(n)
@@ -366,15 +369,15 @@ def test_align_with_horizon_keeps_the_correction_in_the_free_response(tmp_path):
 
 def test_track_is_the_antiwindup_observer_at_frozen_theta(tmp_path):
     """ControllerRuntime.track at frozen theta == x+ = Phi x + Gamma u + L (d_applied - C x - D u)
-    with L = antiwindup_gain (DARE), computed here explicitly; the Riccati recursion stays at
-    the DARE fixed point."""
-    from lpv_ros.runtime import antiwindup_gain
+    with L = antiwindup_riccati (DARE), computed here explicitly; the Riccati recursion stays
+    at the DARE fixed point."""
+    from lpv_ros.runtime import antiwindup_riccati
 
     path = write_lft(tmp_path / "c.yaml", random_lft(4, n=5), kind="controller", name="c",
                      trim=trim_table())
     rt = ControllerRuntime(path, 0.01)
     (Phi, Gam, C, D), _ = rt.discretised(rt.schedule(0.62, 5000.0)[0])
-    L = antiwindup_gain(Phi, C, rt.aw_r)[:, 0]
+    L = antiwindup_riccati(Phi, C, rt.aw_r)[1][:, 0]
     trim = rt.trim_at(rt.schedule(0.62, 5000.0)[2])
     rng = np.random.default_rng(2)
     x = np.zeros(5)

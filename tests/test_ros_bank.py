@@ -99,6 +99,8 @@ def test_bank_diagnostics_switch_and_hot_reload_both_ways(tmp_path):
         d = _wait_diag(h, lambda d: d[4].get("controller_kind") == "bank")
         assert d[4]["active_patch"] == "low" and d[4]["patch_switches"] == "0"
         assert d[4]["patches"] == "['low', 'high']"
+        assert d[4]["discretisation"] == "fast"
+        assert d[4]["discretisation_note"].count("fast path") == 2, d[4]
         # Mach into the overlap: no switch; beyond the low box: switch to 'high'
         f.values["mach"] = 0.6
         time.sleep(0.3)

@@ -2,7 +2,8 @@
 
 * Level 1 at M 0.6 / 15000 ft on the nonlinear F-16 with the controller that
   ``lpv-design dkd`` + ``lpv-design reduce`` produce in this test session
-  (no checked-in numbers; if a design command fails, these tests fail);
+  (``synth_controller`` in conftest.py: no checked-in numbers; if a design
+  command fails, these tests fail);
 * the lockstep ROS run and the offline runtime simulation agree sample for
   sample;
 * a climbing/accelerating manoeuvre sweeping theta across the envelope, with
@@ -11,9 +12,6 @@
 
 import json
 import math
-import subprocess
-import sys
-from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,33 +28,7 @@ from sim_nodes.profiles import make_profile
 pytestmark = pytest.mark.ros
 
 H15K = 15000 * 0.3048
-ROOT = Path(__file__).resolve().parents[1]
 STEP = math.radians(5.0)
-
-
-@pytest.fixture(scope="session")
-def synth_controller(tmp_path_factory):
-    """Controller designed in this session by the toolchain (no checked-in numbers).
-
-    ``lpv-design dkd`` (LPV synthesis inside D-K-D, 3 iterations) with the weights of
-    params/f16_weights_dkd.yaml on half the scheduling envelope, then ``lpv-design reduce``
-    to 7 states. (The plain ``lpv-design synth`` controller of the team weights certifies the
-    whole envelope with gamma ~ 61 and is too sluggish for Level 1: docs/synthesis.md.)
-    """
-    d = tmp_path_factory.mktemp("synth")
-    full, out = d / "f16_controller_dkd.yaml", d / "f16_controller.yaml"
-    design = ["--problem", "f16-paper", "--weights", str(ROOT / "params/f16_weights_dkd.yaml"),
-              "--envelope-fraction", "0.5"]
-    for cmd in (["dkd", *design, "--iterations", "3", "--out", str(full)],
-                ["reduce", "--controller", str(full), "--order", "7", "--out", str(out),
-                 *design]):
-        proc = subprocess.run([sys.executable, "-m", "lpv_design.cli", *cmd, "--json"],
-                              capture_output=True, text=True, timeout=1200)
-        if proc.returncode != 0:
-            pytest.fail(f"`lpv-design {' '.join(cmd)}` failed (exit {proc.returncode}):\n"
-                        f"{proc.stderr[-3000:]}")
-    path, source = ensure_trim_schedule(out, d)
-    return path, source
 
 
 def test_closed_loop_level1_at_m06_15000ft(synth_controller, tmp_path):

@@ -13,8 +13,9 @@ import time
 
 import pytest
 
-from _ros_fixtures import trim_table, write_pi_controller
-from lpv_design.io import read_lft
+from _ros_fixtures import random_lft, trim_table, write_pi_controller
+from lpv_design.io import read_lft, write_lft
+from lpv_design.lft import LFTSystem
 from lpv_ros.demo_flight import LoopHarness, default_domain_id
 from lpv_ros.runtime import TrimSchedule
 
@@ -178,6 +179,31 @@ def test_hot_reload_by_parameter_and_service_is_bumpless_and_atomic(ctrl, tmp_pa
         assert fut.result().success, fut.result().message
         d = _wait_diag(h, lambda d: int(d[4]["reloads"]) == 2, what="2 reloads counted")
         assert int(d[4]["reload_failures"]) == 1
+
+
+def test_discretisation_is_reported_and_a_refused_fast_path_is_said(ctrl, tmp_path):
+    """The PI runs on the fast path; a controller whose fast path fails its accuracy check
+    at 100 Hz (a random LFT with its dynamics sped up 10x) runs on the exact hold, and
+    /diagnostics says so with the check's reason."""
+    from rclpy.parameter import Parameter
+
+    lft = random_lft(2)
+    fast = LFTSystem(10.0 * lft.A, 10.0 * lft.B, lft.C, lft.D, lft.blocks, lft.inputs,
+                     lft.outputs)
+    refused = write_lft(tmp_path / "fast_dynamics.yaml", fast, kind="controller", name="r10")
+    with _harness(ctrl, 17) as h, Feeder(h):
+        node = h.nodes["scheduler"]
+        h.wait_for(lambda r: len(r.data["elevator"]) > 20, 20.0, "controller running")
+        d = _wait_diag(h, lambda d: True)
+        assert d[4]["discretisation"] == "fast", d[4]
+        assert d[4]["discretisation_note"].startswith("fast path"), d[4]
+        res = node.set_parameters([Parameter("controller_file", value=str(refused))])[0]
+        assert res.successful, res.reason
+        d = _wait_diag(h, lambda d: d[4]["reloads"] == "1")
+        assert d[4]["discretisation"] == "exact", d[4]
+        assert "fast path check failed" in d[4]["discretisation_note"], d[4]
+        n0 = _n(h)
+        h.wait_for(lambda r: len(r.data["elevator"]) > n0 + 20, 5.0, "exact path running")
 
 
 def test_parameters_have_descriptors_ranges_and_read_only(ctrl):

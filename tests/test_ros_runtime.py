@@ -11,11 +11,13 @@ import scipy.signal
 from hypothesis import given, settings, strategies as st
 
 from _ros_fixtures import pi_gain, pi_lft, random_lft, trim_table, write_pi_controller
+from lpv_design.discretize import fitted_step
 from lpv_design.errors import ModelFileError
 from lpv_design.io import read_lft, write_lft
 from lpv_design.lft import Block, LFTSystem
 from lpv_ros.runtime import (ControllerRuntime, Limits, RuntimeControllerError, TrimSchedule,
-                             antiwindup_gain, frozen_matrices, load_controller, zoh)
+                             antiwindup_riccati, frozen_matrices, load_controller,
+                             riccati_step, zoh)
 
 NOLIM = Limits(math.inf, math.inf)
 
@@ -67,15 +69,23 @@ def test_zoh_matches_python_control():
     np.testing.assert_allclose(Gam, d.B, atol=1e-12)
 
 
-def test_step_equals_discrete_lti_simulation_at_frozen_theta(rand_file):
-    rt = ControllerRuntime(rand_file, 0.01, limits=NOLIM)
+@pytest.mark.parametrize("discretisation", ["exact", "auto"])
+def test_step_equals_discrete_lti_simulation_at_frozen_theta(rand_file, discretisation):
+    """Exact path = python-control's ZOH; fast path = the fitted scheme (the runtime's
+    weights) applied directly to the frozen system (fitted_step on LFTSystem.evaluate)."""
+    rt = ControllerRuntime(rand_file, 0.01, limits=NOLIM, discretisation=discretisation)
+    assert rt.discretisation == ("exact" if discretisation == "exact" else "fast")
     mach, alt = 0.55, 6000.0
     rng = np.random.default_rng(4)
     u = rng.standard_normal((200, 2)) * 0.1
     ours = np.array([rt.step(mach, alt, r, q).delta for r, q in u])
     ss = read_lft(rand_file).lft.evaluate({"mach": mach, "altitude": alt})
-    d = control.c2d(ss, 0.01, method="zoh")
-    _, y, _ = scipy.signal.dlsim((d.A, d.B, d.C, d.D, 0.01), u)
+    if discretisation == "exact":
+        d = control.c2d(ss, 0.01, method="zoh")
+        Ad, Bd = d.A, d.B
+    else:
+        Ad, Bd = fitted_step(ss.A, ss.B, 0.01, rt.fast_lft.E, rt.fast_lft.Lam)
+    _, y, _ = scipy.signal.dlsim((Ad, Bd, ss.C, ss.D, 0.01), u)
     np.testing.assert_allclose(ours, y[:, 0], rtol=1e-9, atol=1e-12)
     assert rt.recomputations == 1
 
@@ -137,23 +147,29 @@ def test_rate_and_magnitude_limits(tmp_path):
     assert outs[-1] == pytest.approx(0.1)
 
 
-def _windup_run(path, antiwindup, n=800):
-    """Closed loop with a first-order pitch plant q' = -q - 12 de (exact ZOH) and a 0.05 rad limit."""
+def _windup_run(path, antiwindup, n=800, machs=None):
+    """Closed loop with a first-order pitch plant q' = -q - 12 de (exact ZOH) and a 0.05 rad limit
+    (Mach 0.6, or the profile ``machs``)."""
     rt = ControllerRuntime(path, 0.01, limits=Limits(0.05, math.inf), antiwindup=antiwindup)
     a = math.exp(-0.01)
     q, qs, xs = 0.0, [], []
-    for _ in range(n):
-        res = rt.step(0.6, 4572.0, 0.5, q)
+    for k in range(n):
+        res = rt.step(0.6 if machs is None else machs[k], 4572.0, 0.5, q)
         q = a * q + (1 - a) * (-12.0 * res.elevator)
         qs.append(q)
         xs.append(rt.x[0])
     return np.array(xs), np.array(qs)
 
 
-def test_antiwindup_reduces_overshoot_and_state(tmp_path):
+@pytest.mark.parametrize("machs", [None, np.r_[np.linspace(0.45, 0.75, 400), [0.75] * 400]],
+                         ids=["frozen", "mach-ramp"])
+def test_antiwindup_reduces_overshoot_and_state(tmp_path, machs):
+    """Frozen theta: the steady-state observer gain; Mach ramp 0.45 -> 0.75 in 4 s (the PI
+    gain changes by 27 % either way while saturated): the gain follows theta by the Riccati
+    recursion."""
     path = write_pi_controller(tmp_path / "pi.yaml")
-    x_aw, q_aw = _windup_run(path, True)
-    x_no, q_no = _windup_run(path, False)
+    x_aw, q_aw = _windup_run(path, True, machs=machs)
+    x_no, q_no = _windup_run(path, False, machs=machs)
     # steady state reachable (12 * 0.0417 = 0.5) but the transient saturates
     assert q_aw[-1] == pytest.approx(0.5, abs=2e-3) and q_no[-1] == pytest.approx(0.5, abs=2e-2)
     over_aw, over_no = q_aw.max() - 0.5, q_no.max() - 0.5
@@ -164,10 +180,14 @@ def test_antiwindup_reduces_overshoot_and_state(tmp_path):
 
 def test_antiwindup_gain_is_schur_and_detects_failure():
     Phi = np.array([[1.0, 0.01], [0.0, 1.0]])
-    L = antiwindup_gain(Phi, np.array([[1.0, 0.0]]))
+    P, L = antiwindup_riccati(Phi, np.array([[1.0, 0.0]]))
+    # the stabilising solution is a fixed point of the recursion, with the same gain
+    L1, P1 = riccati_step(P, Phi, np.array([1.0, 0.0]), 1.0)
+    np.testing.assert_allclose(P1, P, atol=1e-10)
+    np.testing.assert_allclose(L1, L[:, 0], atol=1e-12)
     assert np.max(np.abs(np.linalg.eigvals(Phi - L @ np.array([[1.0, 0.0]])))) < 1
     with pytest.raises(RuntimeControllerError, match="Riccati|spectral"):
-        antiwindup_gain(np.diag([1.5, 0.5]), np.array([[0.0, 1.0]]))   # unstable mode unobservable
+        antiwindup_riccati(np.diag([1.5, 0.5]), np.array([[0.0, 1.0]]))   # unstable mode unobservable
 
 
 def test_align_and_bumpless_reload(tmp_path, rand_file):

@@ -1,0 +1,304 @@
+"""Fast path of the scheduled controller: a discrete-time LFT precomputed at load.
+
+The exact path (:meth:`lpv_ros.runtime.ControllerRuntime.discretised` with
+``discretisation="exact"``) closes ``Theta`` on the continuous LFT and takes
+a matrix exponential every time theta changes (~1 ms). Here the LFT is
+discretised once, so each sample only closes ``Theta`` on small matrices:
+
+* state update: the one-stage scheme of :mod:`lpv_design.discretize`, ``E d
+  = dt (A(theta) (x + Lam d) + B(theta) u)``, ``x+ = x + d``, with weights
+  ``(E, Lam)`` fitted (least squares) to the zero-order hold of the frozen
+  ``A(theta)`` on a 7-point-per-axis grid of the envelope. With ``G0 = dt (E
+  - dt A0 Lam)^-1`` (``A0`` = the file's ``A``, ``Theta = 0``) this is the
+  discrete LFT::
+
+      x+ = (I + G0 A0) x + G0 Bb w + G0 Bu u
+      z  = Cb (I + Lam G0 A0) x + (Dbb + Cb Lam G0 Bb) w + (Dbu + Cb Lam G0 Bu) u,  w = Theta z
+
+  (the block outputs read at the interpolated state ``x + Lam d``). Closing
+  ``Theta`` on it is *exactly* :func:`lpv_design.discretize.fitted_step` of
+  the frozen controller (derivation in docs/nodes.md, identity tested to
+  1e-12); poles far beyond Nyquist map to ~0 as under the hold (neither
+  warped nor kept as lightly damped modes);
+* output: ``delta = C(theta) x + D(theta) u`` from the continuous LFT
+  (unchanged, as in the exact path);
+* per sample: every entry of ``[[Phi, Gamma], [C, D]](theta)`` is a ratio of
+  polynomials of degree ``r_i`` in ``theta_i`` (``r_i`` = block repetitions)
+  with denominator ``det(I - D_bb Theta)`` of its LFT. The numerators and
+  denominators are interpolated once in a tensor Chebyshev basis on
+  Chebyshev-Lobatto nodes (exact for polynomials of that degree), so a
+  sample costs one ``(prod(r_i + 1)) x ((n + 1)(n + 2) + 2)`` vector-matrix
+  product and a scaling -- no solve, no Python loop over matrix entries.
+
+:func:`check_fast_path` compares the fast path against the exact zero-order
+hold on a 6-point-per-axis theta grid of the envelope (frequency responses,
+stability, the interpolated closure against direct closure); the runtime uses
+the fast path only when the check passes and otherwise says why
+(``ControllerRuntime.discretisation_note``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from itertools import product
+
+import numpy as np
+
+from lpv_design.discretize import fitted_step, fitted_weights, zoh
+from lpv_design.errors import WellPosednessError
+from lpv_design.lft import ILL_POSED_COND
+
+__all__ = ["DiscreteLFT", "AccuracyCheck", "check_fast_path", "RESPONSE_TOLERANCE"]
+
+#: largest relative frequency-response difference to the exact zero-order hold (any
+#: theta of the check grid, any input channel, 1e-3..0.5 x Nyquist) for the fast path
+RESPONSE_TOLERANCE = 0.03
+#: largest relative difference of the interpolated closure to the direct closure
+CLOSURE_TOLERANCE = 1e-9
+#: theta values per block of the grid the scheme's weights are fitted on
+FIT_GRID = tuple(np.linspace(-1.0, 1.0, 7))
+#: theta values per block of the check grid (off the fit grid and the interpolation
+#: nodes except +-1)
+CHECK_GRID = tuple(np.linspace(-1.0, 1.0, 6))
+#: frequencies of the response check, fractions of the Nyquist frequency
+CHECK_BAND = (1e-3, 0.5)
+CHECK_FREQUENCIES = 40
+#: a response below this fraction of the channel's peak over the band counts as this much
+#: (relative errors in a response dip say little: a lightly damped pair of a designed
+#: controller put a 1.8 %-of-peak notch in its pitch-rate channel)
+RESPONSE_FLOOR = 0.1
+#: smallest determinant of ``I - D_bb Theta`` accepted per sample (1 at the centre)
+MIN_DET = 1e-12
+
+
+def _closure(S_xu, S_b, Z_xu, Z_b, th):
+    """``S_xu + S_b Theta (I - Z_b Theta)^-1 Z_xu`` and ``det(I - Z_b Theta)``."""
+    if th.size == 0:
+        return S_xu.copy(), 1.0
+    W = np.eye(th.size) - Z_b * th[None, :]
+    cond = np.linalg.cond(W)
+    if not cond < ILL_POSED_COND:
+        raise WellPosednessError(f"I - D_bb Theta has condition number {cond:.3e}")
+    return S_xu + S_b @ (np.linalg.solve(W, Z_xu) * th[:, None]), float(np.linalg.det(W))
+
+
+def _chebyshev(t, r):
+    """``[T_0(t), ..., T_r(t)]`` (Chebyshev polynomials of the first kind)."""
+    out = [1.0, t]
+    for _ in range(r - 1):
+        out.append(2.0 * t * out[-1] - out[-2])
+    return out[:r + 1]
+
+
+class DiscreteLFT:
+    """The discrete-time LFT of a loaded controller at sample time ``dt``, and its
+    interpolated closure (see module docstring).
+
+    Parameters
+    ----------
+    ctrl : lpv_ros.runtime.LoadedController
+    dt : float
+        Sample time, s. A discrete controller file (``ctrl.dt`` set, equal to
+        ``dt``) is used as it is.
+
+    Raises
+    ------
+    WellPosednessError
+        The discrete LFT is not well posed at an interpolation node.
+    numpy.linalg.LinAlgError
+        The weights cannot be fitted (a mode aliased onto the sampling frequency).
+    """
+
+    def __init__(self, ctrl, dt):
+        self.ctrl = ctrl
+        self.dt = float(dt)
+        n = ctrl.nstates
+        self.n = n
+        B = np.hstack([ctrl.Bb, ctrl.Bu])
+        nb = ctrl.Bb.shape[1]
+        if ctrl.dt is None:
+            from lpv_ros.runtime import frozen_matrices
+
+            self.E, self.Lam = fitted_weights(
+                [frozen_matrices(ctrl, th)[0] for th in product(*(FIT_GRID for _ in
+                                                                   ctrl.blocks))], self.dt)
+            Phi0, Gam0 = fitted_step(ctrl.A, B, self.dt, self.E, self.Lam)
+            CL = ctrl.Cb @ self.Lam
+            Cdb = ctrl.Cb + CL @ (Phi0 - np.eye(n))
+            Ddb = np.hstack([ctrl.Dbb, ctrl.Dbu]) + CL @ Gam0
+        else:
+            self.E = self.Lam = None
+            Phi0, Gam0 = ctrl.A, B
+            Cdb, Ddb = ctrl.Cb, np.hstack([ctrl.Dbb, ctrl.Dbu])
+        #: (S_xu, S_b, Z_xu, Z_b) of the state-update LFT and of the output LFT
+        self.state_lft = (np.hstack([Phi0, Gam0[:, nb:]]), Gam0[:, :nb],
+                          np.hstack([Cdb, Ddb[:, nb:]]), Ddb[:, :nb])
+        self.output_lft = (np.hstack([ctrl.Cy, ctrl.Dyu]), ctrl.Dyb,
+                           np.hstack([ctrl.Cb, ctrl.Dbu]), ctrl.Dbb)
+        self.degrees = tuple(ctrl.sizes)
+        self._sizes = np.asarray(ctrl.sizes, dtype=int)
+        self._fit()
+
+    # ------------------------------------------------------------ direct closure
+    def direct(self, theta):
+        """``[[Phi, Gamma], [C, D]]`` at ``theta`` by direct closure (solves), and the two
+        determinants ``det(I - D_bb Theta)`` (state-update LFT, output LFT).
+
+        Raises
+        ------
+        WellPosednessError
+            ``I - D_bb Theta`` of either LFT is (numerically) singular.
+        """
+        th = np.repeat(np.asarray(theta, dtype=float), self._sizes)
+        top, d_state = _closure(*self.state_lft, th)
+        bottom, d_out = _closure(*self.output_lft, th)
+        return np.vstack([top, bottom]), d_state, d_out
+
+    # ------------------------------------------------------------ interpolation
+    def _fit(self):
+        n = self.n
+        nodes = [np.cos(np.pi * np.arange(r + 1) / r) if r else np.zeros(1)
+                 for r in self.degrees]
+        shape = tuple(len(x) for x in nodes)
+        F = np.empty(shape + ((n + 1) * (n + 2) + 2,))
+        for idx in product(*(range(s) for s in shape)):
+            theta = [nodes[i][j] for i, j in enumerate(idx)]
+            try:
+                M, d_state, d_out = self.direct(theta)
+            except WellPosednessError as exc:
+                raise WellPosednessError(f"discrete LFT at theta={np.round(theta, 6).tolist()}: "
+                                         f"{exc}") from None
+            # numerators: det x closed matrix (state rows with the state LFT's det)
+            F[idx][:-2] = np.vstack([M[:n] * d_state, M[n:] * d_out]).ravel()
+            F[idx][-2:] = (d_state, d_out)
+        coef = F
+        for axis, x in enumerate(nodes):
+            V = np.polynomial.chebyshev.chebvander(x, len(x) - 1)
+            coef = np.moveaxis(np.tensordot(np.linalg.inv(V), coef, axes=(1, axis)), 0, axis)
+        self._coef = np.ascontiguousarray(coef.reshape(-1, F.shape[-1]))
+        self._shape = (n + 1, n + 2)
+
+    def basis(self, theta):
+        """Tensor Chebyshev basis values at ``theta`` (list, C order over the blocks)."""
+        b = [1.0]
+        for t, r in zip(theta, self.degrees):
+            T = _chebyshev(t, r)
+            b = [x * y for x in b for y in T]
+        return b
+
+    def matrices(self, theta):
+        """``[[Phi, Gamma], [C, D]]`` (``(n + 1) x (n + 2)``) at ``theta`` from the
+        interpolated closure.
+
+        Raises
+        ------
+        WellPosednessError
+            A determinant ``det(I - D_bb Theta)`` is at or below :data:`MIN_DET`
+            (it is 1 at the centre and cannot change sign while well posed).
+        """
+        v = np.asarray(self.basis(theta)) @ self._coef
+        d_state, d_out = float(v[-2]), float(v[-1])
+        if not (d_state > MIN_DET and d_out > MIN_DET):
+            raise WellPosednessError(f"I - D_bb Theta is singular at theta={list(theta)} "
+                                     f"(determinants {d_state:.3e}, {d_out:.3e})")
+        M = v[:-2].reshape(self._shape)     # a view of the fresh product
+        M[:self.n] *= 1.0 / d_state
+        M[self.n] *= 1.0 / d_out
+        return M
+
+
+@dataclass(frozen=True)
+class AccuracyCheck:
+    """Outcome of :func:`check_fast_path`.
+
+    Attributes
+    ----------
+    passed : bool
+    response_error : float
+        Largest relative frequency-response difference to the exact zero-order hold.
+    closure_error : float
+        Largest relative difference of the interpolated to the direct closure.
+    worst_theta : tuple
+        Grid point of ``response_error``.
+    reason : str
+        Why the check failed ("" when it passed).
+    """
+
+    passed: bool
+    response_error: float
+    closure_error: float
+    worst_theta: tuple
+    reason: str = ""
+
+    def describe(self):
+        """One line for logs and /diagnostics."""
+        text = (f"response error {100 * self.response_error:.3g} % (limit "
+                f"{100 * RESPONSE_TOLERANCE:g} %), closure error {self.closure_error:.2g}")
+        return text if self.passed else f"{self.reason}; {text}"
+
+
+def _responses(Phi, Gam, C, D, z):
+    """Frequency responses ``D + C (zI - Phi)^-1 Gam`` at the points ``z``, shape (len(z), m)."""
+    n = Phi.shape[0]
+    if n == 0:
+        return np.broadcast_to(D[0].astype(complex), (z.size, D.shape[1]))
+    Z = z[:, None, None] * np.eye(n)[None] - Phi[None]
+    return D[0][None, :] + np.einsum("j,fjm->fm", C[0], np.linalg.solve(Z, Gam[None]))
+
+
+def check_fast_path(dlft, grid=CHECK_GRID):
+    """Compare the fast path with the exact zero-order hold over the envelope.
+
+    At every ``theta`` of ``grid`` (per block; the full tensor grid): the frozen
+    controller's exact discretisation (``zoh`` of ``frozen_matrices``) against
+    :meth:`DiscreteLFT.matrices` -- frequency responses of both input channels at
+    :data:`CHECK_FREQUENCIES` log-spaced frequencies in :data:`CHECK_BAND`
+    (relative error, responses below :data:`RESPONSE_FLOOR` of the channel's peak
+    counted as that floor), stability (the fast ``Phi`` must be Schur where the
+    exact one is), and the interpolated closure against :meth:`DiscreteLFT.direct`.
+
+    Returns
+    -------
+    AccuracyCheck
+    """
+    from lpv_ros.runtime import frozen_matrices
+
+    ctrl, dt, n = dlft.ctrl, dlft.dt, dlft.n
+    w = math.pi / dt * np.logspace(math.log10(CHECK_BAND[0]), math.log10(CHECK_BAND[1]),
+                                   CHECK_FREQUENCIES)
+    z = np.exp(1j * w * dt)
+    resp = clos = 0.0
+    worst = ()
+    for theta in product(*(grid for _ in ctrl.blocks)):
+        try:
+            A, B, C, D = frozen_matrices(ctrl, theta)
+            fast = dlft.matrices(theta)
+            ref, _, _ = dlft.direct(theta)
+        except WellPosednessError as exc:
+            return AccuracyCheck(False, math.inf, math.inf, tuple(theta),
+                                 f"not well posed at theta={np.round(theta, 3).tolist()}: {exc}")
+        scale = max(1.0, float(np.max(np.abs(ref))))
+        clos = max(clos, float(np.max(np.abs(fast - ref))) / scale)
+        Pf, Gf = fast[:n, :n], fast[:n, n:]
+        Pz, Gz = zoh(A, B, dt) if ctrl.dt is None else (A, B)
+        rho_f = float(np.max(np.abs(np.linalg.eigvals(Pf)))) if n else 0.0
+        rho_z = float(np.max(np.abs(np.linalg.eigvals(Pz)))) if n else 0.0
+        if rho_f >= 1.0 > rho_z:
+            return AccuracyCheck(False, math.inf, clos, tuple(theta),
+                                 f"fast path unstable at theta={np.round(theta, 3).tolist()} "
+                                 f"(spectral radius {rho_f:.6f}, exact {rho_z:.6f})")
+        Kf = _responses(Pf, Gf, C, D, z)
+        Kz = _responses(Pz, Gz, C, D, z)
+        floor = np.maximum(RESPONSE_FLOOR * np.max(np.abs(Kz), axis=0), 1e-300)
+        err = float(np.max(np.abs(Kf - Kz) / np.maximum(np.abs(Kz), floor[None, :])))
+        if err > resp:
+            resp, worst = err, tuple(float(t) for t in theta)
+    if clos > CLOSURE_TOLERANCE:
+        return AccuracyCheck(False, resp, clos, worst, f"interpolated closure differs from the "
+                             f"direct closure by {clos:.3g} (> {CLOSURE_TOLERANCE:g})")
+    if not resp <= RESPONSE_TOLERANCE:
+        return AccuracyCheck(False, resp, clos, worst, f"fast path response differs from the "
+                             f"exact zero-order hold beyond the limit (worst at theta="
+                             f"{np.round(worst, 3).tolist()})")
+    return AccuracyCheck(True, resp, clos, worst)
