@@ -1,14 +1,15 @@
 """Benchmark: controller-bank runtime step vs single-controller runtime step (same process).
 
 Rows ("what | ours | baseline | ratio"), all measured in this run, per-call
-wall time of ``step`` in µs (median unless noted), exact frozen ZOH every
-sample (``theta_tolerance=0``), theta changing every sample:
+wall time of ``step`` in µs (median unless noted), the default discretisation
+(each patch's fast path when its check passes, ``theta_tolerance=0``), theta
+changing every sample:
 
 * bank step with the point inside one patch only (no standby patch) vs a
   ``ControllerRuntime`` of that patch's controller file on the same points;
 * bank step in the overlap (one standby patch warmed up:
-  ``ControllerRuntime.track``, one more discretisation + anti-windup Riccati
-  gain per sample) vs the single runtime; the same with ``warm_start=False``;
+  ``ControllerRuntime.track``, one more discretisation + one Riccati recursion
+  step per sample) vs the single runtime; the same with ``warm_start=False``;
 * the switching sample itself (patch selection, continuation of the old
   patch, horizon alignment, step) vs the single runtime's median step.
 

@@ -5,12 +5,14 @@ Rows ("what | ours | baseline | ratio"), all measured in this run:
 * runtime step (``ControllerRuntime.step``, theta changing every sample), median
   and p99 in µs: the fast path (precomputed discrete LFT, the default) against
   the exact zero-order hold per theta (``discretisation="exact"``, the old
-  step), same controller, same points;
+  step), same controller, same points; without output limits, and with a limit
+  active on every sample (anti-windup conditioning);
 * round trip "plant" -> scheduler_node -> "plant": a pinger node publishes
   the four scheduler inputs and times the elevator command coming back
   (scheduler in ``trigger: inputs`` mode, default discretisation), against
   the median/p99 of a bare rclpy echo round trip (Float64 ping -> echo node
-  -> pong, same process, same executor).
+  -> pong, same process, same executor), and against an echo of four topics
+  (the same input pattern without a controller: the executor's share).
 
 ``--soak``: 10 minutes of sim time at 200 Hz in lockstep (plant f16 +
 pilot + scheduler, in-process): RSS growth and dropped steps. Not part of the
@@ -60,12 +62,15 @@ def _stats_us(ns):
     return float(np.median(a)), float(np.percentile(a, 99))
 
 
-def runtime_step_cost(path, n=3000, discretisation="auto"):
+def runtime_step_cost(path, n=3000, discretisation="auto", limited=False):
     """Per-call wall time of ``ControllerRuntime.step`` [ns] along a slow Mach/altitude drift
-    (theta changes every sample), and the runtime."""
-    from lpv_ros.runtime import ControllerRuntime
+    (theta changes every sample), and the runtime. No output limits (the linear
+    controller), or ``limited``: a 1 mrad magnitude limit active on every sample (the
+    anti-windup conditioning runs each sample)."""
+    from lpv_ros.runtime import ControllerRuntime, Limits
 
-    rt = ControllerRuntime(path, 0.01, discretisation=discretisation)
+    rt = ControllerRuntime(path, 0.01, discretisation=discretisation,
+                           limits=Limits(1e-3 if limited else math.inf, math.inf))
     rt.prime(0.5, 3000.0)
     mach = np.linspace(0.5, 0.7, n)
     alt = np.linspace(3000.0, 6000.0, n)
@@ -150,28 +155,48 @@ def _wait_matched(pub, n=1, timeout=10.0):
     time.sleep(0.3)
 
 
-def echo_round_trip(n=500, domain_id=None):
-    """Bare rclpy baseline: ping -> echo node -> pong [ns]."""
+def echo_round_trip(n=500, domain_id=None, topics=1):
+    """Bare rclpy baseline: ping -> echo node -> pong [ns].
+
+    ``topics > 1``: the pinger publishes one message on each of that many topics and the
+    echo node answers once every topic has a new message (the scheduler's input pattern,
+    without a controller).
+    """
+    from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
     from rclpy.node import Node
     from std_msgs.msg import Float64
 
     from lpv_ros.demo_flight import default_domain_id
     from lpv_ros.ros_common import DATA_QOS
 
-    c = _Ctx(default_domain_id(71) if domain_id is None else domain_id)
+    c = _Ctx(default_domain_id(70 + topics) if domain_id is None else domain_id)
     try:
         echo = c.add(Node("bench_echo", context=c.ctx))
         pong = echo.create_publisher(Float64, "/bench/pong", DATA_QOS)
-        echo.create_subscription(Float64, "/bench/ping", lambda m: pong.publish(m), DATA_QOS)
-        holder = {}
+        fresh = [False] * topics
+
+        def on_ping(msg, i):
+            fresh[i] = True
+            if all(fresh):
+                fresh[:] = [False] * topics
+                pong.publish(msg)
+
+        names = [f"/bench/ping{i}" for i in range(topics)]
+        for i, name in enumerate(names):
+            # one callback group per topic, as scheduler_node (else one input per wake-up)
+            echo.create_subscription(Float64, name, lambda m, i=i: on_ping(m, i), DATA_QOS,
+                                     callback_group=MutuallyExclusiveCallbackGroup())
+        pubs = []
 
         def send(node):
-            holder["pub"].publish(Float64(data=1.0))
+            for pub in pubs:
+                pub.publish(Float64(data=1.0))
 
         pinger = c.add(_pinger(c, "/bench/pong", send))
-        holder["pub"] = pinger.create_publisher(Float64, "/bench/ping", DATA_QOS)
+        pubs.extend(pinger.create_publisher(Float64, name, DATA_QOS) for name in names)
         c.start()
-        _wait_matched(holder["pub"])
+        for pub in pubs:
+            _wait_matched(pub)
         _wait_matched(pong)
         for _ in range(100):       # warm-up (allocation, discovery settling)
             pinger.ping()
@@ -230,18 +255,26 @@ def rows(controller=None, n_steps=3000, n_trips=500):
     path = controller_file(controller)
     exact, _ = runtime_step_cost(path, n_steps, "exact")
     fast, rt = runtime_step_cost(path, n_steps, "auto")
+    exact_lim, _ = runtime_step_cost(path, n_steps // 3, "exact", limited=True)
+    fast_lim, _ = runtime_step_cost(path, n_steps, "auto", limited=True)
     echo = echo_round_trip(n_trips)
     trip = scheduler_round_trip(path, n_trips)
+    echo4 = echo_round_trip(n_trips, topics=4)
     out = []
     step = f"runtime step, theta changing every sample, {rt.discretisation} path"
     trip_what = "round trip inputs->scheduler_node->elevator (DDS)"
     for label, ours, base, base_what in (
             (step, fast, exact, "exact zero-order hold per theta (old step), same points"),
+            (step + ", output limited every sample", fast_lim, exact_lim,
+             "exact zero-order hold per theta (old step), same points, limited"),
             (trip_what, trip, echo, "bare rclpy echo round trip (same process, same "
-                                    "executor)")):
+                                    "executor)"),
+            (trip_what, trip, echo4, "bare rclpy echo of the same 4 input topics, reply "
+                                     "after the 4th (same process, same executor)")):
         for stat, i in (("median", 0), ("p99", 1)):
             o, b = _stats_us(ours)[i], _stats_us(base)[i]
-            out.append({"what": f"{label}: {stat} us", "ours": round(o, 2),
+            out.append({"what": f"{label}: {stat} us vs {base_what.split(' (')[0]}",
+                        "ours": round(o, 2),
                         "baseline": round(b, 2), "ratio": round(o / b, 3),
                         "baseline_what": base_what})
     out.append({"what": f"discretisation used: {rt.discretisation_note}", "ours": "",

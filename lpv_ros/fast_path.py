@@ -183,13 +183,12 @@ class DiscreteLFT:
         """Tensor Chebyshev basis values at ``theta`` (list, C order over the blocks)."""
         b = [1.0]
         for t, r in zip(theta, self.degrees):
-            T = _chebyshev(t, r)
-            b = [x * y for x in b for y in T]
+            b = [x * y for x in b for y in _chebyshev(t, r)]
         return b
 
-    def matrices(self, theta):
-        """``[[Phi, Gamma], [C, D]]`` (``(n + 1) x (n + 2)``) at ``theta`` from the
-        interpolated closure.
+    def numerators(self, theta):
+        """Unscaled closure at ``theta``: ``(N, s_state, s_out)`` with ``[[Phi, Gamma]] =
+        s_state N[:n]`` and ``[[C, D]] = s_out N[n:]`` (``s = 1 / det(I - D_bb Theta)``).
 
         Raises
         ------
@@ -197,15 +196,21 @@ class DiscreteLFT:
             A determinant ``det(I - D_bb Theta)`` is at or below :data:`MIN_DET`
             (it is 1 at the centre and cannot change sign while well posed).
         """
-        v = np.asarray(self.basis(theta)) @ self._coef
-        d_state, d_out = float(v[-2]), float(v[-1])
+        # ndarray.dot: a third of matmul's call overhead at these sizes
+        v = np.asarray(self.basis(theta)).dot(self._coef)
+        d_state, d_out = v.item(-2), v.item(-1)
         if not (d_state > MIN_DET and d_out > MIN_DET):
             raise WellPosednessError(f"I - D_bb Theta is singular at theta={list(theta)} "
                                      f"(determinants {d_state:.3e}, {d_out:.3e})")
-        M = v[:-2].reshape(self._shape)     # a view of the fresh product
-        M[:self.n] *= 1.0 / d_state
-        M[self.n] *= 1.0 / d_out
-        return M
+        return v[:-2].reshape(self._shape), 1.0 / d_state, 1.0 / d_out
+
+    def matrices(self, theta):
+        """``[[Phi, Gamma], [C, D]]`` (``(n + 1) x (n + 2)``) at ``theta`` from the
+        interpolated closure (raises like :meth:`numerators`)."""
+        N, s_state, s_out = self.numerators(theta)
+        N[:self.n] *= s_state               # N is a view of a fresh product
+        N[self.n] *= s_out
+        return N
 
 
 @dataclass(frozen=True)

@@ -19,8 +19,8 @@ Per sample ``k`` (period ``dt``) :meth:`ControllerRuntime.step` does:
      exact for frozen ``theta`` and inputs held over the sample (~1 ms);
    * ``"auto"`` (default): the fast path (:mod:`lpv_ros.fast_path`): a
      discrete-time LFT precomputed at load, closed at ``theta`` by an
-     interpolated rational formula (~10 us). It equals the zero-order hold at
-     the envelope centre and follows it elsewhere; it is used only when
+     interpolated rational formula (~10 us), with weights fitted to the
+     zero-order hold over the envelope; it is used only when
      :func:`lpv_ros.fast_path.check_fast_path` passes at load, otherwise the
      exact path runs and ``discretisation_note`` says why.
 
@@ -434,13 +434,14 @@ class ControllerRuntime:
         self.last_inputs = (0.0, 0.0)
         self.last_theta = tuple(0.0 for _ in self.ctrl.blocks)
         self._cache_theta = None
-        self._cache_M = None          # [[Phi, Gamma], [C, D]] at _cache_theta
+        self._cache_M = None          # (N, s_state, s_out) at _cache_theta: _matrix
         self._kalman_P = None         # Riccati recursion of the output conditioning
         self.recomputations = 0
         self._sched = tuple((SCHEDULE_VARIABLES[b.name] == "altitude_m", b.name, b.center,
                              b.half_range) for b in self.ctrl.blocks)
         self._n = self.ctrl.nstates
         self._xu = np.zeros(self._n + 2)
+        self._ones = np.ones(self._n + 1)
         self._select_discretisation(discretisation)
 
     @property
@@ -512,12 +513,15 @@ class ControllerRuntime:
 
         Returns the matrices and whether they were recomputed.
         """
-        M, recomputed = self._matrix(theta)
+        (N, s_state, s_out), recomputed = self._matrix(theta)
         n = self._n
+        M = np.vstack([N[:n] * s_state, N[n:] * s_out])
         return (M[:n, :n], M[:n, n:], M[n:, :n], M[n:, n:]), recomputed
 
     def _matrix(self, theta):
-        """``[[Phi, Gamma], [C, D]]`` at ``theta`` (cached) and whether it was recomputed."""
+        """``(N, s_state, s_out)`` at ``theta`` (cached) and whether it was recomputed:
+        ``[[Phi, Gamma]] = s_state N[:n]``, ``[[C, D]] = s_out N[n:]`` (the fast path's
+        determinant scaling is applied to the product in :meth:`step`, not to ``N``)."""
         cached = self._cache_theta
         if cached is not None:
             if theta == cached:
@@ -527,11 +531,11 @@ class ControllerRuntime:
                     <= self.theta_tolerance:
                 return self._cache_M, False
         if self._fast is not None:
-            M = self._fast.matrices(theta)
+            M = self._fast.numerators(theta)
         else:
             A, B, C, D = frozen_matrices(self.ctrl, theta)
             Phi, Gam = zoh(A, B, self.dt) if self.ctrl.dt is None else (A, B)
-            M = np.block([[Phi, Gam], [C, D]])
+            M = (np.block([[Phi, Gam], [C, D]]), 1.0, 1.0)
         self._cache_M = M
         self._cache_theta = tuple(theta)
         self.recomputations += 1
@@ -574,26 +578,27 @@ class ControllerRuntime:
             raise ValueError(f"controller inputs must be finite, got pitch_rate_cmd="
                              f"{pitch_rate_cmd!r}, pitch_rate={pitch_rate!r}")
         theta, clamped, point = self.schedule(mach, altitude_m)
-        M, recomputed = self._matrix(theta)
+        (N, s_state, s_out), recomputed = self._matrix(theta)
         n = self._n
         xu = self._xu
         xu[:n] = self.x
         xu[n] = r
         xu[n + 1] = q
-        out = M @ xu                       # [x+; delta] in one product
-        delta_lin = float(out[n])
+        out = N.dot(xu)                    # [x+; delta] (unscaled) in one product
+        delta_lin = out.item(n) * s_out
         trim = self.trim_at(point)
         total = self._limit(trim + delta_lin)
         delta = total - trim
-        if not math.isfinite(float(out.sum())):
+        if not math.isfinite(out.dot(self._ones)):
             # finite but absurd inputs (e.g. q = 1e308 rad/s) overflow the linear part:
             # reject the sample, keep the state (the node then holds trim and says so)
             raise ValueError(f"controller output/state not finite for pitch_rate_cmd="
                              f"{pitch_rate_cmd!r}, pitch_rate={pitch_rate!r}")
-        x_next = out[:n]
+        x_next = out[:n] * s_state
         limited = delta != delta_lin
         if limited and self.antiwindup and n:
-            x_next = x_next + self._conditioning_gain(M[:n, :n], M[n:, :n]) * (delta - delta_lin)
+            x_next = x_next + self._conditioning_gain(N[:n, :n] * s_state, N[n:, :n] * s_out) \
+                * (delta - delta_lin)
         self.x = x_next
         self.last_elevator = total
         self.last_inputs = (r, q)
