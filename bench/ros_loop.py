@@ -9,7 +9,8 @@ Rows ("what | ours | baseline | ratio"), all measured in this run:
   active on every sample (anti-windup conditioning);
 * round trip "plant" -> scheduler_node -> "plant": a pinger node publishes
   the four scheduler inputs and times the elevator command coming back
-  (scheduler in ``trigger: inputs`` mode, default discretisation), against
+  (scheduler in ``trigger: inputs`` mode, default discretisation; the pitch rate
+  follows the command with a small error so the output stays unlimited), against
   the median/p99 of a bare rclpy echo round trip (Float64 ping -> echo node
   -> pong, same process, same executor), and against an echo of four topics
   (the same input pattern without a controller: the executor's share).
@@ -228,7 +229,10 @@ def scheduler_round_trip(path, n=500, domain_id=None):
             pubs["/pilot/pitch_rate_cmd"].publish(Float64(data=0.05))
             pubs["/flight/mach"].publish(Float64(data=0.6 + 1e-4 * math.sin(k * 0.01)))
             pubs["/flight/altitude"].publish(Float64(data=4572.0))
-            pubs["/flight/pitch_rate"].publish(Float64(data=0.01 * math.sin(k * 0.05)))
+            # the pitch rate follows the command with a small zero-mean error (a tracking
+            # loop): the controller stays linear (a constant error winds it up to the
+            # elevator limit, and every sample would take the anti-windup path)
+            pubs["/flight/pitch_rate"].publish(Float64(data=0.05 + 0.01 * math.sin(k * 0.05)))
 
         pinger = c.add(_pinger(c, "/control/elevator_cmd", send))
         for t in ("/pilot/pitch_rate_cmd", "/flight/mach", "/flight/altitude",
@@ -240,6 +244,9 @@ def scheduler_round_trip(path, n=500, domain_id=None):
         for _ in range(100):       # warm-up (allocation, discovery settling)
             pinger.ping()
         out = np.array([pinger.ping() for _ in range(n)])
+        if sched.counters["limited_samples"] > n // 10:
+            raise RuntimeError(f"output limited in {sched.counters['limited_samples']} samples: "
+                               f"the round trip would time the anti-windup path")
         if sched.counters["failsafe_samples"] > 1:
             raise RuntimeError(f"scheduler went fail-safe during the benchmark: "
                                f"{sched.counters}")

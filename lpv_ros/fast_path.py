@@ -26,9 +26,10 @@ discretised once, so each sample only closes ``Theta`` on small matrices:
   polynomials of degree ``r_i`` in ``theta_i`` (``r_i`` = block repetitions)
   with denominator ``det(I - D_bb Theta)`` of its LFT. The numerators and
   denominators are interpolated once in a tensor Chebyshev basis on
-  Chebyshev-Lobatto nodes (exact for polynomials of that degree), so a
-  sample costs one ``(prod(r_i + 1)) x ((n + 1)(n + 2) + 2)`` vector-matrix
-  product and a scaling -- no solve, no Python loop over matrix entries.
+  Chebyshev-Lobatto nodes (exact for polynomials of that degree) and
+  evaluated in cosine form (``T_k(t) = cos(k arccos t)``, products of cosines
+  as sums), so a sample costs ``arccos`` of theta, one small phase product,
+  one ``cos`` and one vector-matrix product -- no solve, no Python loop.
 
 :func:`check_fast_path` compares the fast path against the exact zero-order
 hold on a 6-point-per-axis theta grid of the envelope (frequency responses,
@@ -83,12 +84,23 @@ def _closure(S_xu, S_b, Z_xu, Z_b, th):
     return S_xu + S_b @ (np.linalg.solve(W, Z_xu) * th[:, None]), float(np.linalg.det(W))
 
 
-def _chebyshev(t, r):
-    """``[T_0(t), ..., T_r(t)]`` (Chebyshev polynomials of the first kind)."""
-    out = [1.0, t]
-    for _ in range(r - 1):
-        out.append(2.0 * t * out[-1] - out[-2])
-    return out[:r + 1]
+def _cosine_form(degrees, coef):
+    """``(P, W)`` with ``cos(P @ arccos(theta)) @ W`` equal to the tensor Chebyshev sum
+    ``sum_k T_k1(theta_1) ... T_knb(theta_nb) coef[k]`` (``k`` in C order) for theta in
+    ``[-1, 1]^nb``.
+
+    ``T_k(t) = cos(k arccos t)`` and ``prod_j cos(a_j) = 2^(1 - nb) sum_s cos(a_1 + s_2 a_2
+    + ... + s_nb a_nb)`` over the sign patterns ``s``: the tensor Chebyshev sum becomes
+    one cosine per (sign pattern, multi-index).
+    """
+    nb = len(degrees)
+    if nb == 0:
+        return np.zeros((1, 0)), coef.copy()
+    idx = np.array(list(product(*(range(r + 1) for r in degrees))), dtype=float)
+    signs = np.array([(1.0,) + s for s in product((1.0, -1.0), repeat=nb - 1)])
+    P = np.vstack([idx * s[None, :] for s in signs])
+    W = np.vstack([coef] * len(signs)) / len(signs)
+    return np.ascontiguousarray(P), np.ascontiguousarray(W)
 
 
 class DiscreteLFT:
@@ -178,16 +190,10 @@ class DiscreteLFT:
             coef = np.moveaxis(np.tensordot(np.linalg.inv(V), coef, axes=(1, axis)), 0, axis)
         self._coef = np.ascontiguousarray(coef.reshape(-1, F.shape[-1]))
         self._shape = (n + 1, n + 2)
-
-    def basis(self, theta):
-        """Tensor Chebyshev basis values at ``theta`` (list, C order over the blocks)."""
-        b = [1.0]
-        for t, r in zip(theta, self.degrees):
-            b = [x * y for x in b for y in _chebyshev(t, r)]
-        return b
+        self._phase, self._coef_cos = _cosine_form(self.degrees, self._coef)
 
     def numerators(self, theta):
-        """Unscaled closure at ``theta``: ``(N, s_state, s_out)`` with ``[[Phi, Gamma]] =
+        """Unscaled closure at ``theta`` (each in ``[-1, 1]``): ``(N, s_state, s_out)`` with ``[[Phi, Gamma]] =
         s_state N[:n]`` and ``[[C, D]] = s_out N[n:]`` (``s = 1 / det(I - D_bb Theta)``).
 
         Raises
@@ -196,8 +202,9 @@ class DiscreteLFT:
             A determinant ``det(I - D_bb Theta)`` is at or below :data:`MIN_DET`
             (it is 1 at the centre and cannot change sign while well posed).
         """
-        # ndarray.dot: a third of matmul's call overhead at these sizes
-        v = np.asarray(self.basis(theta)).dot(self._coef)
+        # cosine form of the Chebyshev sum: four numpy calls, no Python loop (theta is in
+        # [-1, 1]: the runtime clamps it); ndarray.dot: a third of matmul's call overhead
+        v = np.cos(self._phase.dot(np.arccos(theta))).dot(self._coef_cos)
         d_state, d_out = v.item(-2), v.item(-1)
         if not (d_state > MIN_DET and d_out > MIN_DET):
             raise WellPosednessError(f"I - D_bb Theta is singular at theta={list(theta)} "

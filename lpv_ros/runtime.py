@@ -594,7 +594,8 @@ class ControllerRuntime:
             # reject the sample, keep the state (the node then holds trim and says so)
             raise ValueError(f"controller output/state not finite for pitch_rate_cmd="
                              f"{pitch_rate_cmd!r}, pitch_rate={pitch_rate!r}")
-        x_next = out[:n] * s_state
+        x_next = out[:n]                   # a view of the fresh product: scaled in place
+        x_next *= s_state
         limited = delta != delta_lin
         if limited and self.antiwindup and n:
             x_next = x_next + self._conditioning_gain(N[:n, :n] * s_state, N[n:, :n] * s_out) \
