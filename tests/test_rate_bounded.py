@@ -89,7 +89,7 @@ def test_lti_limit_equals_riccati(seed):
     ref = riccati_gamma_opt(*mats)
     assert res.gamma_opt == pytest.approx(ref, rel=1e-3)
     # the controller achieves the backed-off level (independent norm computation)
-    (AK, BK, CK, DK), = res.controllers()
+    AK, BK, CK, DK = res.controller_at(np.zeros(0))
     Acl = np.block([[A + B2 @ DK @ C2, B2 @ CK], [BK @ C2, AK]])
     Bcl = np.vstack([B1 + B2 @ DK @ D21, BK @ D21])
     Ccl = np.hstack([C1 + D12 @ DK @ C2, D12 @ CK])
@@ -124,7 +124,15 @@ def test_random_scheduled_synthesis_then_independent_analysis(seed):
     design = rate_bounded_design(plant, rates, grid=5, basis_degree=2, fit_degree=4,
                                  t_end=6.0, n_random=1)
     cert = design.certificate
-    assert design.fit["max_rel_error"] < 1e-9        # degree 4 interpolates 5 points
+    # the shipped LFT is the synthesised controller: closed at points no fit saw, it equals
+    # the recovery formulas evaluated there directly
+    K = design.controller
+    for th in np.random.default_rng(seed).uniform(-1, 1, (6, 1)):
+        a, b, c, d = design.synthesis.controller_at(th)
+        direct = np.block([[a, b], [c, d]])
+        shipped = K.close({"p": float(th[0])}, normalised=True).system_matrix()
+        assert np.abs(shipped - direct).max() <= 1e-7 * np.abs(direct).max()
+    assert design.fit["held_out_rel_error"] < 1e-7
     # the analysis (9-point grid, polynomial P, decay margin) stays close to the synthesis
     # certificate, and the between-points re-check can only raise the level
     assert cert["gamma_dense_grid"] <= 1.1 * design.synthesis.gamma

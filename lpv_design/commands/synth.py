@@ -67,8 +67,9 @@ def add_rate_bound_arguments(parser):
     rb.add_argument("--design-grid", type=int, default=5,
                     help="design grid points per parameter (default 5; 1 = the LTI limit)")
     rb.add_argument("--fit-degree", type=int, default=8,
-                    help="total degree of the polynomial fit of the gridded controller that "
-                         "becomes the shipped LFT (default 8: exact at a 5 x 5 grid)")
+                    help="largest total degree of the polynomial fit of the controller's "
+                         "numerator (the denominator is realised exactly; the lowest degree "
+                         "that is exact to 1e-8 off the fit grid is used; default 8)")
 
 
 def check_rate_bound_arguments(args):

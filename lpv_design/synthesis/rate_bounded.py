@@ -34,14 +34,15 @@ cross terms of ``Πᵀ Ṗ Π`` vanish and it equals ``diag(−Ẋ, 0)``. The co
     D_K = D̂,  C_K = (Ĉ − D_K C2 X) M⁻ᵀ,  B_K = B̂ − Y B2 D_K,
     A_K = (Â − B_K C2 X − Y B2 C_K Mᵀ − Y (A + B2 D_K C2) X) M⁻ᵀ
 
-therefore needs θ only, never θ̇. It is rational in θ; :func:`fit_controller_lft` turns it
-into an lpv-lft/1 controller LFT, which the rate-bounded analysis then certifies.
+therefore needs θ only, never θ̇. It is rational in θ;
+:func:`~lpv_design.synthesis.rate_design.controller_lft` realises it exactly as an
+lpv-lft/1 controller LFT, which the rate-bounded analysis then certifies.
 """
 
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -55,13 +56,11 @@ __all__ = ["RateBoundedResult", "rate_bounded_hinf", "frozen_gamma_max", "gamma_
 
 #: largest SDP accepted without ``max_entries`` raised (scalar entries of all LMI blocks)
 MAX_SDP_ENTRIES = 4_000_000
-#: weight of the smoothness penalty relative to the coupling margin (controller variables
-#: normalised by their largest entry at gamma_opt)
-SMOOTHNESS = 1.0
 #: coupling margins tried, in order, for the controller solve
 COUPLINGS = (1.5, 1.2, 1.05)
-#: ridge weight on the controller variables relative to the smoothness penalty
-RIDGE = 0.1
+#: weight of the ridge on the controller coefficients (normalised by their largest entry
+#: at gamma_opt) in the controller solve
+RIDGE = 1.0
 
 
 @dataclass(frozen=True)
@@ -90,7 +89,7 @@ def _frozen_grid(pd: PlantData, thetas):
     return out
 
 
-def sdp_size(pd: PlantData, n_points, n_vertices, n_basis):
+def sdp_size(pd: PlantData, n_points, n_vertices, n_basis, n_controller_basis):
     """Size of the synthesis SDP: (number of LMIs, largest LMI dimension, scalar variables,
     matrix entries of all LMIs)."""
     n, nd, ne, nu, ny = pd.n, pd.n_d, pd.n_e, pd.n_u, pd.n_y
@@ -98,8 +97,8 @@ def sdp_size(pd: PlantData, n_points, n_vertices, n_basis):
     rated = n_vertices if n_basis > 1 else 0
     sym = n * (n + 1) // 2
     n_lmi = n_points * (2 + rated)
-    n_var = (n_basis + 1) * sym + n_points * (n * n + n * ny + nu * n + nu * ny
-                                              + (sym if rated else 0)) + 1
+    n_var = ((n_basis + 1) * sym + n_controller_basis * (n * n + n * ny + nu * n + nu * ny)
+             + n_points * (sym if rated else 0) + 1)
     entries = n_points * (dim * (dim + 1) // 2 + n * (2 * n + 1) + rated * sym)
     return {"lmis": int(n_lmi), "lmi_dim": int(dim), "variables": int(n_var),
             "entries": int(entries)}
@@ -114,21 +113,20 @@ class _Problem:
     given; ``coupling`` is β in ``[X βI; βI Y] >= 0``.
     """
 
-    def __init__(self, cases, thetas, basis: LyapunovBasis, vertices, n, nu, ny, eps,
-                 gamma=None, coupling=1.0):
-        self.basis = basis
-        nb = len(basis)
+    def __init__(self, cases, thetas, basis: LyapunovBasis, kbasis: LyapunovBasis, vertices,
+                 n, nu, ny, eps, gamma=None, coupling=1.0):
+        self.basis, self.kbasis = basis, kbasis
         lp = self.lp = LMIProgram()
-        self.X = [lp.variable((n, n), symmetric=True) for _ in range(nb)]
+        self.X = [lp.variable((n, n), symmetric=True) for _ in range(len(basis))]
         self.Y = lp.variable((n, n), symmetric=True)
         self.g = lp.variable((1, 1)) if gamma is None else None
         self.K = [tuple(lp.variable(shape) for shape in ((n, n), (n, ny), (nu, n), (nu, ny)))
-                  for _ in thetas]
+                  for _ in range(len(kbasis))]
         I = np.eye(n)
-        for pc, th, Kv in zip(cases, thetas, self.K):
-            f = basis.values(th)
-            X = lp.combo(f, self.X)
-            Ah, Bh, Ch, Dh = (lp.expr(v) for v in Kv)
+        for pc, th in zip(cases, thetas):
+            X = lp.combo(basis.values(th), self.X)
+            fk = kbasis.values(th)
+            Ah, Bh, Ch, Dh = (lp.combo(fk, [Kj[i] for Kj in self.K]) for i in range(4))
             Y = lp.expr(self.Y)
             nd, ne = pc.B1.shape[1], pc.C1.shape[0]
             DhC2 = Dh.rmul(pc.C2)
@@ -158,37 +156,14 @@ class _Problem:
             lp.psd(-(T + T.T), margin=eps)
             lp.psd(bmat([[X, coupling * I], [coupling * I, Y]]), margin=eps)
 
-    def smoothness(self, thetas, weight):
-        """Quadratic ``weight (Σ_neighbours ‖K̂_k − K̂_l‖² + RIDGE Σ_k ‖K̂_k‖²)``.
-
-        Neighbours are grid points one grid step apart; the penalty makes the solution
-        unique and the pointwise controllers vary smoothly across the grid (they are
-        fitted by a polynomial LFT afterwards).
-        """
+    def ridge(self, weight):
+        """Quadratic ``weight Σ ‖K̂_j‖²`` on the controller coefficients: a unique solution
+        of moderate size at a fixed γ."""
         import scipy.sparse as sp
 
-        n = self.lp.n
-        rows, cols, vals = [], [], []
-        th = np.asarray(thetas)
-        step = np.min([np.min(np.diff(np.unique(th[:, i]))) for i in range(th.shape[1])
-                       if len(np.unique(th[:, i])) > 1], initial=np.inf)
-        for a in range(len(th)):
-            for b in range(a + 1, len(th)):
-                if np.isclose(np.abs(th[a] - th[b]).sum(), step):
-                    for va, vb in zip(self.K[a], self.K[b]):
-                        ia, ib = va.index.ravel(), vb.index.ravel()
-                        rows += [ia, ib, ia, ib]
-                        cols += [ia, ib, ib, ia]
-                        one = np.full(ia.size, weight)
-                        vals += [one, one, -one, -one]
-        for Kv in self.K:                       # plus a small ridge: unique, moderate sizes
-            for v in Kv:
-                i = v.index.ravel()
-                rows.append(i)
-                cols.append(i)
-                vals.append(np.full(i.size, RIDGE * weight))
-        return sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                             shape=(n, n))
+        idx = np.concatenate([v.index.ravel() for Kj in self.K for v in Kj])
+        return sp.csc_matrix((np.full(idx.size, float(weight)), (idx, idx)),
+                             shape=(self.lp.n, self.lp.n))
 
     def solve(self, what, objective=None, quadratic=None, tolerance=None):
         if objective is None:
@@ -200,7 +175,7 @@ class _Problem:
     def values(self):
         val = lambda v: self.x[v.index]          # noqa: E731
         return {"X": [val(v) for v in self.X], "Y": val(self.Y),
-                "K": [tuple(val(v) for v in Kv) for Kv in self.K]}
+                "K": [tuple(val(v) for v in Kj) for Kj in self.K]}
 
     @property
     def gamma_value(self):
@@ -223,7 +198,10 @@ class RateBoundedResult:
         Design grid (normalised).
     basis : LyapunovBasis
     coefficients : dict
-        ``X`` (list over the basis), ``Y``, ``K`` (per grid point: (Â, B̂, Ĉ, D̂)) at ``gamma``.
+        ``X`` (list over ``basis``), ``Y``, ``K`` (list over ``controller_basis`` of
+        (Â_j, B̂_j, Ĉ_j, D̂_j)) at ``gamma``.
+    controller_basis : LyapunovBasis
+        Monomials of the controller variables (all parameters).
     pd : PlantData
     times : dict
     size : dict
@@ -242,18 +220,21 @@ class RateBoundedResult:
     times: dict
     size: dict
     coupling: float
-    extra: dict = field(default_factory=dict)
+    controller_basis: LyapunovBasis
 
     def lyapunov_x(self, theta):
         """X(θ)."""
         return sum(f * Xj for f, Xj in zip(self.basis.values(theta), self.coefficients["X"]))
 
-    def controllers(self):
-        """Frozen controllers (A_K, B_K, C_K, D_K) at the design grid points (no θ̇ needed)."""
-        return [self._recover(th, Kh) for th, Kh in zip(self.thetas, self.coefficients["K"])]
+    def controller_at(self, theta):
+        """Frozen controller (A_K, B_K, C_K, D_K) at normalised ``theta`` (no θ̇ needed).
 
-    def _recover(self, theta, Khat):
-        Ah, Bh, Ch, Dh = Khat
+        Defined everywhere in the envelope (the controller variables are polynomials); it
+        meets the synthesis LMIs at the design grid points.
+        """
+        f = self.controller_basis.values(theta)
+        Ah, Bh, Ch, Dh = (sum(w * Kj[i] for w, Kj in zip(f, self.coefficients["K"]))
+                          for i in range(4))
         X, Y = self.lyapunov_x(theta), self.coefficients["Y"]
         A, B, C, _ = self.pd.frozen(theta)
         nd, ne = self.pd.n_d, self.pd.n_e
@@ -286,7 +267,8 @@ def _infeasible(what, status):
 
 
 def rate_bounded_hinf(pd: PlantData, rates: RateBounds, grid=5, basis_degree=2, delta=0.05,
-                      max_entries=MAX_SDP_ENTRIES, progress=None) -> RateBoundedResult:
+                      controller_degree=None, max_entries=MAX_SDP_ENTRIES,
+                      progress=None) -> RateBoundedResult:
     """Rate-bounded gain-scheduled H∞ controller on a design grid.
 
     Parameters
@@ -299,7 +281,10 @@ def rate_bounded_hinf(pd: PlantData, rates: RateBounds, grid=5, basis_degree=2, 
     grid : int
         Design grid points per parameter (1: the centre only, the LTI limit).
     basis_degree : int
-        Total degree of the monomial basis of X(θ) and of the controller variables.
+        Total degree of the monomial basis of X(θ) (rate-bounded parameters only).
+    controller_degree : int, optional
+        Total degree of the controller variables' monomials in every parameter (default
+        ``basis_degree``, at most the grid points per axis minus one).
     delta : float
         Back-off: the controller is taken at ``(1 + delta) gamma_opt``.
     max_entries : int
@@ -325,8 +310,10 @@ def rate_bounded_hinf(pd: PlantData, rates: RateBounds, grid=5, basis_degree=2, 
     k = len(pd.theta_sizes)
     thetas = unit_grid(k, grid)
     basis = LyapunovBasis(k, basis_degree, active=rates.bounded)
+    kdeg = basis_degree if controller_degree is None else controller_degree
+    kbasis = LyapunovBasis(k, min(int(kdeg), grid - 1))
     verts = rate_vertices(rates) if len(basis) > 1 else np.zeros((1, k))
-    size = sdp_size(pd, len(thetas), len(verts), len(basis))
+    size = sdp_size(pd, len(thetas), len(verts), len(basis), len(kbasis))
     say(f"SDP: {size['lmis']} LMIs of size {size['lmi_dim']}, {size['variables']} variables, "
         f"{size['entries']} matrix entries ({len(thetas)} grid points x {len(verts)} rate "
         f"vertices, {len(basis)} basis functions)")
@@ -336,7 +323,7 @@ def rate_bounded_hinf(pd: PlantData, rates: RateBounds, grid=5, basis_degree=2, 
     pd, _ = balance_states(pd)       # diagonal state scaling; the controller's I/O is unchanged
     cases = _frozen_grid(pd, thetas)
     eps = _margin(cases)
-    args = (cases, thetas, basis, verts, pd.n, pd.n_u, pd.n_y, eps)
+    args = (cases, thetas, basis, kbasis, verts, pd.n, pd.n_u, pd.n_y, eps)
     prob = _Problem(*args)
     status = prob.solve("rate-bounded gamma minimisation")
     first = prob.values() if status in ("optimal", "optimal_inaccurate") else None
@@ -352,35 +339,33 @@ def rate_bounded_hinf(pd: PlantData, rates: RateBounds, grid=5, basis_degree=2, 
                              basis=basis, coefficients=coeffs, pd=pd,
                              times={"gamma_s": t1 - t0, "conditioning_s": t2 - t1,
                                     "total_s": t2 - t0},
-                             size=size, coupling=coupling)
+                             size=size, coupling=coupling, controller_basis=kbasis)
 
 
 def _conditioned(args, gamma, first, say):
-    """Well-conditioned, smooth solution at the backed-off γ.
+    """Well-conditioned solution at the backed-off γ.
 
     Imposes the coupling margin ``[X βI; βI Y] >= 0`` with β = 1.5 (then 1.2, 1.05 if
-    infeasible), which keeps ``I − XY`` well invertible, and minimises a smoothness
-    penalty plus a small ridge on the per-point controller variables (unique solution,
-    moderate and smooth across the grid: they are fitted afterwards). The scale of the
-    controller variables comes from the γ_opt solution ``first``.
+    infeasible), which keeps ``I − XY`` well invertible, and minimises a ridge on the
+    controller coefficients (unique solution of moderate size). Their scale comes from
+    the γ_opt solution ``first``.
     """
     k_scale = max(float(np.abs(np.concatenate([m.ravel() for K in first["K"] for m in K])).max()),
                   1e-12)
-    thetas = args[1]
     last = None
     attempts = [(beta, True) for beta in COUPLINGS] + [(COUPLINGS[-1], False)]
-    for beta, smooth in attempts:
+    for beta, ridge in attempts:
         prob = _Problem(*args, gamma=gamma, coupling=beta)
-        quad = prob.smoothness(thetas, SMOOTHNESS / k_scale ** 2) if smooth else None
+        quad = prob.ridge(RIDGE / k_scale ** 2) if ridge else None
         what = f"conditioning at gamma {gamma:.6g} (coupling {beta}" + \
-            (", smoothness penalty)" if smooth else ", feasibility only)")
+            (", ridge)" if ridge else ", feasibility only)")
         try:
             status = prob.solve(what, objective=[], quadratic=quad, tolerance=1e-3)
         except SynthesisError as exc:        # numerical trouble: next, easier attempt
             status = str(exc)
         if status in ("optimal", "optimal_inaccurate"):
             say(f"conditioning: coupling beta = {beta} (X >= beta^2 Y^-1), "
-                f"{'smoothness penalty' if smooth else 'feasibility only'}, {status}")
+                f"{'ridge' if ridge else 'feasibility only'}, {status}")
             return beta, prob.values()
         say(f"{what}: {status}")
         last = status
@@ -400,7 +385,8 @@ def frozen_gamma_max(pd: PlantData, thetas):
     cases = _frozen_grid(pd, thetas)
     vals = []
     for pc, th in zip(cases, thetas):
-        prob = _Problem([pc], [th], LyapunovBasis(len(th), 0), np.zeros((1, len(th))), pd.n,
+        const = LyapunovBasis(len(th), 0)
+        prob = _Problem([pc], [th], const, const, np.zeros((1, len(th))), pd.n,
                         pd.n_u, pd.n_y, _margin([pc]))
         what = f"frozen gamma at theta {np.round(th, 4).tolist()}"
         status = prob.solve(what)

@@ -1,10 +1,10 @@
-"""Rate-bounded design of a shippable controller: synthesis, LFT fit, certificate.
+"""Rate-bounded design of a shippable controller: synthesis, exact LFT, certificate.
 
-1. :func:`~lpv_design.synthesis.rate_bounded.rate_bounded_hinf` gives exact frozen
-   controllers at the design grid points (no θ̇ needed);
-2. :func:`fit_controller_lft` fits them, entry by entry, with polynomials in θ and
-   realises the result as an lpv-lft/1 controller LFT (the project's LFT fitting,
-   :mod:`lpv_design.modeling.fit`), which ``scheduler_node`` runs unchanged;
+1. :func:`~lpv_design.synthesis.rate_bounded.rate_bounded_hinf` gives the controller as
+   a rational function of θ (polynomial controller variables; no θ̇ needed);
+2. :func:`controller_lft` realises it as an lpv-lft/1 controller LFT: its denominator
+   ``I − Y X(θ)`` exactly, its polynomial numerator by a least-squares fit checked at
+   points the fit never saw; ``scheduler_node`` runs the file unchanged;
 3. :func:`~lpv_design.synthesis.rate_analysis.certify` certifies the closed loop of the
    *shipped* plant and controller LFTs, on a grid twice as dense, between its points and
    by time-varying simulation.
@@ -18,15 +18,20 @@ from dataclasses import dataclass
 import numpy as np
 
 from lpv_design.errors import SynthesisError
-from lpv_design.lft import LFTSystem
-from lpv_design.modeling.fit import fit_polynomial_lpv
+from lpv_design.lft import LFTSystem, Signal, from_matrix, star
+from lpv_design.modeling.polynomial import lft_from_polynomial
 from lpv_design.synthesis.plant import GeneralizedPlant, closed_loop, open_uncertainty
 from lpv_design.synthesis.rate_analysis import certify
-from lpv_design.synthesis.rate_basis import RateBounds
+from lpv_design.synthesis.rate_basis import RateBounds, midpoints, unit_grid
 from lpv_design.synthesis.rate_bounded import (RateBoundedResult, frozen_gamma_max,
                                                rate_bounded_hinf)
 
-__all__ = ["RateDesign", "fit_controller_lft", "rate_bounded_design", "certify_controller"]
+__all__ = ["RateDesign", "controller_lft", "rate_bounded_design", "certify_controller",
+           "FIT_TOLERANCE"]
+
+#: relative error of the controller numerator's polynomial fit (at points the fit never saw)
+#: below which the degree is not raised further
+FIT_TOLERANCE = 1e-8
 
 
 @dataclass(frozen=True, eq=False)
@@ -70,8 +75,32 @@ def _monomials(k, degree, per_parameter):
     return [e for e in itertools.product(range(per_parameter + 1), repeat=k) if sum(e) <= degree]
 
 
-def fit_controller_lft(result: RateBoundedResult, plant: GeneralizedPlant, degree=4):
-    """Fit the design-grid controllers with polynomials in θ: an lpv-lft/1 controller LFT.
+def _least_squares(thetas, values, mons):
+    Phi = np.stack([np.prod(thetas ** np.asarray(e), axis=1) for e in mons], axis=1)
+    return np.linalg.lstsq(Phi, values.reshape(len(values), -1), rcond=None)[0]
+
+
+def _evaluate(coef, mons, theta):
+    return np.asarray([np.prod(np.asarray(theta) ** np.asarray(e)) for e in mons]) @ coef
+
+
+def controller_lft(result: RateBoundedResult, plant: GeneralizedPlant, degree=8,
+                   fit_grid=None, tolerance=FIT_TOLERANCE):
+    """The synthesised controller as an lpv-lft/1 controller LFT.
+
+    With ``W(θ) = Mᵀ = I − Y X(θ)`` the controller is ``[[A_K, B_K], [C_K, D_K]] =
+    N(θ) diag(W(θ)⁻¹, I)`` with a numerator ``N = [[N_A, B_K], [N_C, D_K]]`` that is a
+    polynomial when the plant is (the recovery formulas are products of the plant
+    matrices, ``X(θ)`` and the controller variables). So the LFT realises::
+
+        ẋ_K = N_A(θ) w + B_K(θ) y,   u = N_C(θ) w + D_K(θ) y,   w = x_K + Y X(θ) w
+
+    exactly in ``X(θ)`` (the denominator), and ``N(θ)`` from a least-squares polynomial
+    fit on a ``fit_grid`` grid: the lowest total degree (up to ``degree``) whose error at
+    the cell centres of that grid, which the fit never saw, is below ``tolerance``
+    relative to the largest entry (exact for polynomial plants; otherwise the error is
+    reported). The closed LFT is then compared with the synthesised controller at those
+    centres.
 
     Parameters
     ----------
@@ -80,37 +109,93 @@ def fit_controller_lft(result: RateBoundedResult, plant: GeneralizedPlant, degre
         Gives the scheduling blocks and the signal names (controller inputs = measured
         outputs, outputs = control inputs).
     degree : int
-        Total degree of the monomials; each parameter's degree is at most the grid points
-        per axis minus one, so ``degree >= k (n - 1)`` interpolates the grid exactly.
+        Largest total degree of the numerator's monomials.
+    fit_grid : int, optional
+        Sample points per parameter (default twice the design grid's density,
+        ``2 (n - 1) + 1``; each parameter's degree is at most ``fit_grid - 1``).
+    tolerance : float
 
     Returns
     -------
     (LFTSystem, dict)
+        The LFT and ``degree``, ``fit_grid``, ``max_rel_error`` (numerator fit residual on
+        the fit grid), ``held_out_rel_error`` (the closed LFT against the synthesised
+        controller at the cell centres), ``order`` (LFT order per block).
     """
     blocks = list(plant.scheduling_blocks)
     k = len(blocks)
-    n_axis = int(round(len(result.thetas) ** (1.0 / k))) if k else 1
-    per = max(0, n_axis - 1)
-    deg = max(0, min(int(degree), k * per))
-    mons = _monomials(k, deg, per)
     outs = {s.name: s for s in plant.lft.outputs}
     ins = {s.name: s for s in plant.lft.inputs}
     kin = [outs[n] for n in plant.measured_outputs]
     kout = [ins[n] for n in plant.control_inputs]
-    ctrls = result.controllers()
-    systems = [LFTSystem(A, B, C, D, [], kin, kout, [f"xk{i}" for i in range(A.shape[0])])
-               for A, B, C, D in ctrls]
+    Y = result.coefficients["Y"]
+    n = Y.shape[0]
+    ny, nu = len(kin), len(kout)
+
+    def frozen(theta):
+        AK, BK, CK, DK = result.controller_at(theta)
+        return np.block([[AK, BK], [CK, DK]])
+
+    def numerator(theta):
+        W = np.eye(n) - Y @ result.lyapunov_x(theta)
+        AK, BK, CK, DK = result.controller_at(theta)
+        return np.block([[AK @ W, BK], [CK @ W, DK]])
+
+    states = [f"xk{i}" for i in range(n)]
     if k == 0:
-        return systems[0], {"degree": 0, "monomials": [[]], "max_rel_error": 0.0, "order": {}}
-    points = np.stack([[b.physical(t) for b, t in zip(blocks, th)] for th in result.thetas])
-    fit = fit_polynomial_lpv(points, systems, blocks, mons)
-    lft = fit.lft
+        K0 = frozen(np.zeros(0))
+        return (LFTSystem(K0[:n, :n], K0[:n, n:], K0[n:, :n], K0[n:, n:], [], kin, kout, states),
+                {"degree": 0, "fit_grid": 1, "max_rel_error": 0.0, "held_out_rel_error": 0.0,
+                 "order": {}})
+    n_design = int(round(len(result.thetas) ** (1.0 / k)))
+    n_fit = 2 * (n_design - 1) + 1 if fit_grid is None else int(fit_grid)
+    if n_fit < 2:
+        raise SynthesisError(f"fit grid must be >= 2 points per parameter, got {fit_grid!r}")
+    thetas, centres = unit_grid(k, n_fit), midpoints(k, n_fit)
+    values = np.stack([numerator(th) for th in thetas])
+    held_values = np.stack([numerator(th) for th in centres])
+    scale = max(float(np.abs(values).max()), 1e-300)
+    for deg in range(0, max(0, int(degree)) + 1):
+        mons = _monomials(k, deg, n_fit - 1)
+        coef = _least_squares(thetas, values, mons)
+        held = max(float(np.abs(_evaluate(coef, mons, th) - v.ravel()).max())
+                   for th, v in zip(centres, held_values)) / scale
+        if held <= tolerance:
+            break
+    resid = max(float(np.abs(_evaluate(coef, mons, th) - v.ravel()).max())
+                for th, v in zip(thetas, values)) / scale
+    coef[np.abs(coef) < 1e-13 * scale] = 0.0        # exact zeros let the realisation shrink
+    X = dict(zip(result.basis.exponents, result.coefficients["X"]))
+    coefficients = {}
+    for e, c in zip(mons, coef):
+        Nm = c.reshape(n + nu, n + ny)
+        S = np.zeros((2 * n + nu, 2 * n + ny))      # rows x_K', u, w_out; cols x_K, y, w_in
+        S[:n, n:n + ny] = Nm[:n, n:]
+        S[:n, n + ny:] = Nm[:n, :n]
+        S[n:n + nu, n:n + ny] = Nm[n:, n:]
+        S[n:n + nu, n + ny:] = Nm[n:, :n]
+        coefficients[tuple(e)] = S
+    for e, Xe in X.items():
+        S = coefficients.setdefault(tuple(e), np.zeros((2 * n + nu, 2 * n + ny)))
+        S[n + nu:, n + ny:] += Y @ Xe
+    zero = tuple([0] * k)
+    coefficients.setdefault(zero, np.zeros((2 * n + nu, 2 * n + ny)))[n + nu:, :n] += np.eye(n)
+    w_in = [Signal(f"w{i}", "1") for i in range(n)]
+    w_out = [Signal(f"w{i}_out", "1") for i in range(n)]
+    like = LFTSystem(np.zeros((n, n)), np.zeros((n, ny + n)), np.zeros((nu + n, n)),
+                     np.zeros((nu + n, ny + n)), [], kin + w_in, kout + w_out, states)
+    open_w = lft_from_polynomial(coefficients, blocks, like)
+    lft = star(open_w, from_matrix(np.eye(n)), n, n)
+    lft = LFTSystem(lft.A, lft.B, lft.C, lft.D, lft.blocks, kin, kout, states)
     missing = [b for b in blocks if b.name not in {x.name for x in lft.blocks}]
     if missing:       # the controller does not depend on a parameter: keep an inert block
         lft = _with_inert_blocks(lft, missing)
-    scale = max(float(np.abs(np.stack([s.system_matrix() for s in systems])).max()), 1e-300)
-    info = {"degree": deg, "monomials": [list(e) for e in mons],
-            "max_rel_error": float(fit.max_abs.max() / scale),
+    k_scale = max(float(np.abs(np.stack([frozen(th) for th in thetas])).max()), 1e-300)
+    realised = max(float(np.abs(lft.close({b.name: float(t) for b, t in zip(blocks, th)},
+                                          normalised=True).system_matrix() - frozen(th)).max())
+                   for th in centres) / k_scale
+    info = {"degree": deg, "fit_grid": n_fit, "max_rel_error": resid,
+            "held_out_rel_error": realised,
             "order": {b.name: b.size for b in lft.blocks}}
     return lft, info
 
@@ -137,7 +222,8 @@ def certify_controller(plant: GeneralizedPlant, controller: LFTSystem, rates: Ra
 
 
 def rate_bounded_design(plant: GeneralizedPlant, rates: RateBounds, grid=5, basis_degree=2,
-                        delta=0.05, fit_degree=4, verify=True, frozen_bound=True, progress=None,
+                        delta=0.05, fit_degree=8, controller_degree=None, fit_grid=None,
+                        verify=True, frozen_bound=True, progress=None,
                         **certify_kwargs) -> RateDesign:
     """Synthesis + LFT fit + certificate of the shipped controller.
 
@@ -149,10 +235,11 @@ def rate_bounded_design(plant: GeneralizedPlant, rates: RateBounds, grid=5, basi
     say = progress or (lambda m: None)
     pd = plant.plant_data()
     res = rate_bounded_hinf(pd, rates, grid=grid, basis_degree=basis_degree, delta=delta,
-                            progress=say)
-    K, fit = fit_controller_lft(res, plant, degree=fit_degree)
+                            controller_degree=controller_degree, progress=say)
+    K, fit = controller_lft(res, plant, degree=fit_degree, fit_grid=fit_grid)
     say(f"controller LFT: {K.nstates} states, blocks {fit['order']}, fit degree "
-        f"{fit['degree']}, max relative fit error {fit['max_rel_error']:.3g}")
+        f"{fit['degree']} on a {fit['fit_grid']}-point grid per parameter, relative fit "
+        f"error {fit['max_rel_error']:.3g} (cell centres {fit['held_out_rel_error']:.3g})")
     fmax = None
     if frozen_bound:
         fmax = float(frozen_gamma_max(pd, res.thetas)[0])
