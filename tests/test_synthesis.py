@@ -404,3 +404,41 @@ def test_spec_fixed_point_matches_bisection():
     assert abs(b.gamma / a.gamma - 1) < 1e-3
     with pytest.raises(SynthesisError, match="fixed-point"):
         minimize_gamma(pd, method="fixed-point")
+
+
+def _narrow_box_plant():
+    from lpv_design.problems.f16_design import design_plant, load_weights
+    from lpv_design.problems.f16_pitch import paper_lpv_model
+    from lpv_design.synthesis.dkd_io import apply_envelope
+
+    model, _ = apply_envelope(paper_lpv_model(), box="mach=0.79:0.8,altitude=1524:1584")
+    return design_plant(model, load_weights("params/f16_weights_dkd.yaml"))
+
+
+def test_theta_channel_balancing_keeps_the_plant():
+    """diag(f) commutes with Theta: the balanced plant is the same function of theta."""
+    from lpv_design.synthesis.lpv_hinf import balance_theta_channels
+
+    pd = _narrow_box_plant().plant_data()
+    bal, f = balance_theta_channels(pd)
+    for th in ([-1.0, -1.0], [0.3, -0.7], [1.0, 1.0]):
+        for a, b in zip(pd.frozen(th), bal.frozen(th)):
+            assert np.allclose(a, b, rtol=1e-10, atol=1e-12)
+    assert np.ptp(np.log2(f)) >= 4                  # the channels really were unbalanced
+    rt = pd.rt
+    ratio = lambda p: (np.linalg.norm(p.C[:rt], axis=1)           # noqa: E731
+                       / np.linalg.norm(p.B[:, :rt], axis=0))
+    assert np.ptp(np.log10(ratio(bal))) < np.ptp(np.log10(ratio(pd)))
+
+
+@pytest.mark.slow
+def test_narrow_envelope_box_synthesises_and_verifies():
+    """A 0.01 Mach x 60 m box: scheduling channels of 1e-2 in and 3e2 out made the controller
+    LMI fail in Clarabel; with balanced channels it solves, and the controller is verified
+    on the original, unbalanced plant."""
+    gp = _narrow_box_plant()
+    res = lpv_hinf(gp.plant_data())
+    K = controller_lft(res.controller, gp)
+    rep = verify_controller(gp, K, res.gamma, n_grid=3, simulate=False)
+    assert rep.passed, rep.as_dict()
+    assert rep.max_frozen_gain <= res.gamma * (1 + 1e-3)

@@ -233,7 +233,8 @@ class SynthesisResult:
         Seconds spent in 'gamma', 'conditioning', 'controller', 'total'.
     X_cl, L_cl : ndarray
         Closed-loop certificate (state Lyapunov matrix, scaling on the
-        augmented scheduling channels ordered per parameter [plant r_i, ctrl r_i]).
+        augmented scheduling channels ordered per parameter [plant r_i, ctrl r_i], in the
+        coordinates of :func:`balance_theta_channels`).
     """
 
     controller: ControllerData
@@ -530,6 +531,45 @@ def balance_states(pd: PlantData, iterations=20):
     A, B, C, t = balance_matrices(pd.A, pd.B, pd.C, iterations)
     return PlantData(A, B, C, pd.D, pd.theta_sizes, pd.n_d, pd.n_u, pd.n_e, pd.n_y,
                      pd.theta_names), t
+
+
+def balance_theta_channels(pd: PlantData, iterations=20, max_log2=30):
+    """Scale each scheduling channel j: its input by f_j, its output by 1/f_j (powers of 2).
+
+    ``diag(f)`` commutes with ``Θ = diag(θ_i I)``, so the plant as a function of θ (and
+    every controller for it) is unchanged; the row norm of the channel's output
+    ``[C_θ D_θ·]`` and the column norm of its input ``[B_θ; D_·θ]`` are equalised. A
+    narrow envelope box gives channels of size 1e-2 in and 1e2 out, on which the
+    synthesis LMIs fail numerically.
+
+    Returns
+    -------
+    (PlantData, ndarray)
+        The balanced plant and ``f``.
+    """
+    rt = pd.rt
+    B, C, D = pd.B.copy(), pd.C.copy(), pd.D.copy()
+    f = np.ones(rt)
+    for _ in range(iterations):
+        changed = False
+        for j in range(rt):
+            r = np.linalg.norm(np.r_[C[j], np.delete(D[j], j)])
+            c = np.linalg.norm(np.r_[B[:, j], np.delete(D[:, j], j)])
+            if r == 0 or c == 0:
+                continue
+            g = 2.0 ** np.round(0.5 * np.log2(r / c))
+            g = float(np.clip(g * f[j], 2.0 ** -max_log2, 2.0 ** max_log2) / f[j])
+            if g != 1.0:
+                B[:, j] *= g
+                D[:, j] *= g
+                C[j] /= g
+                D[j] /= g
+                f[j] *= g
+                changed = True
+        if not changed:
+            break
+    return PlantData(pd.A, B, C, D, pd.theta_sizes, pd.n_d, pd.n_u, pd.n_e, pd.n_y,
+                     pd.theta_names), f
 
 
 def scaled_theta_plant(pd: PlantData, r):
@@ -1158,6 +1198,7 @@ def lpv_hinf(pd: PlantData, delta=0.03, normalization="envelope", method="sdp", 
     t0 = time.perf_counter()
     pd_orig = pd
     pd, tscale = balance_states(pd)
+    pd, _ = balance_theta_channels(pd)
     gr = minimize_gamma(pd, method=method, normalization=normalization, margin=margin,
                         gamma_max=gamma_max, progress=progress)
     t1 = time.perf_counter()
