@@ -332,7 +332,7 @@ def test_bad_inputs():
 
 
 # ----------------------------------------------------------------------------- properties
-@settings(max_examples=40, deadline=None)
+@settings(max_examples=15, deadline=None)   # ~1.7 s per example (CI time budget)
 @given(seed=st.integers(0, 2**31 - 1), square=st.booleans())
 def test_property_bounds_ordered(seed, square):
     rng = np.random.default_rng(seed)
