@@ -106,7 +106,8 @@ def test_monotone_in_rate_and_above_frozen_bound():
     pd = one_parameter_plant(0)
     thetas = unit_grid(1, 5)
     fmax, _ = frozen_gamma_max(pd, thetas)
-    gammas = [rate_bounded_hinf(pd, rates_for(pd, nu), grid=5, basis_degree=2).gamma_opt
+    gammas = [rate_bounded_hinf(pd, rates_for(pd, nu), grid=5, basis_degree=2,
+                                gamma_only=True).gamma_opt
               for nu in (1e-3, 0.1, 1.0, 10.0)]
     assert gammas[0] >= fmax * (1 - 1e-4)
     assert all(b >= a * (1 - 1e-4) for a, b in zip(gammas, gammas[1:])), gammas
@@ -335,3 +336,26 @@ def test_dkd_rate_bounded_full_envelope_mu_below_one(tmp_path, capsys):
     res = json.loads(capsys.readouterr().out)
     assert min(res["mu_history"]) < 1.0
     assert res["rate_bounds"]["mach"]["per_s"] == 0.1
+
+
+@pytest.mark.slow
+def test_cli_analyze_certifies_with_the_meta_rate_bounds(tmp_path, capsys):
+    """`analyze` of a rate-bounded F-16 controller: the certificate uses the file's own rate
+    bounds when none are given, and the simulated gain stays below it."""
+    import json
+
+    from lpv_design.cli import main
+    from lpv_design.io import read_lft
+
+    k = tmp_path / "k.yaml"
+    assert main(["synth", "--problem", "f16-paper", "--rate-bounds", "mach=0.1,altitude=250",
+                 "--design-grid", "3", "--basis-degree", "1", "--no-verify", "--out",
+                 str(k)]) in (0, None)
+    capsys.readouterr()
+    assert main(["analyze", "--controller", str(k), "--problem", "f16-paper",
+                 "--certify-grid", "3", "--json"]) in (0, None)
+    res = json.loads(capsys.readouterr().out)
+    cert = res["certified_rate_bounded"]
+    assert cert["rate_bounds"] == read_lft(k).meta["rate_bounds"]
+    assert np.isfinite(cert["gamma"]) and cert["sim_gain_max"] <= cert["gamma"]
+    assert cert["dense_grid_points"] == 25

@@ -267,7 +267,7 @@ def _infeasible(what, status):
 
 
 def rate_bounded_hinf(pd: PlantData, rates: RateBounds, grid=5, basis_degree=2, delta=0.05,
-                      controller_degree=None, max_entries=MAX_SDP_ENTRIES,
+                      controller_degree=None, max_entries=MAX_SDP_ENTRIES, gamma_only=False,
                       progress=None) -> RateBoundedResult:
     """Rate-bounded gain-scheduled H∞ controller on a design grid.
 
@@ -289,6 +289,9 @@ def rate_bounded_hinf(pd: PlantData, rates: RateBounds, grid=5, basis_degree=2, 
         Back-off: the controller is taken at ``(1 + delta) gamma_opt``.
     max_entries : int
         Refuse larger SDPs (the size is in the message).
+    gamma_only : bool
+        Stop after the γ minimisation: ``gamma = gamma_opt`` and the coefficients are that
+        solve's (β = 1, no conditioning; for γ(ν) curves, not for building a controller).
     progress : callable(str), optional
 
     Returns
@@ -332,8 +335,11 @@ def rate_bounded_hinf(pd: PlantData, rates: RateBounds, grid=5, basis_degree=2, 
     gamma_opt = prob.gamma_value
     t1 = time.perf_counter()
     say(f"gamma_opt = {gamma_opt:.6g} ({status}, {t1 - t0:.2f} s)")
-    gamma = (1.0 + delta) * gamma_opt
-    coupling, coeffs = _conditioned(args, gamma, first, say)
+    if gamma_only:
+        gamma, coupling, coeffs = gamma_opt, 1.0, first
+    else:
+        gamma = (1.0 + delta) * gamma_opt
+        coupling, coeffs = _conditioned(args, gamma, first, say)
     t2 = time.perf_counter()
     return RateBoundedResult(gamma=gamma, gamma_opt=gamma_opt, rates=rates, thetas=thetas,
                              basis=basis, coefficients=coeffs, pd=pd,
