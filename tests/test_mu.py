@@ -99,8 +99,9 @@ def test_auto_matches_slycot_on_random_structures():
     assert worst < 1e-6, worst
 
 
-def test_lmi_matches_ab13md_on_20_random_cases():
-    """Independent LMI D-G bound (started from D = I) versus ab13md on 20 random structures.
+def test_lmi_matches_ab13md_on_10_random_cases():
+    """Independent LMI D-G bound (started from D = I) versus ab13md on 10 random structures
+    (3 complex-only, 7 mixed; 10 cases to keep the default suite within the CI budget).
 
     Complex-only structures: the D-scaling problem is convex and both must agree (1e-5).
     Mixed structures: the LMI is never worse than ab13md by more than 1e-3 and agrees within
@@ -109,7 +110,7 @@ def test_lmi_matches_ab13md_on_20_random_cases():
     """
     rng = np.random.default_rng(5)
     rels, complex_only = [], []
-    for _ in range(20):
+    for _ in range(10):
         blocks = random_structure(rng, square_only=False)
         p, m = dims(blocks)
         M = cplx(rng, p, m)
@@ -122,7 +123,7 @@ def test_lmi_matches_ab13md_on_20_random_cases():
         # certificate check through the public helper with the returned (normalised) scalings
         assert certified_upper(M, blocks, pt.d, pt.g) == pytest.approx(pt.upper, rel=1e-8)
     rels, complex_only = np.array(rels), np.array(complex_only)
-    assert complex_only.sum() >= 3 and (~complex_only).sum() >= 10
+    assert complex_only.sum() >= 3 and (~complex_only).sum() >= 7
     assert np.max(np.abs(rels[complex_only])) < 1e-5, rels
     assert np.max(rels) < 1e-3, rels
     assert np.mean(np.abs(rels) < 1e-3) >= 0.9, rels

@@ -349,13 +349,13 @@ def test_cli_analyze_certifies_with_the_meta_rate_bounds(tmp_path, capsys):
 
     k = tmp_path / "k.yaml"
     assert main(["synth", "--problem", "f16-paper", "--rate-bounds", "mach=0.1,altitude=250",
-                 "--design-grid", "3", "--basis-degree", "1", "--no-verify", "--out",
-                 str(k)]) in (0, None)
+                 "--no-verify", "--out", str(k)]) in (0, None)
     capsys.readouterr()
     assert main(["analyze", "--controller", str(k), "--problem", "f16-paper",
-                 "--certify-grid", "3", "--json"]) in (0, None)
+                 "--json"]) in (0, None)
     res = json.loads(capsys.readouterr().out)
     cert = res["certified_rate_bounded"]
-    assert cert["rate_bounds"] == read_lft(k).meta["rate_bounds"]
-    assert np.isfinite(cert["gamma"]) and cert["sim_gain_max"] <= cert["gamma"]
-    assert cert["dense_grid_points"] == 25
+    meta = read_lft(k).meta
+    assert cert["rate_bounds"] == meta["rate_bounds"]
+    assert cert["dense_grid_points"] == 81
+    assert cert["sim_gain_max"] <= cert["gamma"] <= 1.05 * meta["gamma"], cert
