@@ -232,7 +232,8 @@ class LMIProgram:
         (or None); ``tolerance`` relaxes Clarabel's duality-gap tolerances (default
         1e-8) for solves whose exact optimum does not matter. ``allow_stalled`` returns
         'stalled' with the last iterate instead of raising when Clarabel stops making
-        progress: for callers that verify the iterate themselves.
+        progress or reports a numerical error: for callers that verify the iterate
+        themselves.
 
         Status is 'optimal', 'optimal_inaccurate' (Clarabel AlmostSolved), 'infeasible'
         or 'unbounded'; other outcomes raise SynthesisError naming ``what``.
@@ -266,7 +267,8 @@ class LMIProgram:
             return "infeasible", x
         if "DualInfeasible" in st:
             return "unbounded", x
-        if allow_stalled and ("InsufficientProgress" in st or "MaxIterations" in st):
+        if allow_stalled and any(s in st for s in ("InsufficientProgress", "MaxIterations",
+                                                   "NumericalError")):
             return "stalled", x
         raise SynthesisError(f"{what}: Clarabel stopped with status {st} "
                              f"(after {sol.iterations} iterations)")

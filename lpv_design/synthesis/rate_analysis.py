@@ -139,7 +139,7 @@ def fixed_lyapunov_gamma(cl: LFTSystem, rates: RateBounds, certificate, theta, t
     basis, Ps, T = certificate["basis"], certificate["P"], certificate["T"]
     (A, B, C, D), = _scaled([frozen_matrices(cl, theta)], T)
     Pk = sum(f * Pj for f, Pj in zip(basis.values(theta), Ps))
-    if np.linalg.eigvalsh(Pk).min() <= 0:
+    if not np.all(np.isfinite(Pk)) or np.linalg.eigvalsh(Pk).min() <= 0:
         return np.inf
     k = len(theta)
     verts = rate_vertices(rates) if len(basis) > 1 else np.zeros((1, k))
