@@ -44,7 +44,8 @@ class PolynomialFit:
     monomials: tuple
 
 
-def _design_matrix(theta, monomials):
+def monomial_matrix(theta, monomials):
+    """Least-squares design matrix: ``[i, j] = prod_l theta[i, l] ** monomials[j][l]``."""
     return np.stack([np.prod(theta ** np.asarray(e), axis=1) for e in monomials], axis=1)
 
 
@@ -85,7 +86,7 @@ def fit_polynomial_lpv(points, systems: Sequence[LFTSystem], parameters: Sequenc
                 or s.system_matrix().shape != mats.shape[1:]):
             raise ValueError(f"system {i} does not have the structure of system 0")
     theta = np.stack([b.normalize(points[:, i]) for i, b in enumerate(parameters)], axis=1)
-    Phi = _design_matrix(theta, monomials)
+    Phi = monomial_matrix(theta, monomials)
     if np.linalg.matrix_rank(Phi) < len(monomials):
         raise ValueError(f"the grid does not determine the monomials {monomials} "
                          f"(rank {np.linalg.matrix_rank(Phi)})")

@@ -19,7 +19,8 @@ import numpy as np
 
 from lpv_design.errors import SynthesisError
 from lpv_design.lft import LFTSystem, Signal, from_matrix, star
-from lpv_design.modeling.polynomial import lft_from_polynomial
+from lpv_design.modeling.fit import monomial_matrix
+from lpv_design.modeling.polynomial import evaluate_polynomial, lft_from_polynomial
 from lpv_design.synthesis.plant import GeneralizedPlant, closed_loop, open_uncertainty
 from lpv_design.synthesis.rate_analysis import certify
 from lpv_design.synthesis.rate_basis import RateBounds, midpoints, unit_grid
@@ -75,15 +76,6 @@ def _monomials(k, degree, per_parameter):
     return [e for e in itertools.product(range(per_parameter + 1), repeat=k) if sum(e) <= degree]
 
 
-def _least_squares(thetas, values, mons):
-    Phi = np.stack([np.prod(thetas ** np.asarray(e), axis=1) for e in mons], axis=1)
-    return np.linalg.lstsq(Phi, values.reshape(len(values), -1), rcond=None)[0]
-
-
-def _evaluate(coef, mons, theta):
-    return np.asarray([np.prod(np.asarray(theta) ** np.asarray(e)) for e in mons]) @ coef
-
-
 def controller_lft(result: RateBoundedResult, plant: GeneralizedPlant, degree=8,
                    fit_grid=None, tolerance=FIT_TOLERANCE):
     """The synthesised controller as an lpv-lft/1 controller LFT.
@@ -132,18 +124,19 @@ def controller_lft(result: RateBoundedResult, plant: GeneralizedPlant, degree=8,
     n = Y.shape[0]
     ny, nu = len(kin), len(kout)
 
-    def frozen(theta):
-        AK, BK, CK, DK = result.controller_at(theta)
-        return np.block([[AK, BK], [CK, DK]])
-
-    def numerator(theta):
-        W = np.eye(n) - Y @ result.lyapunov_x(theta)
-        AK, BK, CK, DK = result.controller_at(theta)
-        return np.block([[AK @ W, BK], [CK @ W, DK]])
+    def sampled(thetas):
+        """Controllers [[A_K, B_K], [C_K, D_K]] and numerators N at ``thetas``."""
+        frozen, numer = [], []
+        for theta in thetas:
+            AK, BK, CK, DK = result.controller_at(theta)
+            W = np.eye(n) - Y @ result.lyapunov_x(theta)
+            frozen.append(np.block([[AK, BK], [CK, DK]]))
+            numer.append(np.block([[AK @ W, BK], [CK @ W, DK]]))
+        return np.stack(frozen), np.stack(numer)
 
     states = [f"xk{i}" for i in range(n)]
     if k == 0:
-        K0 = frozen(np.zeros(0))
+        K0 = sampled([np.zeros(0)])[0][0]
         return (LFTSystem(K0[:n, :n], K0[:n, n:], K0[n:, :n], K0[n:, n:], [], kin, kout, states),
                 {"degree": 0, "fit_grid": 1, "max_rel_error": 0.0, "held_out_rel_error": 0.0,
                  "order": {}})
@@ -152,18 +145,22 @@ def controller_lft(result: RateBoundedResult, plant: GeneralizedPlant, degree=8,
     if n_fit < 2:
         raise SynthesisError(f"fit grid must be >= 2 points per parameter, got {fit_grid!r}")
     thetas, centres = unit_grid(k, n_fit), midpoints(k, n_fit)
-    values = np.stack([numerator(th) for th in thetas])
-    held_values = np.stack([numerator(th) for th in centres])
+    frozen, values = sampled(thetas)
+    frozen_held, held_values = sampled(centres)
     scale = max(float(np.abs(values).max()), 1e-300)
+
+    def worst(poly, points, reference):
+        return max(float(np.abs(evaluate_polynomial(poly, th) - v).max())
+                   for th, v in zip(points, reference)) / scale
+
     for deg in range(0, max(0, int(degree)) + 1):
         mons = _monomials(k, deg, n_fit - 1)
-        coef = _least_squares(thetas, values, mons)
-        held = max(float(np.abs(_evaluate(coef, mons, th) - v.ravel()).max())
-                   for th, v in zip(centres, held_values)) / scale
-        if held <= tolerance:
+        coef = np.linalg.lstsq(monomial_matrix(thetas, mons),
+                               values.reshape(len(values), -1), rcond=None)[0]
+        poly = {tuple(e): c.reshape(values.shape[1:]) for e, c in zip(mons, coef)}
+        if worst(poly, centres, held_values) <= tolerance:
             break
-    resid = max(float(np.abs(_evaluate(coef, mons, th) - v.ravel()).max())
-                for th, v in zip(thetas, values)) / scale
+    resid = worst(poly, thetas, values)
     coef[np.abs(coef) < 1e-13 * scale] = 0.0        # exact zeros let the realisation shrink
     X = dict(zip(result.basis.exponents, result.coefficients["X"]))
     coefficients = {}
@@ -190,10 +187,10 @@ def controller_lft(result: RateBoundedResult, plant: GeneralizedPlant, degree=8,
     missing = [b for b in blocks if b.name not in {x.name for x in lft.blocks}]
     if missing:       # the controller does not depend on a parameter: keep an inert block
         lft = _with_inert_blocks(lft, missing)
-    k_scale = max(float(np.abs(np.stack([frozen(th) for th in thetas])).max()), 1e-300)
+    k_scale = max(float(np.abs(frozen).max()), 1e-300)
     realised = max(float(np.abs(lft.close({b.name: float(t) for b, t in zip(blocks, th)},
-                                          normalised=True).system_matrix() - frozen(th)).max())
-                   for th in centres) / k_scale
+                                          normalised=True).system_matrix() - K).max())
+                   for th, K in zip(centres, frozen_held)) / k_scale
     info = {"degree": deg, "fit_grid": n_fit, "max_rel_error": resid,
             "held_out_rel_error": realised,
             "order": {b.name: b.size for b in lft.blocks}}
