@@ -64,7 +64,8 @@ def _worst(rows, key):
 
 def rows(controllers=None, model=None, rates=RATES_HZ):
     from lpv_design.problems.f16_design import load_weights
-    from lpv_design.synthesis.dkd_io import load_aircraft_model
+    from lpv_design.io import read_lft
+    from lpv_design.problems.f16_pitch import paper_lpv_model
     from lpv_ros.fast_path import RESPONSE_TOLERANCE
     from lpv_ros.ros_common import blas_threads
     from lpv_ros.runtime import ControllerRuntime
@@ -74,7 +75,7 @@ def rows(controllers=None, model=None, rates=RATES_HZ):
     from ros_loop import controller_file
 
     blas_threads(1)
-    aircraft = load_aircraft_model(model)[0]
+    aircraft = read_lft(model).lft if model else paper_lpv_model()
     actuator = load_weights(str(ROOT / "params" / "f16_weights_dkd.yaml")).actuator
     out = []
     for path in (controllers or [controller_file()]):

@@ -30,6 +30,8 @@ from lpv_design import commands
 from lpv_design.errors import LPVError
 
 EXIT_USAGE = 2
+#: a design finished (files written, result printed) but missed ``--require-mu-below``
+EXIT_GOAL = 3
 
 
 class _Parser(argparse.ArgumentParser):
@@ -41,8 +43,10 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _command_modules():
+    """The sub-command modules (those with a ``NAME``; shared option modules have none)."""
     names = sorted(m.name for m in pkgutil.iter_modules(commands.__path__))
-    return [importlib.import_module(f"{commands.__name__}.{n}") for n in names]
+    mods = [importlib.import_module(f"{commands.__name__}.{n}") for n in names]
+    return [m for m in mods if hasattr(m, "NAME")]
 
 
 def build_parser():
@@ -92,10 +96,16 @@ def _one_line(exc):
 
 def main(argv=None):
     """Run the CLI; returns the process exit status."""
+    from lpv_design.commands.problem_options import GoalNotMet
+
     parser = build_parser()
     args = parser.parse_args(argv)
+    status = 0
     try:
         result = args._run(args)
+    except GoalNotMet as exc:
+        sys.stderr.write(f"lpv-design {args.command}: goal not met: {_one_line(exc)}\n")
+        result, status = exc.result, EXIT_GOAL
     except (LPVError, ValueError) as exc:
         # ValueError: invalid argument values caught by the numerical code (e.g. xcg=nan)
         sys.stderr.write(f"lpv-design {args.command}: error: {_one_line(exc)}\n")
@@ -108,7 +118,7 @@ def main(argv=None):
         sys.stdout.write(json.dumps(result) + "\n")
     else:
         _print_human(result)
-    return 0
+    return status
 
 
 if __name__ == "__main__":

@@ -137,13 +137,18 @@ class Assessment:
                 "failures": self.failures}
 
 
-def true_airspeed_fps(mach: float, altitude_m: float) -> float:
-    """True airspeed in ft/s from Mach and geometric altitude (ISA 1976 speed of sound)."""
+def true_airspeed_m_s(mach: float, altitude_m: float) -> float:
+    """True airspeed in m/s from Mach and geometric altitude (ISA 1976 speed of sound)."""
     from sim_nodes.models.atmosphere import mach_to_tas
 
     if not (np.isfinite(mach) and mach > 0):
         raise DataError(f"mach must be finite and > 0, got mach={mach!r}")
-    return float(mach_to_tas(mach, altitude_m)) / FT
+    return float(mach_to_tas(mach, altitude_m))
+
+
+def true_airspeed_fps(mach: float, altitude_m: float) -> float:
+    """True airspeed in ft/s from Mach and geometric altitude (ISA 1976 speed of sound)."""
+    return true_airspeed_m_s(mach, altitude_m) / FT
 
 
 def level_limits(vt_fps: float) -> dict:

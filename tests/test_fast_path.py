@@ -151,7 +151,7 @@ def test_designed_controller_fast_path_keeps_the_handling_qualities(synth_contro
     paper LPV aircraft on the 5 x 5 grid of its envelope, 100 Hz, fast path vs exact hold:
     t1 and Delta t within 1 % everywhere (measured 0.04-0.06 %)."""
     from lpv_design.problems.f16_design import load_weights
-    from lpv_design.synthesis.dkd_io import load_aircraft_model
+    from lpv_design.problems.f16_pitch import paper_lpv_model
     from lpv_ros.sampled_hq import compare_discretisations, envelope_grid
 
     ctrl, _ = synth_controller
@@ -159,7 +159,7 @@ def test_designed_controller_fast_path_keeps_the_handling_qualities(synth_contro
     exact = ControllerRuntime(ctrl, 0.01, discretisation="exact")
     assert fast.discretisation == "fast", fast.discretisation_note
     print(fast.discretisation_note)
-    model = load_aircraft_model(None)[0]
+    model = paper_lpv_model()
     act = load_weights(str(Path(__file__).resolve().parents[1] / "params" /
                            "f16_weights_dkd.yaml")).actuator
     rows = compare_discretisations(model, act, fast, exact, envelope_grid(fast.ctrl))

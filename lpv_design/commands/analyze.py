@@ -1,13 +1,16 @@
 """Handling qualities and μ of a scheduled pitch-rate controller on frozen linear closed loops.
 
-For every flight condition of the grid M ∈ {0.4, 0.5, 0.6, 0.7, 0.8} ×
-h ∈ {5000, 10000, 15000, 20000, 25000} ft the LPV aircraft model
-(``--problem f16-paper``: the paper polynomials, or ``--model FILE``), the
-actuator of the weights file and the frozen controller are connected; a
-pitch-rate command step is simulated (exact ZOH, 2 ms, 10 s) and rated
-with lpv_design.handling (t1, Δq2/Δq1, Δt, Level; VT from the standard
-atmosphere). ``mu_peak`` is the robust-performance μ upper bound of the
-weighted closed loop, max over the same 25 frozen points. ``--figures DIR``
+The design model, weights, envelope and rate bounds are those the controller
+file records (its meta), checked against any ``--problem``/``--model``/
+``--weights``/``--envelope-*``/``--rate-bounds`` given (a contradiction is an
+error unless ``--override``). At every point of the problem's analysis grid
+(F-16: M ∈ {0.4, ..., 0.8} × h ∈ {5000, ..., 25000} ft; a problem without a grid:
+evenly over its envelope) the aircraft model, the weights' actuator and the
+frozen controller are connected; a pitch-rate command step is simulated
+(exact ZOH, 2 ms, 10 s) and rated with lpv_design.handling (t1, Δq2/Δq1, Δt,
+Level; the true airspeed as the problem file says). ``q_ss`` is the exact
+closed-loop DC gain r → q. ``mu_peak`` is the robust-performance μ upper bound
+of the weighted closed loop, max over the same frozen points. ``--figures DIR``
 writes step_grid.png with the Level 1 limits.
 """
 
@@ -18,30 +21,36 @@ from pathlib import Path
 
 import numpy as np
 
-from lpv_design.errors import LPVError, SynthesisError
+from lpv_design.errors import LPVError
+from lpv_design.synthesis.dkd import default_omegas, mu_on_grid
 
 NAME = "analyze"
 
 
+#: largest step-response sample time: >= 12 samples inside the Level 1 t1 limit (0.12 s)
+MAX_DT_S = 0.01
+#: simulated time range: long enough for the Δq2/Δq1 and Δt peaks, short enough to fit memory
+T_END_RANGE_S = (2.0, 600.0)
+
+
 def configure(parser):
+    from lpv_design.commands.problem_options import (add_envelope_options, add_override_option,
+                                                     add_problem_option, add_source_options)
+
     parser.add_argument("--controller", required=True, metavar="FILE",
                         help="controller file, or an lpv-bank/1 bank file (each grid point uses "
                              "the patch the switching rule selects there)")
-    parser.add_argument("--problem", choices=("f16-paper",), default="f16-paper",
-                     help="aircraft model and weights (default f16-paper)")
-    parser.add_argument("--model", metavar="FILE",
-                        help="LPV aircraft model file (input elevator, output q) instead of the "
-                             "paper polynomials")
-    parser.add_argument("--weights", metavar="FILE",
-                        help="weights file: actuator and μ weights (default params/f16_weights.yaml)")
-    from lpv_design.synthesis.dkd_io import add_envelope_arguments
-
-    add_envelope_arguments(parser, "grid and model over (for controllers designed with the same "
-                                   "dkd option) ")
+    add_problem_option(parser, help_extra="; default: the problem the controller file records")
+    add_source_options(parser, "the controller's recorded")
+    add_envelope_options(parser, "grid and model over (default: the recorded envelope) ")
+    add_override_option(parser)
     parser.add_argument("--figures", metavar="DIR", help="write step_grid.png there")
-    parser.add_argument("--t-end", type=float, default=10.0, help="simulated time, s (default 10)")
-    parser.add_argument("--dt", type=float, default=0.002, help="sample time, s (default 0.002)")
-    parser.add_argument("--omega-points", type=int, default=73, help="frequencies for μ")
+    parser.add_argument("--t-end", type=float, default=10.0,
+                        help=f"simulated time, s ({T_END_RANGE_S[0]:g}..{T_END_RANGE_S[1]:g}; "
+                             f"default 10)")
+    parser.add_argument("--dt", type=float, default=0.002,
+                        help=f"sample time, s (0 < dt <= {MAX_DT_S:g}; default 0.002)")
+    parser.add_argument("--omega-points", type=int, default=73, help="frequencies for μ (>= 8)")
     parser.add_argument("--no-mu", action="store_true", help="skip the μ evaluation")
     parser.add_argument("--rate-bounds", metavar="NAME=NU,...",
                         help="also certify the closed loop (design plant, uncertainty as "
@@ -54,102 +63,93 @@ def configure(parser):
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def box_grid(model, n=5):
-    """``n`` x ``n`` grid (Mach, altitude in ft) spanning the model's scheduling ranges."""
-    from lpv_design.synthesis.closed_loop_hq import FT
+def check_options(args):
+    """Refuse out-of-range numeric options, naming the option, its value and the limit."""
+    from lpv_design.commands.problem_options import at_least, positive
 
-    bm, bh = model.block("mach"), model.block("altitude")
-    grid_m = tuple(float(v) for v in bm.physical(np.linspace(-1.0, 1.0, n)))
-    grid_h = tuple(float(v) / FT for v in bh.physical(np.linspace(-1.0, 1.0, n)))
-    return grid_m, grid_h
+    positive("--dt", args.dt, MAX_DT_S)
+    lo, hi = T_END_RANGE_S
+    if not lo <= args.t_end <= hi:
+        raise LPVError(f"--t-end={args.t_end!r}: need {lo:g} <= --t-end <= {hi:g} s")
+    at_least("--omega-points", args.omega_points, 8)
+    at_least("--certify-grid", args.certify_grid, 2)
 
 
 def run(args):
-    from lpv_design.problems.f16_design import design_plant, load_weights
-    from lpv_design.synthesis.closed_loop_hq import GRID_ALT_FT, GRID_MACH, FT, hq_grid
-    from lpv_design.synthesis.dkd import default_omegas, mu_on_grid
-    from lpv_design.synthesis.dkd_io import (apply_envelope, load_aircraft_model,
-                                             read_controller, say)
-
-    if not (args.t_end > 0 and args.dt > 0 and args.dt < args.t_end):
-        raise LPVError(f"need 0 < --dt ({args.dt}) < --t-end ({args.t_end})")
-    t0 = time.perf_counter()
     from lpv_design.bank import is_bank_file
+    from lpv_design.commands.problem_options import recorded_sources
+    from lpv_design.problems.problem_file import airspeed_function, analysis_points
+    from lpv_design.synthesis.closed_loop_hq import hq_points
+    from lpv_design.synthesis.dkd_io import read_controller, say
 
+    check_options(args)
+    t0 = time.perf_counter()
     if is_bank_file(args.controller):
         return _run_bank(args, t0)
     cf = read_controller(args.controller)
     K = cf.lft
-    weights = load_weights(args.weights)
-    model = load_aircraft_model(args.model)[0]
+    src = recorded_sources(args, cf.meta, args.controller)
+    prob, model = src.problem, src.model
+    if src.envelope_box is not None:
+        from dataclasses import replace
 
-    c = args.envelope_fraction
-    model, box = apply_envelope(model, c, getattr(args, "envelope_box", None))
-    if box is None:
-        grid_m = tuple(0.6 + (m - 0.6) * c for m in GRID_MACH)
-        grid_h = tuple(15000.0 + (h - 15000.0) * c for h in GRID_ALT_FT)
+        points = analysis_points(replace(prob, grid=None), model)
     else:
-        grid_m, grid_h = box_grid(model)
-    say("analyze", f"frozen closed loops on {len(GRID_MACH)}x{len(GRID_ALT_FT)} grid")
-    pts = hq_grid(model, weights.actuator, K, machs=grid_m, alts_ft=grid_h, t_end=args.t_end,
-                  dt=args.dt)
+        points = analysis_points(prob, model, fraction=src.envelope_fraction)
+    say("analyze", f"frozen closed loops at {len(points)} points of {prob.name}")
+    pts = hq_points(model, src.weights.actuator, K, points, airspeed_function(prob),
+                    control=prob.control, measured=prob.measured, t_end=args.t_end, dt=args.dt)
     hq = [p.as_dict() for p in pts]
     stable = all(p.stable for p in pts)
     misses = _misses(pts, hq)
     mu_peak = None
     mu_where = None
+    plant = src.plant()
     if not args.no_mu:
-        plant = design_plant(model, weights)
         names = [b.name for b in plant.scheduling_blocks]
         blk = {b.name: b for b in plant.scheduling_blocks}
-        grid = []
-        for h_ft in grid_h:
-            for M in grid_m:
-                phys = {"mach": M, "altitude": h_ft * FT}
-                grid.append([float(blk[n].normalize(phys[n])) for n in names])
+        grid = [[float(blk[n].normalize(pt[n])) for n in names] for pt in points]
         say("analyze", "μ on the same frozen points")
         g = mu_on_grid(plant, K, default_omegas(args.omega_points), points=np.array(grid))
         mu_peak = g.peak_upper
         mu_where = {n: float(blk[n].physical(v)) for n, v in zip(names, g.points[g.worst])}
-    certified = _rate_certificate(args, model, weights, K)
+    certified = _rate_certificate(plant, src.rate_bounds, K, args.certify_grid)
     figures = _step_grid_figure(args.figures, pts)
-    return {"hq": hq, "envelope_fraction": c, "certified_rate_bounded": certified,
-            "envelope_box": None if box is None else {k: list(v) for k, v in box.items()},
+    return {"hq": hq, "envelope_fraction": src.envelope_fraction,
+            "certified_rate_bounded": certified,
+            "envelope_box": (None if src.envelope_box is None
+                             else {k: list(v) for k, v in src.envelope_box.items()}),
             "mu_peak": mu_peak, "mu_peak_at": mu_where, "stable_everywhere": stable,
-            "level1_everywhere": not misses, "misses": misses, "controller": args.controller,
-            "controller_order": K.nstates, "figures": figures,
-            "total_time_s": time.perf_counter() - t0}
+            "level1_everywhere": not misses, "level_counts": _level_counts(hq), "misses": misses,
+            "controller": args.controller, "controller_order": K.nstates, "figures": figures,
+            "sources": src.record(), "total_time_s": time.perf_counter() - t0}
 
 
-def _rate_certificate(args, model, weights, K):
-    """Rate-bounded certificate of Fl(design plant, K) when rate bounds are given or in meta."""
-    from lpv_design.io import read_lft
-    from lpv_design.problems.f16_design import design_plant
+def _level_counts(hq):
+    """Points per handling-quality level (``"none"``: not rated)."""
+    counts = {str(lv): sum(1 for d in hq if d.get("level") == lv) for lv in (1, 2, 3)}
+    counts["none"] = sum(1 for d in hq if d.get("level") is None)
+    return counts
+
+
+def _rate_certificate(plant, rate_bounds, K, design_grid):
+    """Rate-bounded certificate of Fl(design plant, K) for ``rate_bounds`` (None: no certificate)."""
     from lpv_design.synthesis.dkd_io import say
     from lpv_design.synthesis.rate_basis import parse_rate_bounds
     from lpv_design.synthesis.rate_design import certify_controller
 
-    spec = args.rate_bounds
-    if spec is None:
-        meta_rates = (read_lft(args.controller).meta or {}).get("rate_bounds")
-        if not meta_rates:
-            return None
-        spec = {n: (v["per_s"] if v.get("per_s") is not None else "inf")
-                for n, v in meta_rates.items()}
-    if args.certify_grid < 2:
-        raise SynthesisError(f"--certify-grid must be >= 2, got {args.certify_grid}")
-    plant = design_plant(model, weights)
-    rates = parse_rate_bounds(spec, plant.scheduling_blocks)
+    if not rate_bounds:
+        return None
+    rates = parse_rate_bounds(rate_bounds, plant.scheduling_blocks)
     say("analyze", f"rate-bounded certificate for {rates.as_dict()}")
-    cert = certify_controller(plant, K, rates, design_grid=args.certify_grid,
+    cert = certify_controller(plant, K, rates, design_grid=design_grid,
                               progress=lambda m: say("analyze", m))
     return {"rate_bounds": rates.as_dict(), **cert}
 
 
 def _misses(points, hq):
     """The grid points that are not Level 1, with the failing criteria (or the error)."""
-    return [{"mach": p.mach, "altitude_m": p.altitude_m, **({"patch": d["patch"]} if "patch" in d
-                                                            else {}),
+    return [{**p.condition(), **({"patch": d["patch"]} if "patch" in d else {}),
              "level": d.get("level"), "why": d.get("level1_failures") or d.get("error")}
             for p, d in zip(points, hq) if d.get("level") != 1]
 
@@ -176,21 +176,24 @@ def _step_grid_figure(directory, points):
 def _run_bank(args, t0):
     """``analyze --controller BANK.yaml``: full grid, each point with its selected patch."""
     from lpv_design.bank import read_bank
-    from lpv_design.problems.f16_design import load_weights
+    from lpv_design.commands.problem_options import recorded_sources
     from lpv_design.synthesis.bank_design import bank_grid_analysis
-    from lpv_design.synthesis.closed_loop_hq import GRID_ALT_FT, GRID_MACH
-    from lpv_design.synthesis.dkd import default_omegas
-    from lpv_design.synthesis.dkd_io import load_aircraft_model, say
+    from lpv_design.synthesis.closed_loop_hq import FT
+    from lpv_design.synthesis.dkd_io import say
 
-    if args.envelope_fraction != 1.0 or getattr(args, "envelope_box", None):
+    if args.envelope_fraction is not None or args.envelope_box is not None:
         raise LPVError("--envelope-fraction/--envelope-box do not apply to a bank file (its "
                        "patch controllers define their boxes)")
     bank = read_bank(args.controller)
-    weights = load_weights(args.weights)
-    model = load_aircraft_model(args.model)[0]
+    src = recorded_sources(args, bank.meta, args.controller)
+    grid = src.problem.grid or {}
+    if set(grid) != {"mach", "altitude"} or src.problem.parameter("altitude").units != "m":
+        raise LPVError(f"analyze of a bank needs a problem with an analysis grid over mach and "
+                       f"altitude [m]; {src.problem.path} has {sorted(grid) or 'no grid'}")
+    machs, alts_ft = grid["mach"], tuple(h / FT for h in grid["altitude"])
     say("analyze", f"bank of {len(bank.patches)} patches; frozen closed loops on "
-        f"{len(GRID_MACH)}x{len(GRID_ALT_FT)} grid")
-    res = bank_grid_analysis(bank, model, weights, GRID_MACH, GRID_ALT_FT, t_end=args.t_end,
+        f"{len(machs)}x{len(alts_ft)} grid")
+    res = bank_grid_analysis(bank, src.model, src.weights, machs, alts_ft, t_end=args.t_end,
                              dt=args.dt, mu=not args.no_mu,
                              omegas=default_omegas(args.omega_points))
     pts = [p for p, _ in res["points"]]
@@ -206,11 +209,11 @@ def _run_bank(args, t0):
         worst = max(res["mu"], key=lambda n: res["mu"][n]["peak"])
         mu_peak, mu_where = res["mu"][worst]["peak"], dict(res["mu"][worst]["peak_at"],
                                                             patch=worst)
-    counts = {str(lv): sum(1 for d in hq if d.get("level") == lv) for lv in (1, 2, 3)}
-    counts["none"] = sum(1 for d in hq if d.get("level") is None)
+    counts = _level_counts(hq)
     return {"hq": hq, "bank": args.controller, "patches": [p.name for p in bank.patches],
             "mu_peak": mu_peak, "mu_peak_at": mu_where, "mu_per_patch": per_patch,
             "stable_everywhere": stable, "level1_everywhere": not misses,
             "level_counts": counts, "misses": misses, "controller": args.controller,
             "controller_order": max(p.lft.nstates for p in bank.patches),
-            "figures": _step_grid_figure(args.figures, pts), "total_time_s": time.perf_counter() - t0}
+            "figures": _step_grid_figure(args.figures, pts), "sources": src.record(),
+            "total_time_s": time.perf_counter() - t0}

@@ -30,14 +30,11 @@ NAME = "bank"
 
 
 def configure(parser):
-    src = parser.add_mutually_exclusive_group(required=True)
-    src.add_argument("--problem", choices=("f16-paper",),
-                     help="F-16 pitch-rate design problem with the paper polynomials")
-    src.add_argument("--model", metavar="FILE",
-                     help="LPV aircraft model file (input elevator, output q, blocks mach and "
-                          "altitude) instead of the paper polynomials")
-    parser.add_argument("--weights", metavar="FILE",
-                        help="weights file (default params/f16_weights.yaml)")
+    from lpv_design.commands.problem_options import (add_goal_option, add_problem_option,
+                                                     add_source_options)
+
+    add_problem_option(parser, help_extra="; default f16-paper (scheduled on mach and altitude)")
+    add_source_options(parser)
     parser.add_argument("--patches", default="2x2", metavar="NxM",
                         help="Mach x altitude splits (default 2x2)")
     parser.add_argument("--overlap", type=float, default=0.1,
@@ -67,14 +64,15 @@ def configure(parser):
                              "5000..25000 ft; 5 (default) = the analyze grid, 9, 13, ... refine "
                              "it (contain its points)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    add_goal_option(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def run(args):
-    from lpv_design.problems.f16_design import load_weights
+    from lpv_design.commands.problem_options import check_goal, design_sources
     from lpv_design.synthesis.bank_design import design_bank, parse_patches
     from lpv_design.synthesis.dkd import default_omegas
-    from lpv_design.synthesis.dkd_io import check_dkd_arguments, load_aircraft_model, say
+    from lpv_design.synthesis.dkd_io import check_dkd_arguments, say
 
     nm, nh = parse_patches(args.patches)
     check_dkd_arguments(args)
@@ -100,11 +98,15 @@ def run(args):
 
     rating_grid(args.hq_grid)
     t0 = time.perf_counter()
-    weights = load_weights(args.weights)
-    model, src, trim = load_aircraft_model(args.model)
-    source = {"problem": "f16-paper", "model": src, "weights": weights.source}
+    if args.problem is None:
+        args.problem = "f16-paper"
+    srcs = design_sources(args)
+    if {p.name for p in srcs.problem.scheduling} != {"mach", "altitude"}:
+        raise LPVError(f"bank: patches split mach x altitude; {srcs.problem.path} schedules on "
+                       f"{[p.name for p in srcs.problem.scheduling]}")
+    source, trim = srcs.record(), srcs.trim
     designs, path = design_bank(
-        model, weights, args.out, n_mach=nm, n_alt=nh, overlap=args.overlap,
+        srcs.model, srcs.weights, args.out, n_mach=nm, n_alt=nh, overlap=args.overlap,
         iterations=args.iterations, order=args.order, n_grid=args.grid,
         omegas=default_omegas(args.omega_points), method=args.method, trim=trim, source=source,
         progress=lambda m: say("bank", m), created_by="lpv-design " + " ".join(sys.argv[1:]),
@@ -112,9 +114,9 @@ def run(args):
     say("bank", f"bank written to {path}")
     out = {"patches": [d.as_dict() for d in designs],
            "mu_peak": max(d.mu_reduced for d in designs),
-           "bank_file": str(path), "total_time_s": time.perf_counter() - t0}
+           "bank_file": str(path), "sources": source, "total_time_s": time.perf_counter() - t0}
     if args.hq_tune:
         out["hq_tune"] = {"wp_gains": list(gains), "orders": list(orders or (args.order,)),
                           "hq_grid": args.hq_grid,
                           "wp_gain_per_patch": {d.name: d.wp_gain for d in designs}}
-    return out
+    return check_goal(args, out, out["mu_peak"])

@@ -1,4 +1,4 @@
-"""D-K-D iteration: LPV H∞ synthesis with frequency-dependent D-scales on the uncertainty (SPEC.md §3).
+"""D-K-D iteration: LPV H∞ synthesis with frequency-dependent D-scales on the uncertainty (docs/dkd.md).
 
 Builds (``--problem f16-paper``) or reads (``--plant FILE``) the weighted
 plant, runs up to ``--iterations`` D-K-D iterations (inner D-scales on Δ,
@@ -21,9 +21,9 @@ NAME = "dkd"
 
 
 def configure(parser):
-    from lpv_design.synthesis.dkd_io import add_problem_arguments
+    from lpv_design.commands.problem_options import add_design_source_options, add_goal_option
 
-    add_problem_arguments(parser)
+    add_design_source_options(parser)
     parser.add_argument("--iterations", type=int, default=4, help="maximum iterations N (default 4)")
     parser.add_argument("--out", required=True, metavar="FILE", help="controller file to write")
     parser.add_argument("--figures", metavar="DIR", help="write mu_iterations.png there")
@@ -41,18 +41,19 @@ def configure(parser):
     add_rate_bound_arguments(parser)
     parser.add_argument("--no-certify", action="store_true",
                         help="with --rate-bounds: skip the rate-bounded certificate of the result")
+    add_goal_option(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def run(args):
     from lpv_design.io import write_lft
     from lpv_design.synthesis.dkd import default_omegas, dkd
-    from lpv_design.synthesis.dkd_io import (check_dkd_arguments, controller_trim, load_problem,
-                                             say)
+    from lpv_design.commands.problem_options import check_goal, load_design
+    from lpv_design.synthesis.dkd_io import check_dkd_arguments, controller_trim, say
 
     check_dkd_arguments(args)
     t0 = time.perf_counter()
-    plant, _, _, source, trim = load_problem(args)
+    plant, source, trim, _ = load_design(args)
     say("dkd", f"plant: {plant.lft.nstates} states, blocks "
         f"{[(b.name, b.kind, b.n_in) for b in plant.lft.blocks]}")
     rates = None
@@ -71,7 +72,7 @@ def run(args):
     summary = res.summary()
     best = res.best_iteration
     meta = {"created_by": "lpv-design " + " ".join(sys.argv[1:]), **source,
-            "method": "D-K-D (SPEC.md section 3)", "gamma": best.gamma,
+            "method": "D-K-D (docs/dkd.md)", "gamma": best.gamma,
             "mu_peak": best.mu_upper, "mu_lower": best.mu_lower, "mu_grid": res.grid_note,
             "best_iteration": res.best, "fit_orders": best.fit_orders,
             "mu_history": summary["mu_history"], "gamma_history": summary["gamma_history"],
@@ -118,8 +119,8 @@ def run(args):
                                    "times_s")}
     out.update(best_iteration=res.best, stop_reason=res.stop_reason, mu_grid=res.grid_note,
                iterations=summary["iterations"], out=args.out, figures=figures,
-               trim_kept=ktrim is not None, total_time_s=time.perf_counter() - t0)
+               trim_kept=ktrim is not None, sources=source, total_time_s=time.perf_counter() - t0)
     if rates is not None:
         out.update(rate_bounds=rates.as_dict(), design_grid=args.design_grid,
                    basis_degree=args.basis_degree, certified=certified)
-    return out
+    return check_goal(args, out, best.mu_upper)

@@ -24,7 +24,7 @@ def _f16_paper(args):
     lft = f16_pitch.paper_lpv_model()
     return lft, {"max_eval_error": f16_pitch.max_eval_error(lft),
                  "lower_bound_order": 5, "naive_order": f16_pitch.naive_order()}, {
-        "source": "paper 1 polynomial fits (SPEC.md section 4)"}
+        "source": "paper 1 polynomial fits (docs/f16_model.md)"}
 
 
 def _f16_nonlinear(args):

@@ -22,7 +22,9 @@ NAME = "reduce"
 
 
 def configure(parser):
-    from lpv_design.synthesis.dkd_io import add_problem_arguments
+    from lpv_design.commands.problem_options import (add_envelope_options, add_goal_option,
+                                                     add_override_option, add_problem_option,
+                                                     add_source_options)
 
     parser.add_argument("--controller", required=True, metavar="FILE", help="controller file")
     parser.add_argument("--order", required=True, type=int, help="target number of states")
@@ -30,9 +32,17 @@ def configure(parser):
     parser.add_argument("--method", choices=("truncate", "residualize"), default="residualize",
                         help="balanced truncation or residualisation (default residualize: keeps "
                              "the DC gain)")
-    add_problem_arguments(parser, required=False)
+    src = parser.add_mutually_exclusive_group()
+    add_problem_option(src, help_extra="; default: the problem the controller file records")
+    src.add_argument("--plant", metavar="FILE",
+                     help="rate μ against this lpv-lft/1 generalized_plant file instead of the "
+                          "controller's recorded design plant")
+    add_source_options(parser, "the controller's recorded")
+    add_envelope_options(parser, "μ grid and model over (default: the recorded envelope) ")
+    add_override_option(parser)
     parser.add_argument("--grid", type=int, default=3, help="frozen points per parameter for μ")
     parser.add_argument("--omega-points", type=int, default=73, help="frequencies for μ")
+    add_goal_option(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -56,17 +66,22 @@ def run(args):
     from lpv_design.io import write_lft
     from lpv_design.synthesis.controller_reduction import reduce_controller
     from lpv_design.synthesis.dkd import default_omegas
-    from lpv_design.synthesis.dkd_io import load_problem, read_controller, say
+    from lpv_design.commands.problem_options import check_goal, load_design, recorded_sources
+    from lpv_design.synthesis.dkd_io import read_controller, say
 
     t0 = time.perf_counter()
     if args.grid < 1:
         raise LPVError(f"--grid={args.grid} must be >= 1")
+    if args.omega_points < 8:
+        raise LPVError(f"--omega-points={args.omega_points} must be >= 8")
     cf = read_controller(args.controller)
     K = cf.lft
     rep = reduce_controller(K, args.order, args.method)
-    if args.problem is None and args.plant is None:
-        args.problem = "f16-paper"
-    plant, _, _, source, _ = load_problem(args)
+    if args.plant:
+        plant, source, _, _ = load_design(args)
+    else:
+        srcs = recorded_sources(args, cf.meta, args.controller)
+        plant, source = srcs.plant(), srcs.record()
     w = default_omegas(args.omega_points)
     say("reduce", f"{K.nstates} -> {rep.order_after} states ({rep.n_unstable} unstable/marginal "
         f"kept), bound 2*sum(tail hsv) = {rep.error_bound:.4g}; closed-loop μ before/after")
@@ -78,16 +93,18 @@ def run(args):
                                   "mu_peak": before.peak_upper},
                  "reduction": {"method": args.method, "hsv": rep.hsv.tolist(),
                                "error_bound": rep.error_bound, "n_unstable_kept": rep.n_unstable},
-                 "mu_peak": after.peak_upper, "mu_grid_points": int(len(after.points))})
+                 "mu_peak": after.peak_upper, "mu_grid_points": int(len(after.points)),
+                 "mu_sources": source})
     write_lft(args.out, rep.controller, kind="controller", name=f"{cf.name}_r{rep.order_after}",
               trim=cf.trim, meta=meta)
     say("reduce", f"reduced controller written to {args.out}")
-    return {"order": rep.order_after, "order_before": rep.order_before,
-            "mu_peak_before": before.peak_upper, "mu_peak_after": after.peak_upper,
-            "mu_lower_before": before.peak_lower, "mu_lower_after": after.peak_lower,
-            "stable_after": after.all_stable,
-            "gamma_frozen_before": gb, "gamma_frozen_after": ga,
-            "error_bound": rep.error_bound, "hsv": rep.hsv.tolist(),
-            "n_unstable_kept": rep.n_unstable, "method": args.method, "out": args.out,
-            "trim_kept": cf.trim is not None, "plant": source,
-            "total_time_s": time.perf_counter() - t0}
+    out = {"order": rep.order_after, "order_before": rep.order_before,
+           "mu_peak_before": before.peak_upper, "mu_peak_after": after.peak_upper,
+           "mu_lower_before": before.peak_lower, "mu_lower_after": after.peak_lower,
+           "stable_after": after.all_stable,
+           "gamma_frozen_before": gb, "gamma_frozen_after": ga,
+           "error_bound": rep.error_bound, "hsv": rep.hsv.tolist(),
+           "n_unstable_kept": rep.n_unstable, "method": args.method, "out": args.out,
+           "trim_kept": cf.trim is not None, "sources": source,
+           "total_time_s": time.perf_counter() - t0}
+    return check_goal(args, out, after.peak_upper)

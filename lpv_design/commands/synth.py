@@ -2,7 +2,7 @@
 
 Builds (``--problem f16-paper``, optionally around another LPV model with
 ``--model``) or reads (``--plant``) a generalised plant, minimises γ of the
-LMI conditions (SPEC.md §2), reconstructs the scheduled controller at
+LMI conditions (docs/synthesis.md), reconstructs the scheduled controller at
 γ = (1 + δ) γ_opt, verifies it (frozen θ grid, independent analysis LMI,
 switching simulation) and writes it as an lpv-lft/1 controller file.
 Progress goes to stderr. Exit status 2 (one-line message) when the LMIs are
@@ -21,19 +21,12 @@ import numpy as np
 from lpv_design.errors import SynthesisError
 
 NAME = "synth"
-PROBLEMS = ("f16-paper",)
 
 
 def configure(parser):
-    src = parser.add_mutually_exclusive_group(required=True)
-    src.add_argument("--problem", choices=PROBLEMS,
-                     help="named design problem (f16-paper: SPEC.md §4 weighted plant)")
-    src.add_argument("--plant", metavar="FILE", help="lpv-lft/1 generalized_plant file")
-    parser.add_argument("--model", metavar="FILE",
-                        help="with --problem f16-paper: LPV aircraft model file (input elevator, "
-                             "output q) instead of the paper polynomials")
-    parser.add_argument("--weights", metavar="FILE",
-                        help="weights file (default params/f16_weights.yaml)")
+    from lpv_design.commands.problem_options import add_design_source_options
+
+    add_design_source_options(parser)
     parser.add_argument("--out", required=True, metavar="FILE", help="controller file to write")
     parser.add_argument("--save-plant", metavar="FILE", help="also write the generalised plant")
     parser.add_argument("--delta", type=float, default=0.1,
@@ -41,7 +34,7 @@ def configure(parser):
                              "larger values lower the fastest controller pole)")
     parser.add_argument("--normalization", choices=("envelope", "spec"), default="envelope",
                         help="envelope: |theta| <= 1 covered, gain < gamma (default); spec: "
-                             "SPEC.md single-gamma form (||Theta|| <= 1/gamma)")
+                             "single-gamma form (||Theta|| <= 1/gamma, docs/synthesis.md)")
     parser.add_argument("--method", choices=("sdp", "bisection", "fixed-point"), default=None,
                         help="gamma minimisation (default sdp; bisection for spec; fixed-point: "
                              "Dinkelbach-type iteration for spec)")
@@ -85,45 +78,22 @@ def _say(msg):
     print(f"synth: {msg}", file=sys.stderr, flush=True)
 
 
-def _plant(args):
-    from lpv_design.synthesis.plant import read_plant
-
-    if args.plant:
-        if args.model or args.weights:
-            raise SynthesisError("--model/--weights apply to --problem only (a plant file "
-                                 "already contains its weights)")
-        return read_plant(args.plant), {"plant_file": args.plant}
-    from lpv_design.problems.f16_design import design_plant, load_weights
-
-    weights = load_weights(args.weights)
-    if args.model:
-        from lpv_design.io import read_lft
-
-        model = read_lft(args.model).lft
-        src = args.model
-    else:
-        from lpv_design.problems.f16_pitch import paper_lpv_model
-
-        model = paper_lpv_model()
-        src = "paper polynomials (lpv_design.problems.f16_pitch)"
-    return design_plant(model, weights), {"problem": args.problem, "model": src,
-                                          "weights": weights.source}
-
-
 def run(args):
     from lpv_design.io import write_lft
     from lpv_design.synthesis.lpv_hinf import lpv_hinf
     from lpv_design.synthesis.plant import controller_lft, write_plant
     from lpv_design.synthesis.verify import verify_controller
 
+    from lpv_design.commands.problem_options import load_design
+
     t0 = time.perf_counter()
-    plant, source = _plant(args)
+    plant, source, _, name = load_design(args)
     if args.save_plant:
-        write_plant(args.save_plant, plant, name=(args.problem or "plant").replace("-", "_"),
+        write_plant(args.save_plant, plant, name=name,
                     meta={"created_by": "lpv-design " + " ".join(sys.argv[1:]), **source})
         _say(f"generalised plant written to {args.save_plant}")
     if args.rate_bounds is not None:
-        return _run_rate_bounded(args, plant, source, t0)
+        return _run_rate_bounded(args, plant, source, name, t0)
     pd = plant.plant_data()
     _say(f"plant: {pd.n} states, scheduling blocks "
          f"{dict(zip(pd.theta_names, pd.theta_sizes))}, uncertainty blocks "
@@ -164,14 +134,14 @@ def run(args):
     if verified is not None:
         meta["verified"] = verified
     write_lft(args.out, K, kind="controller",
-              name=(args.problem or "controller").replace("-", "_") + "_lpv_hinf", meta=meta)
+              name=name + "_lpv_hinf", meta=meta)
     _say(f"controller written to {args.out}")
     out = {"gamma": res.gamma, "gamma_opt": res.gamma_opt, "order": K.nstates,
            "blocks": {b.name: b.size for b in K.blocks},
            "solve_time_s": res.times["total"], "total_time_s": total, "status": status,
            "normalization": res.normalization, "delta": res.delta,
            "fastest_controller_pole_rad_s": fastest, "cond_xcl": res.cond_xcl,
-           "verified": verified, "out": args.out}
+           "verified": verified, "out": args.out, "sources": source}
     if status == "verification_failed":
         raise SynthesisError(f"verification failed (controller written to {args.out}): "
                              f"all_stable={verified['all_stable']}, max_frozen_gain="
@@ -184,7 +154,7 @@ def run(args):
     return out
 
 
-def _run_rate_bounded(args, plant, source, t0):
+def _run_rate_bounded(args, plant, source, name, t0):
     """``--rate-bounds``: rate-bounded design, LFT fit, certificate of the shipped file."""
     from lpv_design.io import write_lft
     from lpv_design.synthesis.rate_basis import parse_rate_bounds
@@ -212,8 +182,7 @@ def _run_rate_bounded(args, plant, source, t0):
             "times_s": {k: float(v) for k, v in res.times.items()},
             "sdp_size": res.size, "fastest_controller_pole_rad_s": fastest, "status": status}
     write_lft(args.out, K, kind="controller",
-              name=(args.problem or "controller").replace("-", "_") + "_rate_bounded",
-              meta=meta)
+              name=name + "_rate_bounded", meta=meta)
     _say(f"controller written to {args.out}")
     certified = None if cert is None else {
         "gamma": cert["gamma"], "grid_points": int(len(res.thetas)),
@@ -228,7 +197,7 @@ def _run_rate_bounded(args, plant, source, t0):
            "frozen_gamma_max": design.frozen_gamma_max, "certified": certified,
            "sdp_size": res.size, "solve_time_s": res.times["total_s"],
            "total_time_s": time.perf_counter() - t0, "status": status,
-           "fastest_controller_pole_rad_s": fastest, "out": args.out}
+           "fastest_controller_pole_rad_s": fastest, "out": args.out, "sources": source}
     if status == "verification_failed":
         raise SynthesisError(f"simulated time-varying gain {cert['sim_gain_max']:.4g} exceeds the "
                              f"certified gamma {cert['gamma']:.4g} (controller written to "

@@ -165,17 +165,20 @@ def tf_lft(num, den, inp, out, prefix):
     return LFTSystem(A, B, C, [[d0]], (), [inp], [out], [f"{prefix}{k}" for k in range(n)])
 
 
-def design_plant(model: LFTSystem, weights: Weights | None = None) -> GeneralizedPlant:
-    """Weighted F-16 design plant around an LPV short-period model.
+def design_plant(model: LFTSystem, weights: Weights | None = None, control: str = "elevator",
+                 measured: str = "q") -> GeneralizedPlant:
+    """Weighted pitch-rate design plant around an LPV aircraft model.
 
     Parameters
     ----------
     model : LFTSystem
-        LPV aircraft model with physical input ``elevator`` [rad] and output
-        ``q`` [rad/s] (other outputs are ignored); any blocks (scheduling,
-        uncertainty) are kept.
+        LPV aircraft model with physical input ``control`` [rad] and output
+        ``measured`` [rad/s] (other inputs and outputs are ignored); any blocks
+        (scheduling, uncertainty) are kept.
     weights : Weights, optional
         Default :func:`load_weights` ``()``.
+    control, measured : str
+        The model's elevator input and pitch-rate output (default ``elevator``, ``q``).
 
     Returns
     -------
@@ -185,10 +188,10 @@ def design_plant(model: LFTSystem, weights: Weights | None = None) -> Generalize
     w = weights or load_weights()
     names_in = [s.name for s in model.inputs]
     names_out = [s.name for s in model.outputs]
-    if "elevator" not in names_in or "q" not in names_out:
-        raise ModelFileError(f"design_plant: model needs input 'elevator' and output 'q', got "
-                             f"inputs {names_in}, outputs {names_out}")
-    ac = model.select(outputs=["q"], inputs=["elevator"]).rename(
+    if control not in names_in or measured not in names_out:
+        raise ModelFileError(f"design_plant: model needs input {control!r} and output "
+                             f"{measured!r}, got inputs {names_in}, outputs {names_out}")
+    ac = model.select(outputs=[measured], inputs=[control]).rename(
         inputs=[Signal("elevator_true", "rad")], outputs=[Signal("q_true", "rad/s")])
     # actuator with rate output: x' = a x + b v, de = c x, rate = c (a x + b v)
     act_tf = tf_lft(*w.actuator, "act_in", "elevator", "act")

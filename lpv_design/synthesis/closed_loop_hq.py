@@ -27,7 +27,8 @@ import scipy.linalg as sla
 
 from lpv_design.errors import LPVError
 
-__all__ = ["frozen_closed_loop", "step_response", "GRID_MACH", "GRID_ALT_FT", "hq_grid", "FT"]
+__all__ = ["frozen_closed_loop", "frozen_loop", "step_response", "GRID_MACH", "GRID_ALT_FT",
+           "hq_grid", "hq_points", "condition_key", "FT"]
 
 FT = 0.3048
 GRID_MACH = (0.4, 0.5, 0.6, 0.7, 0.8)
@@ -39,27 +40,44 @@ def _mats(sys_):
 
 
 def frozen_closed_loop(model, actuator, controller, mach, altitude_m):
-    """``(A, B, C, D)`` from the command ``r`` [rad/s] to ``q`` [rad/s] at a flight condition.
+    """:func:`frozen_loop` at ``{"mach": mach, "altitude": altitude_m}`` (F-16 block names).
 
     Parameters
     ----------
     model : LFTSystem
         LPV aircraft with input ``elevator`` [rad], output ``q`` [rad/s], scheduling
         blocks ``mach`` and ``altitude`` (physical units).
+    actuator, controller : see :func:`frozen_loop`
+    mach, altitude_m : float
+    """
+    return frozen_loop(model, actuator, controller, {"mach": float(mach),
+                                                     "altitude": float(altitude_m)})
+
+
+def frozen_loop(model, actuator, controller, point, control="elevator", measured="q"):
+    """``(A, B, C, D)`` from the command ``r`` [rad/s] to ``q`` [rad/s] at a flight condition.
+
+    Parameters
+    ----------
+    model : LFTSystem
+        LPV aircraft with input ``control`` [rad] and output ``measured`` [rad/s].
     actuator : (num, den)
         Strictly proper actuator transfer function (e.g. the weights file's).
     controller : LFTSystem
         Inputs ``[pitch_rate_cmd, pitch_rate]``, output ``elevator_cmd``.
-    mach, altitude_m : float
+    point : dict
+        Scheduling block name -> value (block units); entries a system does not
+        schedule on are ignored, a missing one raises.
+    control, measured : str
 
     Returns
     -------
     tuple of ndarray and the frozen controller's A (for its poles).
     """
-    import control
+    import control as ct
 
-    vals = {"mach": float(mach), "altitude": float(altitude_m)}
-    ac = model.select(outputs=["q"], inputs=["elevator"]).evaluate(
+    vals = {k: float(v) for k, v in point.items()}
+    ac = model.select(outputs=[measured], inputs=[control]).evaluate(
         {k: v for k, v in vals.items() if k in {b.name for b in model.scheduling_blocks}})
     kin = [s.name for s in controller.inputs]
     if kin != ["pitch_rate_cmd", "pitch_rate"] or [s.name for s in controller.outputs] != ["elevator_cmd"]:
@@ -67,7 +85,7 @@ def frozen_closed_loop(model, actuator, controller, mach, altitude_m):
                        f"['elevator_cmd'], got {kin} -> {[s.name for s in controller.outputs]}")
     K = controller.evaluate({k: v for k, v in vals.items()
                              if k in {b.name for b in controller.scheduling_blocks}})
-    act = control.tf2ss(*actuator)
+    act = ct.tf2ss(*actuator)
     Aa, Ba, Ca, Da = _mats(ac)
     Ac, Bc, Cc, Dc = _mats(act)
     if np.abs(Dc).max() > 0:
@@ -114,20 +132,45 @@ def step_response(A, B, C, D, t_end=10.0, dt=0.002):
     return np.arange(N) * dt, y
 
 
+def condition_key(name, units):
+    """Result key of a scheduling parameter: ``mach`` (dimensionless), ``altitude_m``, ..."""
+    u = str(units).strip()
+    return name if u in ("", "1", "-") else f"{name}_{u.replace('/', '_')}"
+
+
 @dataclass(frozen=True)
 class HQPoint:
-    """One grid point: flight condition, response, assessment (or an error)."""
+    """One grid point: flight condition, response, assessment (or an error).
 
-    mach: float
-    altitude_m: float
+    ``point`` is ``{block: value}`` in block units, ``units`` the blocks' units.
+    """
+
+    point: dict
+    units: dict
     stable: bool
     t: np.ndarray
     q: np.ndarray
     assessment: object
     error: str | None = None
 
+    @property
+    def mach(self):
+        """Mach of an F-16-style point (``point["mach"]``)."""
+        return self.point["mach"]
+
+    @property
+    def altitude_m(self):
+        """Altitude in metres of an F-16-style point (``point["altitude"]`` in m)."""
+        if self.units.get("altitude") != "m":
+            raise LPVError(f"altitude_m: the altitude block is in {self.units.get('altitude')!r}")
+        return self.point["altitude"]
+
+    def condition(self):
+        """``{condition_key: value}`` of the point (unit in the key)."""
+        return {condition_key(n, self.units.get(n, "")): float(v) for n, v in self.point.items()}
+
     def as_dict(self):
-        d = {"mach": self.mach, "altitude_m": self.altitude_m, "stable": self.stable}
+        d = {**self.condition(), "stable": self.stable}
         if self.assessment is not None:
             m = self.assessment.metrics
             d.update(q_ss=m.q_ss, t1=m.t1, dq2_dq1=m.dq2_dq1, dt=m.dt, level=self.assessment.level,
@@ -141,34 +184,59 @@ class HQPoint:
         return d
 
 
-def hq_grid(model, actuator, controller, machs=GRID_MACH, alts_ft=GRID_ALT_FT, t_end=10.0,
-            dt=0.002):
-    """Step responses and handling-quality levels of the frozen closed loops on a grid.
+def hq_points(model, actuator, controller, points, airspeed, control="elevator", measured="q",
+              t_end=10.0, dt=0.002):
+    """Step responses and handling-quality levels of the frozen closed loops at ``points``.
+
+    Parameters
+    ----------
+    model, actuator, controller, control, measured : see :func:`frozen_loop`
+    points : list of dict
+        ``{block: value}`` per flight condition (block units).
+    airspeed : callable
+        ``airspeed(point)`` -> true airspeed [m/s] for the Δt limits.
+    t_end, dt : float
+        s.
 
     Returns
     -------
     list of HQPoint
     """
     from lpv_design.errors import DataError
-    from lpv_design.handling import handling_qualities
+    from lpv_design.handling import assess, step_metrics
 
+    units = {b.name: b.units for b in model.scheduling_blocks}
     out = []
-    for h_ft in alts_ft:
-        for M in machs:
-            h_m = h_ft * FT
-            (A, B, C, D), _ = frozen_closed_loop(model, actuator, controller, M, h_m)
-            ev = np.linalg.eigvals(A)
-            stable = bool(ev.real.max() < 0)
-            if not stable:
-                out.append(HQPoint(M, h_m, False, np.zeros(0), np.zeros(0), None,
-                                   f"unstable closed loop (max Re eig {ev.real.max():.4g})"))
-                continue
-            t, q = step_response(A, B, C, D, t_end, dt)
-            # exact steady state of the stable linear loop (slow modes need not settle in t_end)
-            q_ss = float((D - C @ np.linalg.solve(A, B)).item())
-            try:
-                a = handling_qualities(t, q, M, h_m, t_step=0.0, q_ss=q_ss)
-                out.append(HQPoint(M, h_m, True, t, q, a))
-            except DataError as exc:
-                out.append(HQPoint(M, h_m, True, t, q, None, str(exc)))
+    for pt in points:
+        pt = {k: float(v) for k, v in pt.items()}
+        (A, B, C, D), _ = frozen_loop(model, actuator, controller, pt, control, measured)
+        ev = np.linalg.eigvals(A)
+        stable = bool(ev.real.max() < 0)
+        if not stable:
+            out.append(HQPoint(pt, units, False, np.zeros(0), np.zeros(0), None,
+                               f"unstable closed loop (max Re eig {ev.real.max():.4g})"))
+            continue
+        t, q = step_response(A, B, C, D, t_end, dt)
+        # exact steady state of the stable linear loop (slow modes need not settle in t_end)
+        q_ss = float((D - C @ np.linalg.solve(A, B)).item())
+        try:
+            a = assess(step_metrics(t, q, t_step=0.0, q_ss=q_ss), airspeed(pt) / FT)
+            out.append(HQPoint(pt, units, True, t, q, a))
+        except DataError as exc:
+            out.append(HQPoint(pt, units, True, t, q, None, str(exc)))
     return out
+
+
+def hq_grid(model, actuator, controller, machs=GRID_MACH, alts_ft=GRID_ALT_FT, t_end=10.0,
+            dt=0.002):
+    """:func:`hq_points` on a Mach x altitude [ft] grid (F-16 block names, altitude outer).
+
+    Returns
+    -------
+    list of HQPoint
+    """
+    from lpv_design.handling import true_airspeed_m_s
+
+    pts = [{"mach": float(M), "altitude": float(h_ft) * FT} for h_ft in alts_ft for M in machs]
+    return hq_points(model, actuator, controller, pts,
+                     lambda p: true_airspeed_m_s(p["mach"], p["altitude"]), t_end=t_end, dt=dt)

@@ -1,10 +1,9 @@
 """Shared pieces of the ``dkd``, ``reduce`` and ``analyze`` commands (no CLI parsing here).
 
-* :func:`add_problem_arguments` / :func:`load_problem`: the weighted plant from
-  ``--problem f16-paper`` (optionally ``--model FILE``, ``--weights FILE``) or
-  ``--plant FILE`` (a ``generalized_plant`` file).
+* :func:`apply_envelope`, :func:`shrink_envelope`, :func:`box_envelope`,
+  :func:`match_envelope`: exact re-normalisation of a model's scheduling ranges.
 * :func:`controller_trim`: the trim schedule a controller file inherits from
-  its source, keyed by controller output names (DESIGN.md): a source trim
+  its source, keyed by controller output names (docs/file_format.md): a source trim
   already keyed by controller outputs is kept as is; an F-16 model file's
   ``elevator_rad`` table becomes ``elevator_cmd`` (the runtime adds it to the
   controller's elevator deviation); other plant-side entries are dropped.
@@ -17,11 +16,9 @@ import sys
 
 from lpv_design.errors import LPVError, ModelFileError
 
-__all__ = ["add_problem_arguments", "load_problem", "controller_trim", "read_controller", "say",
-           "shrink_envelope", "box_envelope", "parse_envelope_box", "apply_envelope",
-           "match_envelope"]
+__all__ = ["controller_trim", "read_controller", "say", "shrink_envelope", "box_envelope",
+           "parse_envelope_box", "apply_envelope", "match_envelope", "check_dkd_arguments"]
 
-PROBLEMS = ("f16-paper",)
 #: plant-side trim names that map onto a controller output (F-16 elevator)
 TRIM_ALIASES = {"elevator_rad": "elevator_cmd"}
 
@@ -29,32 +26,6 @@ TRIM_ALIASES = {"elevator_rad": "elevator_cmd"}
 def say(cmd, msg):
     """Progress line on stderr."""
     print(f"{cmd}: {msg}", file=sys.stderr, flush=True)
-
-
-def add_problem_arguments(parser, required=True, default_problem=None):
-    """``--problem`` | ``--plant``, plus ``--model`` and ``--weights``."""
-    src = parser.add_mutually_exclusive_group(required=required)
-    src.add_argument("--problem", choices=PROBLEMS, default=default_problem,
-                     help="named design problem (f16-paper: SPEC.md §4 weighted plant)")
-    src.add_argument("--plant", metavar="FILE", help="lpv-lft/1 generalized_plant file")
-    parser.add_argument("--model", metavar="FILE",
-                        help="with --problem: LPV aircraft model file (input elevator, output q) "
-                             "instead of the paper polynomials")
-    parser.add_argument("--weights", metavar="FILE",
-                        help="weights file (default params/f16_weights.yaml)")
-    add_envelope_arguments(parser, "with --problem: design for ")
-
-
-def add_envelope_arguments(parser, what="design for "):
-    """``--envelope-fraction C`` | ``--envelope-box mach=LO:HI,altitude=LO:HI`` (exclusive)."""
-    env = parser.add_mutually_exclusive_group()
-    env.add_argument("--envelope-fraction", type=float, default=1.0, metavar="C",
-                     help=what + "the scheduling ranges shrunk to C times their half ranges "
-                          "around the centre (exploration; default 1)")
-    env.add_argument("--envelope-box", metavar="NAME=LO:HI,...", default=None,
-                     help=what + "a sub-box of the scheduling ranges in physical units (Mach, "
-                          "metres), e.g. mach=0.4:0.62,altitude=1524:4389; unnamed blocks keep "
-                          "their range")
 
 
 def apply_envelope(model, fraction=1.0, box=None):
@@ -261,56 +232,6 @@ def check_dkd_arguments(args):
         raise LPVError(f"--grid={args.grid} must be >= 1")
     if args.omega_points < 8:
         raise LPVError(f"--omega-points={args.omega_points} must be >= 8")
-
-
-def load_aircraft_model(path=None):
-    """The F-16 LPV aircraft model: ``(model, source text, trim schedule or None)``.
-
-    Parameters
-    ----------
-    path : str or None
-        lpv-lft/1 model file (input elevator, output q); None = the paper polynomials.
-    """
-    from lpv_design.io import read_lft
-
-    if path:
-        f = read_lft(path)
-        return f.lft, path, f.trim
-    from lpv_design.problems.f16_pitch import paper_lpv_model
-
-    return paper_lpv_model(), "paper polynomials (lpv_design.problems.f16_pitch)", None
-
-
-def load_problem(args):
-    """Return ``(plant, model, weights, source, trim)`` for the problem arguments.
-
-    ``model``/``weights`` are None for ``--plant`` (the file already holds them);
-    ``trim`` is the source file's trim schedule (or None).
-    """
-    from lpv_design.io import read_lft
-    from lpv_design.synthesis.plant import read_plant
-
-    frac = getattr(args, "envelope_fraction", 1.0)
-    frac = 1.0 if frac is None else frac
-    box = getattr(args, "envelope_box", None)
-    if getattr(args, "plant", None):
-        if frac != 1.0 or box is not None:
-            raise LPVError("--envelope-fraction/--envelope-box apply to --problem only")
-        if args.model or args.weights:
-            raise LPVError("--model/--weights apply to --problem only (a plant file already "
-                           "contains its weights)")
-        f = read_lft(args.plant)
-        return read_plant(args.plant), None, None, {"plant_file": args.plant}, f.trim
-    from lpv_design.problems.f16_design import design_plant, load_weights
-
-    weights = load_weights(args.weights)
-    model, src, trim = load_aircraft_model(args.model)
-    model, bx = apply_envelope(model, frac, box)
-    source = {"problem": args.problem or "f16-paper", "model": src, "weights": weights.source,
-              "envelope_fraction": frac}
-    if bx is not None:
-        source["envelope_box"] = {k: [float(v[0]), float(v[1])] for k, v in bx.items()}
-    return design_plant(model, weights), model, weights, source, trim
 
 
 def controller_trim(trim, controller):

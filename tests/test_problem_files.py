@@ -1,0 +1,225 @@
+"""Design problems as data (lpv-problem/1), sources read from controller records, and the
+option checks of the design commands."""
+
+import json
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from lpv_design.cli import EXIT_GOAL, main
+from lpv_design.errors import ModelFileError
+from lpv_design.io import write_lft
+from lpv_design.lft import LFTSystem, Signal
+from lpv_design.problems.design_sources import (SourceConflictError, sources_from_problem,
+                                                sources_from_record)
+from lpv_design.problems.f16_design import design_plant, load_weights
+from lpv_design.problems.f16_pitch import FT, paper_lpv_model
+from lpv_design.problems.problem_file import (analysis_points, file_digest, find_problem,
+                                              read_problem)
+from lpv_design.synthesis.closed_loop_hq import GRID_ALT_FT, GRID_MACH
+from test_analyze import pi_controller
+
+ROOT = Path(__file__).resolve().parents[1]
+WEIGHTS = ROOT / "params" / "f16_weights.yaml"
+
+
+def renamed(sys_, signals=None):
+    """``sys_`` with blocks mach -> M, altitude -> h in ft (same normalised parameter)."""
+    blocks = []
+    for b in sys_.blocks:
+        if b.name == "mach":
+            blocks.append(replace(b, name="M"))
+        elif b.name == "altitude":
+            blocks.append(replace(b, name="h", units="ft", center=b.center / FT,
+                                  half_range=b.half_range / FT))
+        else:
+            blocks.append(b)
+    ins, outs = sys_.inputs, sys_.outputs
+    if signals:
+        ins = tuple(Signal(signals.get(s.name, s.name), s.units) for s in ins)
+        outs = tuple(Signal(signals.get(s.name, s.name), s.units) for s in outs)
+    return LFTSystem(sys_.A, sys_.B, sys_.C, sys_.D, tuple(blocks), ins, outs, sys_.states,
+                     sys_.dt)
+
+
+def _problem_text(model_file, h_units="ft", extra=""):
+    return f"""format: lpv-problem/1
+name: renamed
+model: {{file: {model_file}}}
+signals: {{control: de, measured: qb}}
+scheduling:
+  M: {{units: "1", topic: /ac/M}}
+  h: {{units: {h_units}, topic: /ac/h}}
+weights: {WEIGHTS}
+analysis:
+  grid: {{M: [0.4, 0.5, 0.6, 0.7, 0.8], h: [5000, 10000, 15000, 20000, 25000]}}
+handling: {{airspeed: {{mach: M, altitude: h}}}}
+{extra}"""
+
+
+@pytest.fixture
+def renamed_problem(tmp_path):
+    model = renamed(paper_lpv_model(), {"elevator": "de", "q": "qb"})
+    write_lft(tmp_path / "model.yaml", model, name="renamed_f16")
+    (tmp_path / "problem.yaml").write_text(_problem_text("model.yaml"))
+    return tmp_path / "problem.yaml"
+
+
+def test_shipped_f16_problem_is_the_paper_problem():
+    """The f16-paper problem file gives bit for bit the plant and the grid used before files."""
+    src = sources_from_problem("f16-paper")
+    ref = design_plant(paper_lpv_model(), load_weights(WEIGHTS))
+    got = src.plant()
+    for a, b in zip((got.lft.A, got.lft.B, got.lft.C, got.lft.D),
+                    (ref.lft.A, ref.lft.B, ref.lft.C, ref.lft.D)):
+        np.testing.assert_array_equal(a, b)
+    pts = analysis_points(src.problem, src.model)
+    old = [(M, h * FT) for h in GRID_ALT_FT for M in GRID_MACH]
+    assert len(pts) == 25
+    np.testing.assert_allclose([(p["mach"], p["altitude"]) for p in pts], old, rtol=0, atol=1e-9)
+    env = find_problem("f16-envelope")
+    assert env.rate_bounds == {"mach": 0.1, "altitude": 250.0}
+    assert Path(env.weights_file).name == "f16_weights_envelope.yaml"
+
+
+@pytest.mark.parametrize("edit,needle", [
+    (lambda t: t.replace("format: lpv-problem/1", "format: lpv-problem/9"), "format"),
+    (lambda t: t.replace("measured: qb", "measured: q"), "signals.measured"),
+    (lambda t: t.replace("control: de", "control: elevator"), "signals.control"),
+    (lambda t: t.replace("units: ft", "units: m"), "scheduling.h.units"),
+    (lambda t: t.replace("  M: {", "  Mach: {").replace("mach: M", "mach: Mach")
+     .replace("{M: [", "{Mach: ["), "scheduling.Mach"),
+    (lambda t: t.replace("weights: ", "weights: /nonexistent/"), "weights"),
+    (lambda t: t + "rate_bounds: {M: -1}\n", "rate_bounds.M"),
+    (lambda t: t.replace("{airspeed: {mach: M, altitude: h}}", "{airspeed: {mach: M}}"),
+     "handling.airspeed"),
+    (lambda t: t + "colour: red\n", "colour"),
+])
+def test_bad_problem_file_names_the_field(renamed_problem, edit, needle):
+    from lpv_design.problems.problem_file import load_model
+
+    renamed_problem.write_text(edit(renamed_problem.read_text()))
+    with pytest.raises(ModelFileError) as exc:
+        load_model(read_problem(renamed_problem))
+    assert needle in str(exc.value) and str(renamed_problem.resolve()) in str(exc.value)
+
+
+def _analyze(args, capsys):
+    rc = main(["analyze", *args, "--no-mu", "--json"])
+    cap = capsys.readouterr()
+    return rc, (json.loads(cap.out) if rc in (0, EXIT_GOAL) else None), cap.err
+
+
+def test_renamed_aircraft_analyze_equals_f16(renamed_problem, tmp_path, capsys):
+    """Another aircraft's names and units (M, h in ft, de -> qb): analyze rates the problem's
+    grid and gives the F-16 numbers at the same physical points (airspeed from h converted)."""
+    write_lft(tmp_path / "k.yaml", pi_controller(), kind="controller", name="pi")
+    write_lft(tmp_path / "k_renamed.yaml", renamed(pi_controller()), kind="controller",
+              name="pi_renamed")
+    rc, ref, err = _analyze(["--controller", str(tmp_path / "k.yaml")], capsys)
+    assert rc == 0 and "records no design problem; using f16-paper" in err
+    rc, got, _ = _analyze(["--controller", str(tmp_path / "k_renamed.yaml"), "--problem",
+                           str(renamed_problem)], capsys)
+    assert rc == 0, got
+    assert len(got["hq"]) == 25 and got["sources"]["problem"] == "renamed"
+    for a, b in zip(ref["hq"], got["hq"]):
+        assert b["M"] == a["mach"] and b["h_ft"] == pytest.approx(a["altitude_m"] / FT, abs=1e-9)
+        for key in ("t1", "dq2_dq1", "dt", "q_ss", "vt_fps"):
+            assert b[key] == pytest.approx(a[key], rel=1e-9), key
+        assert b["level"] == a["level"]
+
+
+def test_analyze_grid_outside_the_model_is_refused(tmp_path, capsys):
+    """A model of M 0.2-0.4 is not graded on the F-16 grid (was: theta up to 5, 'Level 1')."""
+    m = paper_lpv_model()
+    low = LFTSystem(m.A, m.B, m.C, m.D, (replace(m.blocks[0], center=0.3, half_range=0.1),
+                                         m.blocks[1]), m.inputs, m.outputs, m.states)
+    write_lft(tmp_path / "low.yaml", low, name="low_mach")
+    write_lft(tmp_path / "k.yaml", pi_controller(), kind="controller", name="pi")
+    rc, _, err = _analyze(["--controller", str(tmp_path / "k.yaml"), "--model",
+                           str(tmp_path / "low.yaml")], capsys)
+    assert rc == 2 and "analysis.grid.mach: 0.5" in err and "outside the envelope" in err
+
+
+def test_controller_record_is_used_and_contradictions_refused(renamed_problem, tmp_path, capsys):
+    model = Path(read_problem(renamed_problem).model_file)
+    meta = {"problem": "renamed", "problem_file": str(renamed_problem), "model": str(model),
+            "model_sha256": file_digest(model), "weights": str(WEIGHTS),
+            "weights_sha256": file_digest(WEIGHTS), "envelope_fraction": 1.0}
+    k = tmp_path / "k.yaml"
+    write_lft(k, renamed(pi_controller()), kind="controller", name="pi", meta=meta)
+    rc, res, err = _analyze(["--controller", str(k), "--t-end", "3"], capsys)
+    assert rc == 0 and res["sources"]["model"] == str(model) and "note" not in err
+    # a copy of the same file is the same model (compared by content)
+    (tmp_path / "copy.yaml").write_bytes(model.read_bytes())
+    assert _analyze(["--controller", str(k), "--t-end", "3", "--model",
+                     str(tmp_path / "copy.yaml")], capsys)[0] == 0
+    # a different model, weights or envelope contradicts the record
+    other = renamed(paper_lpv_model(), {"elevator": "de", "q": "qb"})
+    other = LFTSystem(other.A * 1.01, other.B, other.C, other.D, other.blocks, other.inputs,
+                      other.outputs, other.states)
+    write_lft(tmp_path / "other.yaml", other, name="other")
+    for opts, needle in ((["--model", str(tmp_path / "other.yaml")], "--model"),
+                         (["--weights", str(ROOT / "params" / "f16_weights_dkd.yaml")],
+                          "--weights"),
+                         (["--envelope-fraction", "0.5"], "--envelope-fraction")):
+        rc, _, err = _analyze(["--controller", str(k), "--t-end", "3", *opts], capsys)
+        assert rc == 2 and needle in err and "--override" in err, err
+    rc, res, err = _analyze(["--controller", str(k), "--t-end", "3", "--override", "--model",
+                             str(tmp_path / "other.yaml")], capsys)
+    assert rc == 0 and res["sources"]["replaced"] == {"model": str(tmp_path / "other.yaml")}
+    assert "replaces" in err
+    # the recorded model moved away and not beside the controller: a clear error
+    sub = tmp_path / "design"
+    sub.mkdir()
+    (sub / "m.yaml").write_bytes(model.read_bytes())
+    write_lft(k, renamed(pi_controller()), kind="controller", name="pi",
+              meta=dict(meta, model=str(sub / "m.yaml")))
+    assert _analyze(["--controller", str(k), "--t-end", "3"], capsys)[0] == 0
+    (sub / "m.yaml").rename(sub / "moved.yaml")
+    rc, _, err = _analyze(["--controller", str(k)], capsys)
+    assert rc == 2 and "meta.model" in err and "not found" in err
+
+
+def test_sources_from_record_override_lists_replacements(tmp_path):
+    meta = {"problem": "f16-paper", "model": "paper polynomials (lpv_design.problems.f16_pitch)",
+            "weights": str(WEIGHTS), "envelope_fraction": 0.5}
+    with pytest.raises(SourceConflictError, match="--envelope-fraction 1.0"):
+        sources_from_record(meta, str(tmp_path / "k.yaml"), fraction=1.0)
+    src = sources_from_record(meta, str(tmp_path / "k.yaml"))
+    assert src.envelope_fraction == 0.5 and src.model.blocks[0].half_range == pytest.approx(0.1)
+    src = sources_from_record(meta, str(tmp_path / "k.yaml"), fraction=1.0, override=True)
+    assert src.replaced == {"envelope-fraction": 1.0}
+
+
+@pytest.mark.parametrize("opts,needle", [(["--dt", "0.5"], "0 < --dt <= 0.01"),
+                                         (["--dt", "-1"], "--dt"),
+                                         (["--t-end", "1"], "2 <= --t-end <= 600"),
+                                         (["--omega-points", "3"], "must be >= 8")])
+def test_analyze_refuses_bad_numbers(tmp_path, capsys, opts, needle):
+    write_lft(tmp_path / "k.yaml", pi_controller(), kind="controller", name="pi")
+    rc, _, err = _analyze(["--controller", str(tmp_path / "k.yaml"), *opts], capsys)
+    assert rc == 2 and needle in err, err
+
+
+def test_reduce_reports_robust_performance_and_goal(tmp_path, capsys):
+    """A design whose μ is >= 1 says so (stderr warning, robust_performance false) and
+    --require-mu-below makes it exit 3 with the result still printed and the file written."""
+    k = tmp_path / "k.yaml"
+    write_lft(k, pi_controller(), kind="controller", name="pi")
+    out = tmp_path / "kr.yaml"
+    base = ["reduce", "--controller", str(k), "--order", "1", "--out", str(out), "--grid", "1",
+            "--omega-points", "16", "--json"]
+    assert main(base) == 0
+    cap = capsys.readouterr()
+    res = json.loads(cap.out)
+    assert res["mu_peak_after"] >= 1 and res["robust_performance"] is False
+    assert "robust performance NOT achieved" in cap.err and f"{res['mu_peak_after']:.4g}" in cap.err
+    out.unlink()
+    assert main(base + ["--require-mu-below", "1"]) == EXIT_GOAL
+    cap = capsys.readouterr()
+    assert json.loads(cap.out)["robust_performance"] is False and out.exists()
+    assert "goal not met" in cap.err and "--require-mu-below 1" in cap.err
+    assert main(base + ["--require-mu-below", str(res["mu_peak_after"] * 1.01)]) == 0
