@@ -2,7 +2,7 @@
 # Loaded by lpv_design.problems.f16_design.load_weights; every field is required.
 # Transfer functions are {num: [...], den: [...]}: polynomial coefficients in
 # descending powers of s, with s in rad/s. Signals are SI: rad, rad/s.
-format: f16-weights/1
+format: lpv-design-weights/1
 
 # Reference (model-matching) model 16/(s^2 + 4 s + 16): zeta = 0.5, wn = 4 rad/s.
 # The paper's choice (eq. 3.11); it meets Level 1 over the whole envelope, so one

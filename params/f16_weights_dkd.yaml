@@ -4,7 +4,7 @@
 # mu < 1 (the envelope-wide LPV certificate for arbitrarily fast (M, h) is the bottleneck). These
 # weights are for HALF the envelope (M 0.5..0.7, h 10000..20000 ft, --envelope-fraction 0.5);
 # the demo and the closed-loop ROS tests design with them (numbers at Wp below, docs/dkd.md).
-format: f16-weights/1
+format: lpv-design-weights/1
 
 # unchanged: the paper's reference model (Level 1 itself: t1 0.095 s, dq2/dq1 0.16, dt 0.46 s)
 reference_model: {num: [16.0], den: [1.0, 4.0, 16.0]}

@@ -1,7 +1,7 @@
 # F-16 pitch-rate weights for ONE controller on the FULL envelope with rate-bounded K-steps
 # (lpv-design dkd --rate-bounds mach=0.1,altitude=250; docs/dkd.md "Rate-bounded D-K-D").
 # As params/f16_weights_dkd.yaml except Wp, which demands tracking with <= 2 % steady error.
-format: f16-weights/1
+format: lpv-design-weights/1
 
 # the paper's reference model (Level 1 itself: t1 0.095 s, dq2/dq1 0.16, dt 0.46 s)
 reference_model: {num: [16.0], den: [1.0, 4.0, 16.0]}

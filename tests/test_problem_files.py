@@ -223,3 +223,17 @@ def test_reduce_reports_robust_performance_and_goal(tmp_path, capsys):
     assert json.loads(cap.out)["robust_performance"] is False and out.exists()
     assert "goal not met" in cap.err and "--require-mu-below 1" in cap.err
     assert main(base + ["--require-mu-below", str(res["mu_peak_after"] * 1.01)]) == 0
+
+
+def test_weights_vocabulary(tmp_path, capsys):
+    """Design weights are lpv-design-weights/1 (the old f16-weights/1 tag still reads); a
+    validation lpv-weights/1 file is refused by the design commands with what it is."""
+    legacy = tmp_path / "legacy.yaml"
+    legacy.write_text(WEIGHTS.read_text().replace("lpv-design-weights/1", "f16-weights/1"))
+    assert load_weights(legacy).reference_model == load_weights(WEIGHTS).reference_model
+    val = tmp_path / "val.yaml"
+    val.write_text("format: lpv-weights/1\nuncertainty: {gain: 0.2, zeros: [], poles: []}\n")
+    rc = main(["synth", "--problem", "f16-paper", "--weights", str(val), "--out",
+               str(tmp_path / "k.yaml")])
+    err = capsys.readouterr().err
+    assert rc == 2 and "validation weights file" in err and "lpv-design-weights/1" in err

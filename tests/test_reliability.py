@@ -22,7 +22,7 @@ def files(tmp_path_factory):
     d = tmp_path_factory.mktemp("bad")
     (d / "garbage.yaml").write_text("::: not yaml [")
     (d / "empty.yaml").write_text("")
-    (d / "weights_bad.yaml").write_text("format: f16-weights/1\nreference_model: {num: [1]}\n")
+    (d / "weights_bad.yaml").write_text("format: lpv-design-weights/1\nreference_model: {num: [1]}\n")
     bag = d / "bag"
     bag.mkdir()
     (bag / "metadata.yaml").write_text("rosbag2_bagfile_information: {version: 99}\n")

@@ -391,7 +391,7 @@ def test_cli_synth_errors(tmp_path, capsys):
     err = capsys.readouterr().err
     assert rc == 2 and "infeasible" in err and err.strip().count("\n") >= 0
     bad = tmp_path / "w.yaml"
-    bad.write_text("format: f16-weights/1\n")
+    bad.write_text("format: lpv-design-weights/1\n")
     rc = main(["synth", "--problem", "f16-paper", "--weights", str(bad), "--out",
                str(tmp_path / "k.yaml")])
     assert rc == 2 and "reference_model: missing" in capsys.readouterr().err

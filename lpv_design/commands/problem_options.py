@@ -31,7 +31,7 @@ def add_problem_option(parser, required=False, help_extra=""):
 
     parser.add_argument("--problem", metavar="NAME|FILE", required=required,
                         help=f"design problem: a shipped name ({', '.join(problem_names())}) or "
-                             f"an lpv-problem/1 file (docs/file_format.md){help_extra}")
+                             f"an lpv-problem/1 file (docs/problems.md){help_extra}")
 
 
 def add_design_source_options(parser):

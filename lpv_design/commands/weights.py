@@ -6,8 +6,10 @@
 run's period-to-period scatter x coverage factor x --noise-gain), then a
 stable minimum-phase W_Delta(s) of order K (real poles/zeros) fitted in
 log-magnitude and lifted to over-bound every required value. Writes an
-lpv-weights/1 file (format in docs/validation.md) usable by `validate
---weights` and the synthesis.
+lpv-weights/1 file (format in docs/validation.md) for `validate --weights`.
+It weights the validated model's own uncertainty blocks; the design commands
+read design weights (lpv-design-weights/1) and refuse this file with a
+message saying so.
 """
 
 from __future__ import annotations

@@ -42,7 +42,9 @@ __all__ = ["Weights", "load_weights", "default_weights_path", "design_plant", "t
 UNCERTAINTY_BLOCK = "input_unc"
 _TF_FIELDS = ("reference_model", "actuator", "uncertainty_weight", "performance_weight")
 _SCALAR_FIELDS = ("command_gain", "noise_gain", "rate_limit_deg_s")
-FORMAT = "f16-weights/1"
+FORMAT = "lpv-design-weights/1"
+#: the same format under its name before problem files (still read)
+LEGACY_FORMATS = ("f16-weights/1",)
 
 
 @dataclass(frozen=True)
@@ -126,7 +128,14 @@ def load_weights(path=None) -> Weights:
         raise ModelFileError(f"{path}: not valid YAML: {exc}") from None
     if not isinstance(data, dict):
         raise ModelFileError(f"{path}: expected a mapping at the top level, got {type(data).__name__}")
-    if data.get("format") != FORMAT:
+    if data.get("format") == "lpv-weights/1":
+        raise ModelFileError(
+            f"{path}: format: 'lpv-weights/1' is a validation weights file (W_Delta on the "
+            f"validated model's own uncertainty blocks, written by `lpv-design weights`, read by "
+            f"`lpv-design validate --weights`); the design commands need design weights "
+            f"({FORMAT!r}: reference model, actuator, Wu, Wp, gains; docs/file_format.md); the two "
+            f"weight different uncertainty channels, so neither converts into the other")
+    if data.get("format") != FORMAT and data.get("format") not in LEGACY_FORMATS:
         raise ModelFileError(f"{path}: format: expected {FORMAT!r}, got {data.get('format')!r}")
     known = set(_TF_FIELDS) | set(_SCALAR_FIELDS) | {"format"}
     extra = sorted(set(data) - known)

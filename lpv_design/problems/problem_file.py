@@ -1,4 +1,4 @@
-"""Design problems as data: the ``lpv-problem/1`` file (docs/file_format.md, "Problem files").
+"""Design problems as data: the ``lpv-problem/1`` file (docs/problems.md).
 
 A problem file names everything a design command needs besides its own
 options: the aircraft model (an lpv-lft/1 file or a built-in generator), the

@@ -1,5 +1,5 @@
 # F-16 pitch-rate design problem with the paper's polynomial short-period model.
-# lpv-problem/1 (docs/file_format.md, "Problem files"); paths are relative to this file.
+# lpv-problem/1 (docs/problems.md); paths are relative to this file.
 # Used by `lpv-design synth|dkd|bank --problem f16-paper` and, through a controller's record,
 # by `reduce` and `analyze`.
 format: lpv-problem/1
