@@ -1,6 +1,6 @@
 """Read and write ``lpv-lft/1`` model, plant and controller files (YAML).
 
-The format is specified in DESIGN.md ("File formats") and docs/file_format.md.
+The format is specified in docs/file_format.md.
 Files are written with full float precision (the round trip is exact) and
 read with ``yaml.safe_load``; every problem found on load raises
 :class:`~lpv_design.errors.ModelFileError` naming the file, the field and
@@ -113,7 +113,7 @@ def write_lft(path, lft: LFTSystem, kind="model", name="unnamed", trim=None, met
     ----------
     path : str or Path
     lft : LFTSystem
-        Real matrices; block channels first (DESIGN.md).
+        Real matrices; block channels first (docs/file_format.md).
     kind : {"model", "plant", "generalized_plant", "controller"}
     name : str
     trim : dict, optional

@@ -1,6 +1,6 @@
 """Linear fractional transformations: block structures, LFT systems, algebra.
 
-Conventions (SPEC.md §1, DESIGN.md):
+Conventions (docs/method.md §1, docs/file_format.md):
 
 * ``fu(M, N) = M22 + M21 N (I - M11 N)^-1 M12`` and
   ``fl(M, N) = M11 + M12 N (I - M22 N)^-1 M21``.

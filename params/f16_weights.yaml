@@ -1,4 +1,4 @@
-# F-16 VISTA pitch-rate design weights (SPEC.md §4, paper 1 §3.2, Figs. 3-4).
+# F-16 VISTA pitch-rate design weights (docs/method.md §4, paper 1 §3.2, Figs. 3-4).
 # Loaded by lpv_design.problems.f16_design.load_weights; every field is required.
 # Transfer functions are {num: [...], den: [...]}: polynomial coefficients in
 # descending powers of s, with s in rad/s. Signals are SI: rad, rad/s.

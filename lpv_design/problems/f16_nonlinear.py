@@ -10,7 +10,7 @@ normalisation and I/O (:mod:`lpv_design.problems.f16_pitch`): states
 ``(q, alpha)``, blocks ``mach`` (center 0.6, half range 0.2) and
 ``altitude`` (m; center 4572, half range 3048).
 
-Polynomial forms (SPEC.md section 4), in ``(delta_M, delta_h)`` - the same span
+Polynomial forms (docs/method.md section 4), in ``(delta_M, delta_h)`` - the same span
 as the paper's physical monomials: ``Z_alpha, M_q, Z_de`` use
 ``{1, h, M, M h}``; ``M_alpha, M_de`` add ``{M^2, M^2 h}``.
 
@@ -372,7 +372,7 @@ def coefficient_table_markdown(model):
         f" (xcg = {model.xcg}); do not edit by hand.",
         "",
         "Each cell: **paper polynomial** / **ours, direct linearisation** / ours, fitted "
-        "polynomial (paper form). Definitions as SPEC.md §4: alpha [rad], q [rad/s], "
+        "polynomial (paper form). Definitions as docs/method.md §4: alpha [rad], q [rad/s], "
         "elevator [rad] positive trailing edge down. Rows: Mach; columns: altitude [ft].",
         "",
     ]

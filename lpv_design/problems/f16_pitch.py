@@ -1,4 +1,4 @@
-"""The paper's F-16 VISTA short-period LPV model (paper 1, §3; SPEC.md §4).
+"""The paper's F-16 VISTA short-period LPV model (paper 1, §3; docs/method.md §4).
 
 ``alpha_dot = Z_alpha alpha + q + Z_de de`` and
 ``q_dot = M_alpha alpha + M_q q + M_de de`` with the five coefficients
@@ -21,11 +21,11 @@ from lpv_design.modeling.polynomial import lft_from_polynomial, normalise_polyno
 FT = 0.3048  # m per ft
 MACH_CENTER, MACH_HALF_RANGE = 0.6, 0.2
 ALT_CENTER_FT, ALT_HALF_RANGE_FT = 15000.0, 10000.0
-#: Design envelope (SPEC.md §4)
+#: Design envelope (docs/method.md §4)
 ENVELOPE = {"mach": (0.4, 0.8), "altitude_m": (5000.0 * FT, 25000.0 * FT)}
 COEFFICIENT_NAMES = ("Z_alpha", "M_alpha", "M_q", "Z_de", "M_de")
 
-# Physical polynomials: {(power of M, power of h[ft]): value}, SPEC.md §4.
+# Physical polynomials: {(power of M, power of h[ft]): value}, docs/method.md §4.
 PAPER_POLYNOMIALS = {
     "Z_alpha": {(0, 0): 2.20e-1, (0, 1): -4.10e-7, (1, 0): -2.60e+0, (1, 1): 5.15e-5},
     "M_alpha": {(0, 0): 1.71e+1, (0, 1): -8.07e-4, (1, 0): -6.84e+1, (1, 1): 3.31e-3,

@@ -1,4 +1,4 @@
-"""HL-20 longitudinal LFT-LPV modelling problem (paper 2, SPEC.md §5).
+"""HL-20 longitudinal LFT-LPV modelling problem (paper 2, docs/method.md §5).
 
 Pipeline: reference trajectory -> trim at a Mach grid -> one numerical
 linearisation per Mach of the nonlinear model *with* its Delta channels
@@ -614,7 +614,7 @@ def build_model(args):
     cfg = H.HL20Config()
     tr = DEFAULT_TRAJECTORY
     meta = {
-        "source": "NASA TM-4302 subsonic HL-20 aerodynamics; paper 2 (SPEC.md section 5) method",
+        "source": "NASA TM-4302 subsonic HL-20 aerodynamics; paper 2 (docs/method.md section 5) method",
         "trajectory": {"kind": "equilibrium glide h(M) = h_low + slope (M - mach_low)",
                        "mach_low": tr.mach_low, "mach_high": tr.mach_high, "h_low_m": tr.h_low,
                        "slope_m": tr.slope},

@@ -410,7 +410,7 @@ def design_bank(model, weights, out_dir, n_mach=2, n_alt=2, overlap=0.1, iterati
             f"({d.order_full} -> {d.order} states) μ {d.mu_reduced:.4g}, Wp x {d.wp_gain:g}, "
             f"{d.times_s['total']:.0f} s")
         wd = scaled_weights(weights, d.wp_gain)
-        meta = {"created_by": created_by, **(source or {}), "method": "D-K-D (SPEC.md section 3) "
+        meta = {"created_by": created_by, **(source or {}), "method": "D-K-D (docs/method.md section 3) "
                 "per bank patch, then balanced " + d.reduction["method"],
                 "patch": name, "box": {k2: list(v) for k2, v in d.box.items()},
                 "gamma": d.gamma, "mu_peak": d.mu_reduced, "mu_peak_full_order": d.mu_full,

@@ -1,4 +1,4 @@
-"""D-K-D iteration: μ-synthesis mixed with gain-scheduled H∞ (SPEC.md §3, paper 1 §2).
+"""D-K-D iteration: μ-synthesis mixed with gain-scheduled H∞ (docs/method.md §3, paper 1 §2).
 
 The uncertainty (Δ) channels get frequency-dependent D-scales ``L_Δ(s)``;
 the scheduling block Θ gets the constant LPV scaling that the synthesis LMIs
@@ -9,7 +9,7 @@ Algorithm (one "iteration" = steps 2-6)::
     1. L_Δ(s) := I
     2. scaled plant  P_s = diag(L_Δ, I) P diag(L_Δ^-1, I)   (Δ channels only)  ->  scale_plant()
     3.+4. LPV H∞ synthesis on P_s: outer constant scaling on Θ and the
-          scheduled controller K (the LMI controller of SPEC §2)      ->  lpv_hinf()
+          scheduled controller K (the LMI controller of docs/method.md §2)      ->  lpv_hinf()
     5. μ of the *unscaled* closed loop Fl(P, K) with the structure
           {Δ blocks, fictitious full complex performance block}
           at frozen Θ on a grid (default 3 x 3: vertices, edge midpoints and
@@ -509,7 +509,7 @@ def common_dscales(gmu: GridMu, plant: GeneralizedPlant, span=8.0):
 
 def fit_dscales(gmu: GridMu, plant: GeneralizedPlant, order=None, max_order=2, tol_db=1.0,
                 weighted=True):
-    """Fit ``L_Δ(s)`` for each scalar-D uncertainty block (SPEC §3 step 6).
+    """Fit ``L_Δ(s)`` for each scalar-D uncertainty block (docs/method.md §3 step 6).
 
     Data: the common D of :func:`common_dscales` (normalised by the performance
     block, i.e. "M_Δ normalised by m_e"). Fit weights: the common-D bound β(ω)
@@ -535,7 +535,7 @@ def dkd(plant: GeneralizedPlant, iterations=4, omegas=None, n_grid=3, fit_order=
         max_fit_order=2, fit_tol_db=1.0, delta=0.03, stop_rtol=1e-3, synth_kwargs=None,
         rates=None, rate_options=None,
         progress: bool | Callable | None = None) -> DKDResult:
-    """D-K-D iteration (SPEC.md §3) on a generalised plant with uncertainty blocks.
+    """D-K-D iteration (docs/method.md §3) on a generalised plant with uncertainty blocks.
 
     Parameters
     ----------

@@ -1,14 +1,14 @@
 """Gain-scheduled H∞ synthesis for LFT-LPV plants (Apkarian & Gahinet 1995).
 
 Matrix-level core (no LFT objects needed). The plant is partitioned as in
-SPEC.md §2::
+docs/method.md §2::
 
     inputs  (columns of B, D) = [dθ (Σ r_i) | d (n_d) | u (n_u)]
     outputs (rows of C, D)    = [eθ (Σ r_i) | e (n_e) | y (n_y)]
 
 with ``dθ = Θ eθ``, ``Θ = blockdiag(θ_i I_{r_i})``, ``|θ_i| <= 1``. Uncertainty
 (Δ) channels, if any, are part of ``d``/``e`` (treated as unscaled performance
-channels, DESIGN.md); a D-K-D caller scales them on the plant before calling.
+channels, docs/file_format.md, "Channel order and signal roles"); a D-K-D caller scales them on the plant before calling.
 
 Normalisation (see docs/synthesis.md and docs/decisions.md)
 ------------------------------------------------------------
@@ -17,7 +17,7 @@ The default ``normalization="envelope"`` certifies: for every θ(t) with
 the L2 gain d -> e is below γ. It uses the scaled bounded-real lemma with the
 input weight ``diag(L, γ I)`` and output weight ``diag(L, γ^-1 I)`` (L commuting
 with Θ). γ then enters the LMIs *linearly* so "minimise γ" is one SDP (no
-generalised-eigenvalue problem). ``normalization="spec"`` is SPEC.md §2's
+generalised-eigenvalue problem). ``normalization="spec"`` is docs/method.md §2's
 single-γ form (‖Θ‖ <= 1/γ, scaled gain of *all* channels < γ); there γ
 multiplies the scalings, so it is minimised by bisection on feasibility SDPs.
 
@@ -142,7 +142,7 @@ class PlantData:
         return sum(self.theta_sizes)
 
     def parts(self):
-        """Return the SPEC §2 sub-matrices as a dict (keys 'A', 'Bt', 'B1', ..., 'D22')."""
+        """Return the docs/method.md §2 sub-matrices as a dict (keys 'A', 'Bt', 'B1', ..., 'D22')."""
         rt, nd, nu, ne, ny = self.rt, self.n_d, self.n_u, self.n_e, self.n_y
         ci = [slice(0, rt), slice(rt, rt + nd), slice(rt + nd, rt + nd + nu)]
         ro = [slice(0, rt), slice(rt, rt + ne), slice(rt + ne, rt + ne + ny)]
@@ -394,7 +394,7 @@ def _scale(pd):
 
 # --------------------------------------------------------------------------- LMIs
 class _LMIs:
-    """The synthesis LMIs of SPEC §2 as cvxpy constraints (γ a Variable or a float)."""
+    """The synthesis LMIs of docs/method.md §2 as cvxpy constraints (γ a Variable or a float)."""
 
     def __init__(self, pd: PlantData, normalization: str, margin: float):
         self.pd = pd
@@ -403,9 +403,9 @@ class _LMIs:
         self.p = p
         n, rt = pd.n, pd.rt
         if np.abs(p["D22"]).max(initial=0) > 0:
-            raise SynthesisError(f"D22 must be 0 (SPEC §2), max |D22| = {np.abs(p['D22']).max():.3g}")
+            raise SynthesisError(f"D22 must be 0 (docs/method.md §2), max |D22| = {np.abs(p['D22']).max():.3g}")
         if rt and np.abs(p["Dt2"]).max(initial=0) > 0 and np.abs(p["D2t"]).max(initial=0) > 0:
-            raise SynthesisError("SPEC §2 needs Dθ2 = 0 or D2θ = 0 (causal scheduled controller); "
+            raise SynthesisError("docs/method.md §2 needs Dθ2 = 0 or D2θ = 0 (causal scheduled controller); "
                                  f"max|Dθ2| = {np.abs(p['Dt2']).max():.3g}, "
                                  f"max|D2θ| = {np.abs(p['D2t']).max():.3g}")
         # N_R spans Ker [B2' Dθ2' D12'] (acting on (x, eθ, e)); N_S spans Ker [C2 D2θ D21]
@@ -436,7 +436,7 @@ class _LMIs:
             row_dt = [J @ Bt.T, J @ Dtt.T, J @ D1t.T, -J, Z((rt, nd))]
             row_d = [B1.T, Dt1.T, D11.T, Z((nd, rt)), -gd * I_d]
         else:
-            # SPEC form: [AR+RA', RCΘ', BΘ JΘ; CΘR, -γJΘ, DΘΘ JΘ; JΘBΘ', JΘDΘΘ', -γJΘ]
+            # single-γ form: [AR+RA', RCΘ', BΘ JΘ; CΘR, -γJΘ, DΘΘ JΘ; JΘBΘ', JΘDΘΘ', -γJΘ]
             JB = [Bt @ J, B1]
             row_t = [Ct @ R, -gamma * J, Z((rt, ne)), Dtt @ J, Dt1]
             row_e = [C1 @ R, Z((ne, rt)), -gamma * I_e, D1t @ J, D11]
@@ -582,14 +582,14 @@ def scaled_theta_plant(pd: PlantData, r):
 
 
 def _spec_fixed_point(pd, margin, gamma_max, rtol, progress):
-    """SPEC-normalised γ_opt by a Dinkelbach-type iteration on direct SDPs.
+    """Single-γ (``normalization="spec"``) γ_opt by a Dinkelbach-type iteration on direct SDPs.
 
-    The SPEC condition at γ (scaled gain of all channels < γ, ‖Θ‖ <= 1/γ) is
+    The single-γ condition at γ (scaled gain of all channels < γ, ‖Θ‖ <= 1/γ) is
     equivalent to the envelope condition at γ for the plant whose scheduling
     range is 1/γ (dθ columns / γ, scalings L/γ). With g(γ) = γ_env(plant with
     range 1/γ) — one SDP — γ_spec = inf{γ : g(γ) <= γ}; h(γ) = g(γ) - γ is
     decreasing, so the root is found by the update γ <- g(γ) (Dinkelbach-type)
-    safeguarded by an Illinois regula falsi on log γ. A final SPEC
+    safeguarded by an Illinois regula falsi on log γ. A final single-γ
     feasibility SDP at the returned γ provides (R, S, L3, J3).
     """
     say = progress or (lambda m: None)
@@ -617,7 +617,7 @@ def _spec_fixed_point(pd, margin, gamma_max, rtol, progress):
         while True:
             b *= 4.0
             if b > gamma_max:
-                raise InfeasibleError(f"SPEC LMIs infeasible for all gamma <= {gamma_max:g}")
+                raise InfeasibleError(f"single-gamma (spec) LMIs infeasible for all gamma <= {gamma_max:g}")
             hb, gb = h(b)
             if np.isfinite(gb):
                 break
@@ -636,7 +636,7 @@ def _spec_fixed_point(pd, margin, gamma_max, rtol, progress):
         b = max(gb, 1.5 * b) if np.isfinite(gb) else 4 * b
         hb, gb = h(b)
         if b > gamma_max:
-            raise InfeasibleError(f"SPEC LMIs infeasible for all gamma <= {gamma_max:g}")
+            raise InfeasibleError(f"single-gamma (spec) LMIs infeasible for all gamma <= {gamma_max:g}")
     # Illinois regula falsi on log γ
     side = 0
     while (b - a) > rtol * b and nsolve < 60:
@@ -664,7 +664,7 @@ def _spec_fixed_point(pd, margin, gamma_max, rtol, progress):
     nsolve += 1
     status = _solve(prob, f"spec feasibility at gamma={gamma:.6g}", tol=0.5 * lm.margin)
     if status not in _OK:
-        raise SynthesisError(f"fixed point: SPEC feasibility at the final gamma={gamma:.6g} "
+        raise SynthesisError(f"fixed point: single-gamma feasibility at the final gamma={gamma:.6g} "
                              f"returned status {status!r}")
     R, S, L3, J3 = lm.values()
     return GammaResult(gamma, R, S, L3, J3, "fixed-point", "spec", time.perf_counter() - t0,
@@ -681,7 +681,7 @@ def _contragredient(R, S):
 
 def minimize_gamma(pd: PlantData, method="sdp", normalization="envelope", margin=None,
                    gamma_max=1e6, rtol=1e-4, bound=None, refine=True, progress=None):
-    """Minimise γ of the gain-scheduled H∞ LMI conditions (SPEC §2).
+    """Minimise γ of the gain-scheduled H∞ LMI conditions (docs/method.md §2).
 
     Parameters
     ----------
@@ -836,7 +836,7 @@ def minimize_gamma(pd: PlantData, method="sdp", normalization="envelope", margin
 def _complete(top_primal, top_dual):
     """Return X (2k x 2k) with X[:k,:k] = top_primal and inv(X)[:k,:k] = top_dual.
 
-    SPEC §2 step 2, X = [[I, S], [0, N']] [[R, I], [M', 0]]^-1 with
+    docs/method.md §2 step 2, X = [[I, S], [0, N']] [[R, I], [M', 0]]^-1 with
     M N' = I - R S, for the particular factorisation N = G^{1/2} S^{1/2},
     M = -R G N'^-1, G = S - R^-1 (R = top_dual, S = top_primal). It gives
     X = [[S, N], [N', S]]: both diagonal blocks have the scale of S, which
@@ -863,7 +863,7 @@ def _complete(top_primal, top_dual):
 
 
 def augmented_plant(pd: PlantData):
-    """Augmented plant P_a of SPEC §2 step 1.
+    """Augmented plant P_a of docs/method.md §2 step 1.
 
     Returns
     -------
@@ -930,7 +930,7 @@ def closed_loop_matrices(Pa, Omega, nk):
 
 def reconstruct_controller(pd: PlantData, R, S, L3, J3, gamma, normalization="envelope",
                            margin=None, omega_bound=None):
-    """SPEC §2 steps 1-4: the scheduled controller from (R, S, L3, J3) at level γ.
+    """docs/method.md §2 steps 1-4: the scheduled controller from (R, S, L3, J3) at level γ.
 
     Parameters
     ----------
@@ -1164,7 +1164,7 @@ def _conditioned_solution(pd, gamma_rec, gamma_opt, normalization, margin, ref_m
 
 def lpv_hinf(pd: PlantData, delta=0.03, normalization="envelope", method="sdp", margin=None,
              omega_bound=None, gamma_max=1e6, progress=None):
-    """Gain-scheduled H∞ controller for an LFT-LPV plant (SPEC §2).
+    """Gain-scheduled H∞ controller for an LFT-LPV plant (docs/method.md §2).
 
     Parameters
     ----------

@@ -3,9 +3,9 @@
 A :class:`GeneralizedPlant` holds an :class:`~lpv_design.lft.LFTSystem` whose
 physical inputs are split into exogenous inputs d and control inputs u and
 whose physical outputs are split into performance outputs e and measurements
-y (SPEC.md §2), by signal name. Scheduling blocks are the plant's Θ;
+y (docs/method.md §2), by signal name. Scheduling blocks are the plant's Θ;
 uncertainty (Δ) blocks are extra performance channels for the plain LPV
-synthesis (DESIGN.md), optionally scaled by the caller (D-K-D: pass a plant
+synthesis (docs/file_format.md, "Channel order and signal roles"), optionally scaled by the caller (D-K-D: pass a plant
 already scaled with :func:`scale_uncertainty_channels`).
 
 Files: ``kind: generalized_plant`` with a ``partition`` (lpv-lft/1), so

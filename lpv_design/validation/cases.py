@@ -268,7 +268,7 @@ def simulate_ltv(model, schedule, delta, u, dt):
 
 def write_run_bag(path, delta=None, *, seed=1, storage="mcap", alter=None, n_periods=6,
                   elevator_trim=-0.05, **kwargs):
-    """Write a synthetic steady-flight multisine run as a rosbag2 (the DESIGN.md topics).
+    """Write a synthetic steady-flight multisine run as a rosbag2 (the topics of docs/nodes.md).
 
     Mach and altitude carry small sensor noise around the design point; the
     elevator command is trim + multisine; pitch rate from

@@ -29,7 +29,7 @@ import numpy as np
 
 from lpv_design.errors import DataError
 
-#: Default topic names per role (DESIGN.md, "ROS interfaces").
+#: Default topic names per role (docs/nodes.md, "Topics").
 DEFAULT_TOPICS = {
     "mach": "/flight/mach",
     "altitude": "/flight/altitude",

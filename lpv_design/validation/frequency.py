@@ -1,6 +1,6 @@
 """Frequency-domain (in)validation of an uncertain LFT model at frozen scheduling.
 
-Setting (SPEC.md §5 at one frequency ``omega``; paper 2 §V)::
+Setting (docs/method.md §5 at one frequency ``omega``; paper 2 §V)::
 
     xi = Delta eta,      eta = M11 xi + M12 u,      y = M21 xi + M22 u + w
 

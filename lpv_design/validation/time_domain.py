@@ -1,6 +1,6 @@
 """Time-domain (in)validation over a finite horizon with measured, time-varying scheduling.
 
-Discrete-time LFT setting of SPEC.md §5 (paper 2, Eq. 12)::
+Discrete-time LFT setting of docs/method.md §5 (paper 2, Eq. 12)::
 
     xi_t = (Delta eta)_t,
     x_{t+1} = A_t x_t + B_xi,t xi_t + B_u,t u_t

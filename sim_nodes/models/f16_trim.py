@@ -290,7 +290,7 @@ LINEAR_UNITS = dict(zip(STATE_NAMES + INPUT_NAMES, STATE_UNITS + INPUT_UNITS))
 
 @dataclass(frozen=True)
 class ShortPeriod:
-    """Short-period coefficients at one trim point (SPEC section 4 definitions).
+    """Short-period coefficients at one trim point (docs/method.md Â§4 definitions).
 
     ``alpha_dot = Z_alpha alpha + Z_q q + Z_de de`` and
     ``q_dot = M_alpha alpha + M_q q + M_de de`` with alpha [rad], q [rad/s],

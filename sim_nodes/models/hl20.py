@@ -1,6 +1,6 @@
 """NASA HL-20 lifting body, longitudinal nonlinear model with LFT uncertainty channels (pure numpy).
 
-Equations (paper 2, SPEC.md §5), rigid body over a non-rotating spherical
+Equations (paper 2, docs/method.md §5), rigid body over a non-rotating spherical
 Earth, states ``x = [q, alpha, V, gamma, R]`` (rad/s, rad, m/s, rad, m)::
 
     R'     = V sin(gamma)
