@@ -18,6 +18,7 @@ import time
 
 from scipy.integrate import solve_ivp
 
+from lpv_design.units import FT
 from sim_nodes.models.f16 import F16Model
 from sim_nodes.models.f16_sim import simulate
 from sim_nodes.models.f16_trim import trim_level
@@ -41,7 +42,7 @@ def rows():
                 "ours": ours, "baseline": base, "ratio": base / ours})
     n = 20000
     x = tp.x
-    args = (x[0] / 0.3048, x[1], x[2], x[3], x[4] / 0.3048, x[6], tp.throttle,
+    args = (x[0] / FT, x[1], x[2], x[3], x[4] / FT, x[6], tp.throttle,
             math.degrees(tp.elevator_rad))
     c0 = time.process_time()
     for _ in range(n):

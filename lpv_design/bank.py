@@ -8,7 +8,7 @@ keeps the active patch while its closed box contains the operating point
 (hysteresis by overlap), otherwise takes the containing patch whose centre is
 nearest in normalised coordinates, and outside every box the nearest box.
 
-File format (see /work/notes/bank.md and docs/bank.md)::
+File format (docs/bank.md)::
 
     format: lpv-bank/1
     description: "F-16 pitch-rate, 2x2 patches, overlap 0.1"
@@ -32,6 +32,7 @@ import numpy as np
 import yaml
 
 from lpv_design.errors import ModelFileError
+from lpv_design.io import plain_data, read_lft  # plain_data: the same conversion as lpv-lft/1
 from lpv_design.lft import LFTSystem
 
 __all__ = ["FORMAT", "Patch", "ControllerBank", "read_bank", "write_bank", "is_bank_file",
@@ -265,8 +266,6 @@ def _signals(sigs):
 
 
 def _from_dict(data, path, base):
-    from lpv_design.io import read_lft
-
     if not isinstance(data, dict):
         _fail(path, "top level", f"expected a YAML mapping, got {type(data).__name__}")
     fmt = data.get("format")
@@ -390,8 +389,6 @@ def write_bank(path, patches, description="", meta=None):
     -------
     Path
     """
-    from lpv_design.io import _plain  # the same numpy -> plain conversion as lpv-lft/1 files
-
     path = Path(path)
     base = path.parent
     entries = []
@@ -404,7 +401,7 @@ def write_bank(path, patches, description="", meta=None):
         entries.append({"name": str(name), "controller": str(rel)})
     data = {"format": FORMAT, "description": str(description)}
     data["patches"] = entries
-    data["meta"] = _plain(dict(meta or {}))
+    data["meta"] = plain_data(dict(meta or {}))
     bank = _from_dict(data, str(path), base)
     data = {"format": FORMAT, "description": str(description),
             "units": {b.name: b.units for b in bank.patches[0].lft.blocks},

@@ -41,20 +41,27 @@ class LFTFile:
     validation: dict | None = None
 
 
-def _plain(value):
-    """Convert numpy scalars/arrays inside ``value`` to plain Python for YAML."""
+def plain_data(value):
+    """``value`` with numpy scalars and arrays replaced by plain Python (for YAML and JSON).
+
+    Dicts (keys made strings), lists and tuples are converted recursively; numpy arrays
+    become nested lists, numpy floats/ints/bools Python ones, and complex numbers
+    ``{"re": ..., "im": ...}``. Anything else is returned unchanged.
+    """
     if isinstance(value, dict):
-        return {str(k): _plain(v) for k, v in value.items()}
+        return {str(k): plain_data(v) for k, v in value.items()}
     if isinstance(value, (list, tuple)):
-        return [_plain(v) for v in value]
+        return [plain_data(v) for v in value]
     if isinstance(value, np.ndarray):
-        return _plain(value.tolist())
+        return plain_data(value.tolist())
     if isinstance(value, (np.floating,)):
         return float(value)
     if isinstance(value, (np.integer,)):
         return int(value)
     if isinstance(value, np.bool_):
         return bool(value)
+    if isinstance(value, (complex, np.complexfloating)):
+        return {"re": float(value.real), "im": float(value.imag)}
     return value
 
 
@@ -102,7 +109,7 @@ def lft_to_dict(lft: LFTSystem, kind="model", name="unnamed", trim=None, meta=No
         out["partition"] = {k: list(partition[k]) for k in PARTITION_KEYS}
     elif kind == "generalized_plant":
         raise ValueError("a generalized_plant file needs a partition")
-    return _plain(out)
+    return plain_data(out)
 
 
 def write_lft(path, lft: LFTSystem, kind="model", name="unnamed", trim=None, meta=None,

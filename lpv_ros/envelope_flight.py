@@ -35,7 +35,7 @@ from pathlib import Path
 
 import numpy as np
 
-FT = 0.3048
+from lpv_design.units import FT
 
 #: flight plans: autopilot_node parameter overrides and the flight duration
 PLANS = {

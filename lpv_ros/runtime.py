@@ -69,6 +69,7 @@ from lpv_design.errors import LPVError, ModelFileError, WellPosednessError
 from lpv_design.io import LFTFile, read_lft
 from lpv_design.discretize import zoh
 from lpv_design.lft import ILL_POSED_COND
+from lpv_design.units import DEG
 from lpv_ros.fast_path import DiscreteLFT, check_fast_path
 
 #: physical input names of a pitch-rate controller file, and its output
@@ -78,7 +79,6 @@ OUTPUT_NAME = "elevator_cmd"
 SCHEDULE_VARIABLES = {"mach": "mach", "altitude": "altitude_m"}
 #: values of ``ControllerRuntime(discretisation=...)``
 DISCRETISATIONS = ("auto", "exact")
-DEG = math.pi / 180.0
 
 
 class RuntimeControllerError(LPVError, RuntimeError):

@@ -112,11 +112,12 @@ def validate(model_file, bag, *extra):
     LPVError
         As the command does (it would exit with status 2).
     """
-    from lpv_design.cli import _jsonable, build_parser
+    from lpv_design.cli import build_parser
+    from lpv_design.io import plain_data
 
     args = build_parser().parse_args(["validate", "--model", str(model_file), "--bag", str(bag),
                                       "--json", *map(str, extra)])
-    return _jsonable(args._run(args))
+    return plain_data(args._run(args))
 
 
 def run_matrix(bags, out_dir, rows=None):

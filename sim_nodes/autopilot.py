@@ -67,7 +67,7 @@ from dataclasses import dataclass, replace
 
 from lpv_ros.rate_monitor import FilteredRate
 
-G = 9.80665  #: m/s^2
+from lpv_design.units import FT, G0
 #: ``/flight/state`` labels (:data:`sim_nodes.plant_sim.STATE_LAYOUT`) of :meth:`Autopilot.step`'s
 #: arguments, in order
 STATE_INPUTS = ("t", "mach", "altitude_m", "vt_mps", "alpha_rad", "theta_rad", "throttle")
@@ -128,9 +128,9 @@ class ClimbProfile:
     """
 
     mach0: float = 0.45
-    altitude0_m: float = 6000 * 0.3048
+    altitude0_m: float = 6000 * FT
     mach1: float = 0.75
-    altitude1_m: float = 22000 * 0.3048
+    altitude1_m: float = 22000 * FT
     start_s: float = 5.0
     duration_s: float = 125.0
     blend_s: float = 15.0
@@ -358,7 +358,7 @@ class Autopilot:
 
     def _speed_terms(self, tau, mach, vt):
         m_ref, _, mdot_ref, hdot_ref = self.profile.reference(tau)
-        ff = self.gains.energy_feedforward * (hdot_ref + vt * vt * mdot_ref / (G * mach)) / vt
+        ff = self.gains.energy_feedforward * (hdot_ref + vt * vt * mdot_ref / (G0 * mach)) / vt
         return m_ref - mach, ff
 
     def step(self, t, mach, altitude_m, vt_mps, alpha_rad, theta_rad, throttle=math.nan):

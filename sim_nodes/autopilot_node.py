@@ -28,7 +28,7 @@ from lpv_ros.ros_common import DATA_QOS, declare, kv, run_node
 from sim_nodes.autopilot import (Autopilot, AutopilotGains, ClimbProfile, DoubletTrain,
                                  state_inputs)
 
-FT = 0.3048
+from lpv_design.units import FT
 
 #: parameter -> (default, description, range); the profile, gains and doublets
 PARAMETERS = {

@@ -232,7 +232,7 @@ class PlantSim:
 
     # ------------------------------------------------------------------ f16
     def _init_f16(self):
-        from sim_nodes.models.atmosphere import FT
+        from lpv_design.units import FT
         from sim_nodes.models.f16 import F16Model
         from sim_nodes.models.f16_trim import trim_level
 
@@ -322,7 +322,8 @@ class PlantSim:
             vt, h = s[0] * self._FT, s[4] * self._FT
             mach, _ = self.model.air_data(vt, h)
             return mach, h, vt, s[1], s[2], s[3]
-        from sim_nodes.models.atmosphere import FT, speed_of_sound_book_fps
+        from lpv_design.units import FT
+        from sim_nodes.models.atmosphere import speed_of_sound_book_fps
 
         vt = self._mach * speed_of_sound_book_fps(self._alt / FT) * FT
         return self._mach, self._alt, vt, float(self._x[0]), self._theta, float(self._x[1])

@@ -14,7 +14,7 @@ SCANNED = ["lpv_design", "lpv_ros", "sim_nodes", "bench", "tests", "docs", "para
            "README.md", "Makefile", "pyproject.toml"]
 SUFFIXES = {".py", ".md", ".yaml", ".yml", ".toml", ".txt", ".xml", ""}
 PATTERN = re.compile("|".join([r"\b" + "SP" "EC" + r"\b", "DES" "IGN" + r"\.md",
-                               r"\.\./" + "shared", "/work/" + "shared", "seeds" + "/"]))
+                               r"\.\./" + "shared", "/wo" "rk/", r"\bnotes/", "seeds" + "/"]))
 
 #: Files owned by the CLI work of issues 17/19 that still carry such citations (help text,
 #: written meta, the generated CLI reference). Remove an entry when its file is cleaned.

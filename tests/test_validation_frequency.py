@@ -243,7 +243,7 @@ def test_full_block_exact_where_the_multiplier_optimum_is_extreme():
                     best = np.full(nf, -np.inf)
                     for r in np.linspace(-25, 25, 501):
                         t = 1 / (1 + np.exp(-r))
-                        best = np.maximum(best, F._pencil_level(t * Xi + (1 - t) * W,
+                        best = np.maximum(best, F.pencil_level(t * Xi + (1 - t) * W,
                                                                 t * H + (1 - t) * E)[0])
                     old_worst = min(old_worst, float(np.min(np.sqrt(np.maximum(best, 0))
                                                             / closed)))

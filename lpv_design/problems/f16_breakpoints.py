@@ -28,7 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
-FT = 0.3048
+from lpv_design.units import FT
 #: half width of the altitude step across a crossing, ft (the continuous part of the
 #: eigenvalues moves ~1e-5 1/s per ft, the jump ~0.1-1 1/s)
 STRADDLE_FT = 2.0

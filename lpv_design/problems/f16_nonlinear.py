@@ -37,7 +37,7 @@ from lpv_design.lft import LFTSystem
 from lpv_design.modeling.polynomial import evaluate_polynomial, lft_from_polynomial, naive_order
 from lpv_design.problems import f16_pitch as P
 
-FT = 0.3048
+from lpv_design.units import FT
 GRID_MACH = (0.35, 0.45, 0.55, 0.65, 0.75, 0.85)
 GRID_ALT_FT = (1000.0, 5000.0, 15000.0, 25000.0)
 COEFFICIENTS = ("Z_alpha", "M_alpha", "M_q", "Z_de", "M_de", "Z_q")

@@ -18,7 +18,7 @@ import numpy as np
 from lpv_design.lft import Block, LFTSystem, Signal
 from lpv_design.modeling.polynomial import lft_from_polynomial, normalise_polynomial
 
-FT = 0.3048  # m per ft
+from lpv_design.units import FT
 MACH_CENTER, MACH_HALF_RANGE = 0.6, 0.2
 ALT_CENTER_FT, ALT_HALF_RANGE_FT = 15000.0, 10000.0
 #: Design envelope (docs/method.md §4)

@@ -385,7 +385,7 @@ def design_bank(model, weights, out_dir, n_mach=2, n_alt=2, overlap=0.1, iterati
     from lpv_design.io import write_lft
     from lpv_design.synthesis.bank_tuning import (assigned_points, hq_score, rating_grid,
                                                   scaled_weights)
-    from lpv_design.synthesis.closed_loop_hq import FT
+    from lpv_design.units import FT
     from lpv_design.synthesis.dkd_io import controller_trim
 
     say = progress or (lambda m: None)
@@ -492,7 +492,8 @@ def bank_grid_analysis(bank, model, weights, machs, alts_ft, t_end=10.0, dt=0.00
         (empty without ``mu``).
     """
     from lpv_design.problems.f16_design import design_plant
-    from lpv_design.synthesis.closed_loop_hq import FT, hq_grid
+    from lpv_design.synthesis.closed_loop_hq import hq_grid
+    from lpv_design.units import FT
     from lpv_design.synthesis.dkd import default_omegas, mu_on_grid
     from lpv_design.synthesis.dkd_io import match_envelope
 

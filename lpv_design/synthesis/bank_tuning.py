@@ -133,7 +133,7 @@ def assigned_points(boxes, machs, alts_ft):
         :func:`closed_loop_hq.hq_grid` (altitude outer). Patches used nowhere map to ``[]``.
     """
     from lpv_design.bank import ControllerBank, Patch
-    from lpv_design.synthesis.closed_loop_hq import FT
+    from lpv_design.units import FT
 
     patches = tuple(Patch(name=n, path="<design>", lft=None,
                           box={k: (float(v[0]), float(v[1])) for k, v in b.items()})

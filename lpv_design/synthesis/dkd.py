@@ -27,7 +27,6 @@ the frozen μ at every grid point (μ ≤ σ̄(D T D^-1) ≤ γ), which is check
 
 from __future__ import annotations
 
-import sys
 import time
 from dataclasses import dataclass, field
 from typing import Any, Callable, Mapping
@@ -36,52 +35,17 @@ import numpy as np
 
 from lpv_design.errors import LPVError, SynthesisError
 from lpv_design.lft import LFTSystem, append, from_statespace, series
+from lpv_design.progress import progress_bar
 from lpv_design.synthesis.plant import (GeneralizedPlant, closed_loop, controller_lft,
                                         open_uncertainty)
 
 __all__ = ["DKDIteration", "DKDResult", "GridMu", "dkd", "scale_plant", "mu_on_grid",
-           "theta_grid", "ProgressBar", "default_omegas", "performance_block"]
+           "theta_grid", "default_omegas", "performance_block"]
 
 
 def default_omegas(n=73, lo=-2.0, hi=4.0):
     """Log-spaced frequency grid, rad/s (``10**lo`` .. ``10**hi``, ``n`` points)."""
     return np.logspace(lo, hi, int(n))
-
-
-# --------------------------------------------------------------------------- progress
-class ProgressBar:
-    """A one-line text progress bar on stderr (or any stream).
-
-    Parameters
-    ----------
-    total : int
-        Number of steps.
-    label : str
-    stream : file-like, optional
-        Default ``sys.stderr``; never stdout (the CLI's JSON goes there).
-    width : int
-    """
-
-    def __init__(self, total, label="dkd", stream=None, width=24):
-        self.total = max(int(total), 1)
-        self.label = label
-        self.stream = stream if stream is not None else sys.stderr
-        self.width = width
-        self.t0 = time.perf_counter()
-
-    def update(self, done, message=""):
-        """Redraw the bar at ``done`` steps with a status message."""
-        frac = min(max(done / self.total, 0.0), 1.0)
-        k = int(round(frac * self.width))
-        el = time.perf_counter() - self.t0
-        self.stream.write(f"\r[{'#' * k}{'-' * (self.width - k)}] {self.label} {done}/{self.total} "
-                          f"{el:6.1f}s {message[:70]:<70}")
-        self.stream.flush()
-
-    def close(self, message="done"):
-        self.update(self.total, message)
-        self.stream.write("\n")
-        self.stream.flush()
 
 
 # --------------------------------------------------------------------------- scaled plant
@@ -583,12 +547,13 @@ def dkd(plant: GeneralizedPlant, iterations=4, omegas=None, n_grid=3, fit_order=
         raise SynthesisError("dkd: the plant has no uncertainty blocks (nothing to D-scale); "
                              "use the plain LPV synthesis")
     w = default_omegas() if omegas is None else np.asarray(omegas, float).reshape(-1)
-    bar = ProgressBar(iterations * 3) if progress is True else None
+    bar = progress_bar(iterations * 3, "dkd") if progress is True else None
     say = progress if callable(progress) else (lambda m: None)
 
     def step(k, msg):
         if bar is not None:
-            bar.update(k, msg)
+            bar.update(k - bar.n)
+            bar.set_postfix_str(msg[:70])
         say(msg)
 
     history = []
@@ -652,7 +617,9 @@ def dkd(plant: GeneralizedPlant, iterations=4, omegas=None, n_grid=3, fit_order=
         _finish(it_rec, t0, t2)
     best = int(np.argmin([h.mu_upper for h in history])) + 1
     if bar is not None:
-        bar.close(f"best mu {history[best - 1].mu_upper:.4g} (iteration {best})")
+        bar.update(bar.total - bar.n)
+        bar.set_postfix_str(f"best mu {history[best - 1].mu_upper:.4g} (iteration {best})")
+        bar.close()
     note = (f"frozen scheduling grid of {n_grid} points per parameter over the normalised "
             f"envelope [-1, 1] (max taken over {len(history[0].mu.points)} points), "
             f"{w.size} frequencies {w[0]:.3g}..{w[-1]:.3g} rad/s")
@@ -674,8 +641,8 @@ def _synthesise(plant, fits, refits, delta, synth_kwargs, it):
                 res = lpv_hinf(pd, delta=dl, **(synth_kwargs or {}))
                 return res, scaled, cand, retries
             except (SynthesisError, ValueError) as exc:
-                # ValueError: lpv_hinf's violation check on a solve without a solution (reported
-                # to helper-4 in notes/requests.md); recorded like a solver failure
+                # ValueError: lpv_hinf's violation check on a solve without a solution;
+                # recorded like a solver failure
                 retries.append(f"{type(exc).__name__} at fit orders "
                                f"{ {k: f.order for k, f in cand.items()} }, delta {dl:g} "
                                f"({scaled.lft.nstates} plant states): {str(exc)[:300]}")

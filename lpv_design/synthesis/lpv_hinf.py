@@ -47,6 +47,7 @@ import numpy as np
 import scipy.linalg as sla
 
 from lpv_design.errors import InfeasibleError, SynthesisError
+from lpv_design.sdp import solve_clarabel
 
 __all__ = [
     "PlantData",
@@ -344,14 +345,7 @@ def _solve(prob, what, tol=None, **extra):
     verified numerically to within ``tol`` (half the strictness margin, so the
     strict LMIs still hold); otherwise it is returned unchanged (callers raise).
     """
-    import warnings
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            prob.solve(solver=cp.CLARABEL, **extra)
-    except cp.error.SolverError as exc:
-        raise SynthesisError(f"{what}: solver CLARABEL failed ({exc})") from exc
-    status = prob.status
+    status = solve_clarabel(prob, what, **extra)
     if status == "optimal_inaccurate" and tol is not None:
         if _worst_violation(prob) <= tol:
             return "optimal"

@@ -45,7 +45,6 @@ from __future__ import annotations
 
 import functools
 import time
-import warnings
 from dataclasses import dataclass, field
 from typing import Any, Iterable, Sequence
 
@@ -517,20 +516,15 @@ class _LMI:
         self.st = st
 
     def solve(self, Mp: np.ndarray, beta: float):
-        cp = self.cp
+        # here, not at the top: cvxpy costs 0.7 s to import and most mu calls need no SDP
+        from lpv_design.sdp import SOLVED, solve_clarabel
+
         self.Mr.value = Mp.real.copy()
         self.Mi.value = Mp.imag.copy()
         self.b2.value = beta * beta
-        try:
-            with warnings.catch_warnings():
-                # "optimal_inaccurate" is acceptable: every solution is re-certified by _cert_beta
-                warnings.simplefilter("ignore", UserWarning)
-                self.prob.solve(solver=cp.CLARABEL)
-        except cp.error.SolverError as exc:
-            raise SynthesisError(f"mu LMI: Clarabel failed at beta={beta:.6g}: {exc}") from exc
-        if self.prob.status not in ("optimal", "optimal_inaccurate"):
-            raise SynthesisError(f"mu LMI: unexpected status {self.prob.status!r} at beta={beta:.6g} "
-                                 f"(the min-t problem is always feasible)")
+        # "optimal_inaccurate" is acceptable: every solution is re-certified by _cert_beta;
+        # any other status is an error (the min-t problem is always feasible)
+        solve_clarabel(self.prob, f"mu LMI at beta={beta:.6g}", allowed=SOLVED)
         P_parts, G_parts = [], []
         for b, pv, gv in zip(self.st.blocks, self.pvars, self.gvars):
             if b.kind == "complex_full":

@@ -19,7 +19,6 @@ from __future__ import annotations
 
 import itertools
 import time
-import warnings
 from dataclasses import dataclass, field
 
 import cvxpy as cp
@@ -28,6 +27,7 @@ import scipy.linalg as sla
 
 from lpv_design.errors import SynthesisError
 from lpv_design.lft import LFTSystem
+from lpv_design.sdp import solve_clarabel
 from lpv_design.synthesis.lpv_hinf import balance_matrices, close_upper, theta_matrix
 from lpv_design.synthesis.plant import GeneralizedPlant, closed_loop, open_uncertainty
 from lpv_design.synthesis.riccati import hinf_norm
@@ -205,16 +205,6 @@ def _coordinates(A, B, C):
     return Ab, Bb, Cb, np.diag(t)
 
 
-def _solve_checked(prob, what):
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", UserWarning)
-        try:
-            prob.solve(solver=cp.CLARABEL)
-        except cp.error.SolverError as exc:
-            raise SynthesisError(f"{what}: solver CLARABEL failed ({exc})") from exc
-    return prob.status
-
-
 def _certificate(A, B, C, D, sizes, gamma, nd, ne):
     """Max-margin analysis LMI at fixed γ; returns (certified, margin, X, L) re-checked by numpy."""
     n = A.shape[0]
@@ -227,7 +217,7 @@ def _certificate(A, B, C, D, sizes, gamma, nd, ne):
     cons += [Li >> 0 for Li in Ls]
     prob = cp.Problem(cp.Maximize(mu), cons)
     try:
-        _solve_checked(prob, f"analysis LMI at gamma={gamma:.6g}")
+        solve_clarabel(prob, f"analysis LMI at gamma={gamma:.6g}")
     except SynthesisError:
         return False, float("nan"), None, None
     if prob.status not in ("optimal", "optimal_inaccurate") or mu.value is None:

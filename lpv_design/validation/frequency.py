@@ -49,7 +49,6 @@ from __future__ import annotations
 
 import math
 import time
-import warnings
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -60,6 +59,10 @@ from lpv_design.errors import DataError, LPVError, SynthesisError
 
 class ValidationSolverError(SynthesisError):
     """An SDP of the validation test failed (status named in the message)."""
+
+
+class _ClarabelStopped(ValidationSolverError):
+    """Clarabel stopped without a status (the certificate restarts once, then counts it)."""
 
 
 # ---------------------------------------------------------------------------
@@ -567,7 +570,7 @@ def _gram(L):
 # ---------------------------------------------------------------------------
 # full block: exact, vectorised over frequencies
 # ---------------------------------------------------------------------------
-def _pencil_level(A, B, rtol=1e-12):
+def pencil_level(A, B, rtol=1e-12):
     """sup{g >= 0 : A - g B > 0} for stacks of Hermitian A, B (B >= 0).
 
     Returns ``(level, x)``: ``x`` spans the direction where ``A - level B``
@@ -793,7 +796,7 @@ def gamma_full_block(forms, iters=80):
 
     def level(r, idx):
         s = expit(r)[:, None, None]
-        return _pencil_level(s * Xi[idx] + (1 - s) * W[idx], s * H[idx] + (1 - s) * E[idx])
+        return pencil_level(s * Xi[idx] + (1 - s) * W[idx], s * H[idx] + (1 - s) * E[idx])
 
     def search(lo, hi, idx):
         phi = (math.sqrt(5) - 1) / 2
@@ -1053,6 +1056,9 @@ class _CertificateSDP:
         ``passes`` times) until the margin is clearly signed. A positive
         margin at any pass is a valid certificate.
         """
+        # here, not at the top: cvxpy (0.7 s to import) loads only when an SDP is built
+        from lpv_design.sdp import SOLVED, solve_clarabel
+
         cp = self.cp
         raw = [t["P0"][f] - g * t["P1"][f] for t in self.terms]
         w, d = self._scale.get(f, (None, None))
@@ -1069,12 +1075,11 @@ class _CertificateSDP:
                 self._build()
             for p, v in zip(self.params, mats):
                 p.value = v
+            what = f"certificate SDP at frequency index {f}, gamma^2={g:.6g}"
             try:
-                with warnings.catch_warnings():
-                    # "solution may be inaccurate": the status is checked and counted below
-                    warnings.filterwarnings("ignore", message="Solution may be inaccurate")
-                    self.prob.solve(solver=cp.CLARABEL)
-            except cp.error.SolverError:
+                # an "optimal_inaccurate" status is counted below
+                st = solve_clarabel(self.prob, what, error=_ClarabelStopped)
+            except _ClarabelStopped:
                 # CLARABEL stops with "insufficient progress" on nearly degenerate
                 # instances (close to the level): restart once from the norm
                 # scaling; a second failure counts as "no certificate", which
@@ -1088,10 +1093,8 @@ class _CertificateSDP:
                 d = None
                 continue
             self.n_solves += 1
-            st = self.prob.status
-            if st not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-                raise ValidationSolverError(f"certificate SDP at frequency index {f}, "
-                                            f"gamma^2={g:.6g}: status {st}")
+            if st not in SOLVED:
+                raise ValidationSolverError(f"{what}: solver CLARABEL returned status {st!r}")
             self.n_inaccurate += st == cp.OPTIMAL_INACCURATE
             t = float(self.t.value)
             best = max(best, t)
@@ -1617,5 +1620,5 @@ def validate(model, data, wdelta=1.0, wnoise=None, structure="full", tol=1e-3,
 __all__ = ["BlockSpec", "FrozenModel", "FrequencyData", "FrequencyValidation", "GammaResult",
            "ValidationSolverError", "build_forms", "excited_bins", "frequency_data",
            "frozen_model", "full_block", "gamma_full_block", "gamma_real_scalar", "gamma_sdp",
-           "multisine", "noise_coverage", "noise_sigma", "real_scalar_closed_form",
+           "multisine", "noise_coverage", "noise_sigma", "pencil_level", "real_scalar_closed_form",
            "resolve_structure", "structured_witness", "validate", "LPVError"]

@@ -54,7 +54,7 @@ import scipy.linalg
 
 from lpv_design.discretize import zoh
 from lpv_design.errors import DataError
-from lpv_design.validation.frequency import ValidationSolverError, _pencil_level
+from lpv_design.validation.frequency import ValidationSolverError, pencil_level
 
 
 @dataclass(frozen=True)
@@ -267,7 +267,7 @@ def gamma_noncausal(prob, iters=60):
 
     def level(r):
         s = 1.0 / (1.0 + math.exp(-r))
-        g, x = _pencil_level((s * Xi + (1 - s) * W)[None], (s * H + (1 - s) * E)[None])
+        g, x = pencil_level((s * Xi + (1 - s) * W)[None], (s * H + (1 - s) * E)[None])
         return g[0], x[0]
 
     phi = (math.sqrt(5) - 1) / 2
@@ -435,7 +435,10 @@ def validate_time_domain(prob, n_points=10, tol=1e-3, causal=True):
 
 def certificate_at_sdp(prob, g, points):
     """Same LMI as :func:`certificate_at` solved with CVXPY + CLARABEL (small horizons only)."""
+    # here, not at the top: cvxpy costs 0.7 s to import and only this cross-check uses it
     import cvxpy as cp
+
+    from lpv_design.sdp import SOLVED, solve_clarabel
 
     Xi, H, W, E, _ = _forms(prob, points)
     P = [Xi[k] - g * H[k] for k in range(len(Xi))] + [W - g * E]
@@ -446,7 +449,6 @@ def certificate_at_sdp(prob, g, points):
     t = cp.Variable()
     S = sum(mu[a] * P[a] for a in range(len(P))) - t * np.eye(prob.N)
     pr = cp.Problem(cp.Maximize(t), [0.5 * (S + S.T) >> 0, mu >= 0, cp.sum(mu) == 1])
-    pr.solve(solver=cp.CLARABEL)
-    if pr.status not in (cp.OPTIMAL, cp.OPTIMAL_INACCURATE):
-        raise ValidationSolverError(f"time-domain LMI at g={g:.6g}: status {pr.status}")
+    solve_clarabel(pr, f"time-domain LMI at g={g:.6g}", error=ValidationSolverError,
+                   allowed=SOLVED)
     return float(t.value), np.asarray(mu.value)

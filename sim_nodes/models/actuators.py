@@ -29,7 +29,7 @@ from collections import deque
 import control
 import numpy as np
 
-DEG = math.pi / 180.0
+from lpv_design.units import DEG
 
 
 class Saturation:

@@ -20,7 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 # ISA constants (US Standard Atmosphere 1976 / ICAO)
-G0 = 9.80665            # m/s^2
+from lpv_design.units import FT, G0
 R_AIR = 287.05287       # J/(kg K)
 GAMMA_AIR = 1.4
 T0 = 288.15             # K
@@ -31,7 +31,6 @@ T_TROPOPAUSE = T0 + LAPSE * H_TROPOPAUSE          # 216.65 K
 P_TROPOPAUSE = P0 * (T_TROPOPAUSE / T0) ** (-G0 / (LAPSE * R_AIR))
 H_MIN, H_MAX = -500.0, 20000.0
 
-FT = 0.3048             # m per ft (exact)
 
 
 class Atmosphere(NamedTuple):

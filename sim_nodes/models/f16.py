@@ -38,7 +38,8 @@ from importlib import resources
 
 import numpy as np
 
-from sim_nodes.models.atmosphere import FT, adc_book
+from lpv_design.units import FT
+from sim_nodes.models.atmosphere import adc_book
 
 RTOD = 57.29578          # the book's rad -> deg constant
 DATA_FILE = "f16_stevens_lewis.json"

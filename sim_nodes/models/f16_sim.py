@@ -15,7 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from sim_nodes.models.actuators import FirstOrderActuator
-from sim_nodes.models.atmosphere import FT
+from lpv_design.units import FT
 from sim_nodes.models.f16 import RTOD, STATE_NAMES
 
 

@@ -21,7 +21,8 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from lpv_design.errors import LPVError, TrimError
-from sim_nodes.models.atmosphere import FT, speed_of_sound_book_fps
+from lpv_design.units import FT
+from sim_nodes.models.atmosphere import speed_of_sound_book_fps
 from sim_nodes.models.f16 import (INPUT_NAMES, INPUT_UNITS, RTOD, STATE_NAMES, STATE_UNITS,
                                   F16Model, tgear)
 

@@ -67,10 +67,9 @@ from sim_nodes.models.atmosphere import isa
 # ---------------------------------------------------------------------------
 # constants
 # ---------------------------------------------------------------------------
-FT = 0.3048                      # m / ft
 SLUG = 14.59390293720636         # kg / slug
 LBF = 4.4482216152605            # N / lbf
-G0 = 9.80665                     # m/s^2, standard gravity (load-factor unit)
+from lpv_design.units import FT, G0  # G0: load-factor unit
 MU_EARTH = 3.986004418e14        # m^3/s^2
 R_EARTH = 6_371_000.0            # m, spherical Earth radius
 

@@ -23,7 +23,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from sim_nodes.models import hl20 as H
-from sim_nodes.models.actuators import DEG, SecondOrderActuator
+from lpv_design.units import DEG
+from sim_nodes.models.actuators import SecondOrderActuator
 from sim_nodes.models.sensors import ColouredNoiseSensor
 
 #: default sensor corners [rad/s] per output (assumed: no values in the seed)
