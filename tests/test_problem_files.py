@@ -237,3 +237,14 @@ def test_weights_vocabulary(tmp_path, capsys):
                str(tmp_path / "k.yaml")])
     err = capsys.readouterr().err
     assert rc == 2 and "validation weights file" in err and "lpv-design-weights/1" in err
+
+
+def test_renamed_problem_gives_the_f16_design_plant(renamed_problem):
+    """Design plant of another aircraft's names and units: the same weighted plant matrices
+    (so synth/dkd designs are the F-16's), its blocks named M and h [ft]."""
+    got = sources_from_problem(str(renamed_problem)).plant()
+    ref = sources_from_problem("f16-paper").plant()
+    for a, b in zip((got.lft.A, got.lft.B, got.lft.C, got.lft.D),
+                    (ref.lft.A, ref.lft.B, ref.lft.C, ref.lft.D)):
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
+    assert [(b.name, b.units) for b in got.scheduling_blocks] == [("M", "1"), ("h", "ft")]

@@ -149,12 +149,10 @@ def _run_f16(args, out, stages):
          "--envelope-fraction", frac, "--iterations", iterations, "--out", k_full,
          "--figures", out, *grid]))
     s["reduce"] = stages.run("controller reduction", lambda: _cli(
-        ["reduce", "--controller", k_full, "--order", args.order, "--out", k_red,
-         "--problem", "f16-paper", "--model", model_file, "--weights", weights,
-         "--envelope-fraction", frac, *grid]))
+        ["reduce", "--controller", k_full, "--order", args.order, "--out", k_red, *grid]))
+    # model, weights and envelope come from the controller files' design record
     s["analyze"] = stages.run("verification: frozen-grid HQ and mu", lambda: _cli(
-        ["analyze", "--controller", k_red, "--model", model_file, "--weights", weights,
-         "--envelope-fraction", frac, "--figures", out]))
+        ["analyze", "--controller", k_red, "--figures", out]))
     vmodel = write_validation_model(model_file, weights, out / "validation_model.yaml")
     s["flight"] = stages.run("flights over ROS 2 (plant, pilot, scheduler, validator)",
                              lambda: _fly(k_red, out, vmodel))
@@ -182,8 +180,7 @@ def _run_bank(patches, model_file, weights, out, stages, quick):
          "--overlap", "0.1", "--order", "7", "--hq-tune", *tuning, "--out", out]))
     bank_file = out / "bank.yaml"
     b["analyze"] = stages.run("bank verification: full-grid HQ and mu", lambda: _cli(
-        ["analyze", "--controller", bank_file, "--model", model_file, "--weights", weights,
-         "--figures", out]))
+        ["analyze", "--controller", bank_file, "--figures", out]))
     b["flights"] = stages.run("bank flights over ROS 2", lambda: [
         _fly(bank_file, out / f"flight_M{m:g}_h{h:.0f}m", None, mach=m, altitude_m=h)
         for m, h in BANK_FLIGHTS])

@@ -84,7 +84,11 @@ class DesignSources:
                             measured=self.problem.measured)
 
     def record(self):
-        """Provenance for a controller meta and a result JSON (paths with SHA-256 digests)."""
+        """Provenance for a controller meta and a result JSON (paths with SHA-256 digests).
+
+        Also ``scheduling``: per parameter its units and ROS topic, which
+        ``scheduler_node`` subscribes by default.
+        """
         out = dict(self.problem.record())
         out["model"] = self.model_source
         if not self.model_source.startswith("generator "):
@@ -94,6 +98,8 @@ class DesignSources:
         out["envelope_fraction"] = self.envelope_fraction
         if self.envelope_box is not None:
             out["envelope_box"] = {k: [float(v[0]), float(v[1])] for k, v in self.envelope_box.items()}
+        out["scheduling"] = {p.name: {"units": p.units, "topic": p.topic}
+                             for p in self.problem.scheduling}
         if self.replaced:
             out["replaced"] = dict(self.replaced)
         return out
