@@ -1,4 +1,4 @@
-"""Pitch-rate step-response handling-quality criteria (paper 1, Table 1; SPEC.md §4).
+"""Pitch-rate step-response handling-quality criteria (paper 1, Table 1; docs/method.md §4).
 
 Definitions (for a step command applied at ``t_step``; a negative step is
 handled by flipping the sign, so "above" means "beyond the steady state in the

@@ -16,19 +16,6 @@ SUFFIXES = {".py", ".md", ".yaml", ".yml", ".toml", ".txt", ".xml", ""}
 PATTERN = re.compile("|".join([r"\b" + "SP" "EC" + r"\b", "DES" "IGN" + r"\.md",
                                r"\.\./" + "shared", "/wo" "rk/", r"\bnotes/", "seeds" + "/"]))
 
-#: Files owned by the CLI work of issues 17/19 that still carry such citations (help text,
-#: written meta, the generated CLI reference). Remove an entry when its file is cleaned.
-PENDING = {
-    "lpv_design/commands/dkd.py",
-    "lpv_design/commands/model.py",
-    "lpv_design/commands/synth.py",
-    "lpv_design/commands/validate.py",
-    "lpv_design/synthesis/dkd_io.py",
-    "lpv_design/problems/f16_design.py",
-    "lpv_design/handling.py",
-    "docs/cli.md",
-}
-
 
 def _files():
     for name in SCANNED:
@@ -61,14 +48,8 @@ def test_pattern_catches_a_citation():
 
 def test_no_citation_outside_the_repository():
     hits = _hits()
-    new = {f: lines for f, lines in hits.items() if f not in PENDING}
-    assert not new, ("cite docs/method.md, docs/file_format.md or docs/architecture.md "
-                     f"instead: {new}")
-
-
-def test_pending_list_is_current():
-    cleaned = sorted(f for f in PENDING if f not in _hits())
-    assert not cleaned, f"no citation left in {cleaned}: remove them from PENDING"
+    assert not hits, ("cite docs/method.md, docs/file_format.md or docs/architecture.md "
+                      f"instead: {hits}")
 
 
 def test_cited_method_sections_exist():

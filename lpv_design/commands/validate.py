@@ -46,7 +46,7 @@ def add_data_arguments(parser):
     parser.add_argument("--model", required=True, help="lpv-lft/1 plant model with uncertainty blocks")
     parser.add_argument("--topics", nargs="*", default=[], metavar="ROLE=TOPIC",
                         help="topic per role (mach, altitude, pitch_rate, elevator_cmd); "
-                             "defaults per DESIGN.md")
+                             "defaults: the topics of docs/nodes.md")
     parser.add_argument("--input-role", default="elevator_cmd", help="data role of the model input")
     parser.add_argument("--output-role", default="pitch_rate", help="data role of the model output")
     parser.add_argument("--output", default=None, help="model output name (if it has several)")

@@ -1,4 +1,4 @@
-"""F-16 pitch-rate weighted design plant (SPEC.md §4, paper 1 §3.2 Fig. 3).
+"""F-16 pitch-rate weighted design plant (docs/method.md §4, paper 1 §3.2 Fig. 3).
 
 Model matching: the pilot's pitch-rate command ``r`` drives the reference
 model ``T_ref(s) = 16/(s² + 4s + 16)``; the performance output is
