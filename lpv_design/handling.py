@@ -53,7 +53,7 @@ from lpv_design.errors import DataError
 __all__ = ["StepMetrics", "Check", "Assessment", "step_metrics", "level_limits", "assess",
            "true_airspeed_fps", "handling_qualities"]
 
-FT = 0.3048  # m per ft
+from lpv_design.units import FT
 
 LIMITS = {
     # name: (kind, level-1 limit, level-2 limit) ; Δt limits are coefficients of 1/VT

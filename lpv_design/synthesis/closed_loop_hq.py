@@ -30,7 +30,7 @@ from lpv_design.errors import LPVError
 __all__ = ["frozen_closed_loop", "frozen_loop", "step_response", "GRID_MACH", "GRID_ALT_FT",
            "hq_grid", "hq_points", "condition_key", "FT"]
 
-FT = 0.3048
+from lpv_design.units import FT
 GRID_MACH = (0.4, 0.5, 0.6, 0.7, 0.8)
 GRID_ALT_FT = (5000.0, 10000.0, 15000.0, 20000.0, 25000.0)
 
