@@ -54,10 +54,10 @@ def bank_file(path=None):
 def _time_steps(rt, machs, alts, q):
     pc = time.perf_counter_ns
     out = np.empty(len(machs))
-    rt.prime(machs[0], alts[0])
+    rt.prime({"mach": machs[0], "altitude": alts[0]})
     for k in range(len(machs)):
         t0 = pc()
-        rt.step(machs[k], alts[k], 0.05, q[k])
+        rt.step({"mach": machs[k], "altitude": alts[k]}, 0.05, q[k])
         out[k] = pc() - t0
     return out / 1e3
 
@@ -92,11 +92,11 @@ def measure(path, n=2000):
     osc = mid + amp * np.sin(2 * np.pi * 0.5 * t)
     rt = BankRuntime(bank, 0.01)
     pc = time.perf_counter_ns
-    rt.prime(osc[0], alts[0])
+    rt.prime({"mach": osc[0], "altitude": alts[0]})
     sw_times, before = [], rt.switches
     for k in range(n):
         t0 = pc()
-        rt.step(osc[k], alts[k], 0.05, q[k])
+        rt.step({"mach": osc[k], "altitude": alts[k]}, 0.05, q[k])
         dt = (pc() - t0) / 1e3
         if rt.switches != before:
             sw_times.append(dt)

@@ -41,7 +41,7 @@ class _Alternative:
         self.exact, self.method, self.dt = exact, method, exact.dt
 
     def schedule(self, mach, altitude_m):
-        return self.exact.schedule(mach, altitude_m)
+        return self.exact.schedule({"mach": mach, "altitude": altitude_m})
 
     def discretised(self, theta):
         from lpv_ros.runtime import frozen_matrices

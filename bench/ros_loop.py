@@ -72,7 +72,7 @@ def runtime_step_cost(path, n=3000, discretisation="auto", limited=False):
 
     rt = ControllerRuntime(path, 0.01, discretisation=discretisation,
                            limits=Limits(1e-3 if limited else math.inf, math.inf))
-    rt.prime(0.5, 3000.0)
+    rt.prime({"mach": 0.5, "altitude": 3000.0})
     mach = np.linspace(0.5, 0.7, n)
     alt = np.linspace(3000.0, 6000.0, n)
     q = 0.01 * np.sin(np.arange(n) * 0.05)
@@ -80,7 +80,7 @@ def runtime_step_cost(path, n=3000, discretisation="auto", limited=False):
     pc = time.perf_counter_ns
     for k in range(n):
         t0 = pc()
-        rt.step(mach[k], alt[k], 0.05, q[k])
+        rt.step({"mach": mach[k], "altitude": alt[k]}, 0.05, q[k])
         out[k] = pc() - t0
     return out[100:], rt
 

@@ -1,11 +1,23 @@
-"""Unit constants shared by the whole project (SI is the rule; docs/file_format.md, "Units and signs").
+"""Unit constants shared by the whole project, and SI conversion of declared units.
 
-Feet appear only where a source states its formulas in feet (the paper's F-16 polynomials, the
-handling-quality limits in ft/s, the Stevens & Lewis tables); convert at that boundary with
-these constants, never with a local copy.
+SI is the rule (docs/file_format.md, "Units and signs"). Feet appear only where a source
+states its formulas in feet (the paper's F-16 polynomials, the handling-quality limits in
+ft/s, the Stevens & Lewis tables); convert at that boundary with these constants, never
+with a local copy.
+
+ROS topics carry SI values (m, m/s, Pa, rad, dimensionless Mach). A scheduling block of an
+``lpv-lft/1`` file declares the units of its parameter (``Block.units``); its ``center``
+and ``half_range`` are in those units. The runtime converts each SI value into the block's
+units with :func:`si_to_units_factor`: ``value_in_units = value_si * factor``. Known units
+(:data:`SI_PER_UNIT`: SI value of one unit): the SI units themselves (factor 1) and
+``ft``, ``kft``, ``ft/s``, ``psf`` (lbf/ft^2). Any other string is refused
+(:class:`UnitsError`, naming it and the known units): a value is never silently taken as
+SI.
 """
 
 import math
+
+from lpv_design.errors import LPVError
 
 #: metres per international foot (exact)
 FT = 0.3048
@@ -13,5 +25,64 @@ FT = 0.3048
 DEG = math.pi / 180.0
 #: standard gravity, m/s^2 (exact)
 G0 = 9.80665
+#: pascals per lbf/ft^2 (lbf = 4.4482216152605 N, exact)
+PSF = 4.4482216152605 / FT ** 2
 
-__all__ = ["FT", "DEG", "G0"]
+#: unit string -> (SI value of one unit, the SI unit)
+SI_PER_UNIT = {
+    "1": (1.0, "1"), "": (1.0, "1"), "-": (1.0, "1"),
+    "m": (1.0, "m"), "m/s": (1.0, "m/s"), "Pa": (1.0, "Pa"), "rad": (1.0, "rad"),
+    "rad/s": (1.0, "rad/s"),
+    "ft": (FT, "m"), "kft": (1000.0 * FT, "m"), "ft/s": (FT, "m/s"), "psf": (PSF, "Pa"),
+}
+
+__all__ = ["FT", "DEG", "G0", "PSF", "SI_PER_UNIT", "UnitsError", "si_unit",
+           "si_to_units_factor", "rate_units"]
+
+
+class UnitsError(LPVError, ValueError):
+    """A unit without a known conversion from SI."""
+
+
+def si_unit(units):
+    """The SI unit of the quantity measured in ``units`` (``"1"`` for dimensionless).
+
+    Raises
+    ------
+    UnitsError
+        Unknown ``units``.
+    """
+    return _lookup(units)[1]
+
+
+def si_to_units_factor(units):
+    """Factor ``f`` with ``value_in_units = f * value_si``.
+
+    Parameters
+    ----------
+    units : str
+        Declared units (e.g. ``"ft"``, ``"m"``, ``"1"``).
+
+    Returns
+    -------
+    float
+
+    Raises
+    ------
+    UnitsError
+        Unknown ``units`` (the message lists the known ones).
+    """
+    return 1.0 / _lookup(units)[0]
+
+
+def rate_units(units):
+    """Units of the time derivative of a quantity in ``units`` (``"1/s"``, ``"ft/s"``...)."""
+    return "1/s" if si_unit(units) == "1" else f"{units}/s"
+
+
+def _lookup(units):
+    try:
+        return SI_PER_UNIT[units]
+    except (KeyError, TypeError):
+        raise UnitsError(f"unknown units {units!r}: no conversion from SI; known units are "
+                         f"{sorted(u for u in SI_PER_UNIT if u)}") from None

@@ -1,9 +1,10 @@
 """ROS-free runtime of a controller *bank* (switched LPV over envelope patches).
 
 A bank file (``lpv-bank/1``, :mod:`lpv_design.bank`) lists patch controllers,
-each an ordinary ``lpv-lft/1`` controller certified on its own (Mach,
-altitude) box; the boxes overlap. :class:`BankRuntime` holds one
-:class:`~lpv_ros.runtime.ControllerRuntime` per patch, all built when the
+each an ordinary ``lpv-lft/1`` controller certified on its own box of the
+scheduling parameters (e.g. Mach x altitude); the boxes overlap.
+:class:`BankRuntime` holds one :class:`~lpv_ros.runtime.ControllerRuntime` per
+patch, all built when the
 bank is loaded (a switch allocates nothing but a state vector), and has the
 same ``step`` / ``hold_trim`` / ``prime`` / ``reset`` / ``schedule`` /
 ``align`` API, so ``scheduler_node`` runs either.
@@ -56,8 +57,7 @@ import numpy as np
 from lpv_design.bank import ControllerBank, is_bank_file, read_bank
 from lpv_design.errors import ModelFileError, WellPosednessError
 from lpv_design.io import LFTFile
-from lpv_ros.runtime import (SCHEDULE_VARIABLES, ControllerRuntime, frozen_matrices,
-                             load_controller)
+from lpv_ros.runtime import ControllerRuntime, block_point, frozen_matrices, load_controller
 
 __all__ = ["BankRuntime", "make_runtime", "continue_from", "continuation"]
 
@@ -94,10 +94,11 @@ class BankRuntime:
     switches : int
         Patch switches so far.
     last_switch : dict or None
-        ``{"from", "to", "mach", "altitude_m", "mismatch", "warm", "residual"}`` of
-        the latest switch: ``mismatch`` = target minus the new patch's output before
-        the alignment [rad], ``warm`` = horizon alignment of a warm standby state,
-        ``residual`` = after it (0 unless ``C = 0``).
+        ``{"from", "to", "point", "mismatch", "warm", "residual"}`` of the latest
+        switch: ``point`` = measured scheduling values in the blocks' units,
+        ``mismatch`` = target minus the new patch's output before the alignment
+        [rad], ``warm`` = horizon alignment of a warm standby state, ``residual`` =
+        after it (0 unless ``C = 0``).
     """
 
     def __init__(self, bank, dt, *, limits=None, theta_tolerance=0.0, antiwindup=True,
@@ -196,19 +197,17 @@ class BankRuntime:
         return sum(rt.recomputations for rt in self.runtimes)
 
     # ------------------------------------------------------------ selection
-    def point(self, mach, altitude_m):
-        """Block name -> measured (unclamped) physical value."""
-        flight = {"mach": float(mach), "altitude_m": float(altitude_m)}
-        out = {}
-        for name in self.bank.names:
-            v = flight[SCHEDULE_VARIABLES[name]]
-            if not math.isfinite(v):
-                raise ValueError(f"scheduling value {SCHEDULE_VARIABLES[name]}={v!r} "
-                                 f"is not finite")
-            out[name] = v
-        return out
+    @property
+    def scheduling_names(self):
+        """Block names (the same for every patch): the keys every ``sched`` needs."""
+        return self.runtimes[0].scheduling_names
 
-    def _switch(self, i, mach, altitude_m, pitch_rate_cmd, pitch_rate, target_total):
+    def point(self, sched):
+        """Block name -> measured (unclamped) value in the blocks' units, from SI ``sched``."""
+        ctrl = self.runtimes[0].ctrl
+        return block_point(ctrl.scheduling_names, ctrl.si_factors, sched)
+
+    def _switch(self, i, sched, pitch_rate_cmd, pitch_rate, target_total, pt):
         """Make patch ``i`` active; align it so its output at these inputs is ``target_total``."""
         new = self.runtimes[i]
         old_name = self.active_patch
@@ -218,26 +217,26 @@ class BankRuntime:
         new.last_elevator = self.current.last_elevator if self.active is not None else None
         residual = mismatch = 0.0
         if target_total is not None:
-            _, _, pt = new.schedule(mach, altitude_m)
-            mismatch = target_total - new.trim_at(pt) - new.output_at(
-                mach, altitude_m, pitch_rate_cmd, pitch_rate)
-            residual = new.align(mach, altitude_m, pitch_rate_cmd, pitch_rate,
-                                 target_total - new.trim_at(pt),
+            _, _, cpt = new.schedule(sched)
+            mismatch = target_total - new.trim_at(cpt) - new.output_at(
+                sched, pitch_rate_cmd, pitch_rate)
+            residual = new.align(sched, pitch_rate_cmd, pitch_rate,
+                                 target_total - new.trim_at(cpt),
                                  horizon=self.align_horizon if warm else 1)
         self.active = i
         self._tracking[i] = 0
         self.switches += 1
-        self.last_switch = {"from": old_name, "to": self.names[i], "mach": float(mach),
-                            "altitude_m": float(altitude_m), "mismatch": float(mismatch),
-                            "warm": bool(warm), "residual": float(residual)}
+        self.last_switch = {"from": old_name, "to": self.names[i], "point": dict(pt),
+                            "mismatch": float(mismatch), "warm": bool(warm),
+                            "residual": float(residual)}
 
-    def _select(self, mach, altitude_m, inputs=None, target="now"):
+    def _select(self, sched, inputs=None, target="now"):
         """Select (and switch to) the patch for this point; returns the point.
 
         ``target="now"``: align the new patch to what the old one would output at
         ``inputs`` now; ``"applied"``: to the last applied deflection.
         """
-        pt = self.point(mach, altitude_m)
+        pt = self.point(sched)
         i = self.bank.select(pt, self.active)
         if self.active is None:
             self.active = i
@@ -247,23 +246,23 @@ class BankRuntime:
             if old.last_elevator is None:
                 total = None
             elif target == "now":
-                total = continuation(old, mach, altitude_m, r, q)
+                total = continuation(old, sched, r, q)
             else:
                 total = old.last_elevator
-            self._switch(i, mach, altitude_m, float(r), float(q), total)
+            self._switch(i, sched, float(r), float(q), total, pt)
         return pt
 
     # ------------------------------------------------------------ runtime API
-    def schedule(self, mach, altitude_m):
+    def schedule(self, sched):
         """Select the patch (bumpless switch if needed), then its ``schedule``."""
-        self._select(mach, altitude_m, target="applied")
-        return self.current.schedule(mach, altitude_m)
+        self._select(sched, target="applied")
+        return self.current.schedule(sched)
 
     def trim_at(self, point):
         """Trim elevator of the active patch at clamped physical values, rad."""
         return self.current.trim_at(point)
 
-    def step(self, mach, altitude_m, pitch_rate_cmd, pitch_rate):
+    def step(self, sched, pitch_rate_cmd, pitch_rate):
         """One controller sample (patch selection, bumpless switch, step, standby warm-up).
 
         Returns
@@ -275,13 +274,13 @@ class BankRuntime:
         if not all(math.isfinite(v) for v in u):
             raise ValueError(f"controller inputs must be finite, got pitch_rate_cmd="
                              f"{pitch_rate_cmd!r}, pitch_rate={pitch_rate!r}")
-        pt = self._select(mach, altitude_m, inputs=u)
-        res = self.current.step(mach, altitude_m, *u)
+        pt = self._select(sched, inputs=u)
+        res = self.current.step(sched, *u)
         if len(self.runtimes) > 1:
-            self._standby(pt, mach, altitude_m, u, res.elevator)
+            self._standby(pt, sched, u, res.elevator)
         return res
 
-    def _standby(self, pt, mach, altitude_m, u, applied_total):
+    def _standby(self, pt, sched, u, applied_total):
         for s, rt in enumerate(self.runtimes):
             if s == self.active:
                 continue
@@ -291,31 +290,31 @@ class BankRuntime:
             if not self._tracking[s]:
                 rt.x = np.zeros(rt.ctrl.nstates)
                 rt.track_reset()
-                _, _, spt = rt.schedule(mach, altitude_m)
-                rt.align(mach, altitude_m, *u, applied_total - rt.trim_at(spt))
-            rt.track(mach, altitude_m, *u, applied_total)
+                _, _, spt = rt.schedule(sched)
+                rt.align(sched, *u, applied_total - rt.trim_at(spt))
+            rt.track(sched, *u, applied_total)
             self._tracking[s] += 1
 
-    def hold_trim(self, mach, altitude_m):
+    def hold_trim(self, sched):
         """Fail-safe sample of the selected patch: trim through the rate limit, state frozen."""
-        self._select(mach, altitude_m, target="applied")
+        self._select(sched, target="applied")
         self._tracking = [0] * len(self.runtimes)
-        return self.current.hold_trim(mach, altitude_m)
+        return self.current.hold_trim(sched)
 
-    def output_at(self, mach, altitude_m, pitch_rate_cmd, pitch_rate):
+    def output_at(self, sched, pitch_rate_cmd, pitch_rate):
         """Unlimited deviation of the selected patch now (selection may switch)."""
-        self._select(mach, altitude_m, target="applied")
-        return self.current.output_at(mach, altitude_m, pitch_rate_cmd, pitch_rate)
+        self._select(sched, target="applied")
+        return self.current.output_at(sched, pitch_rate_cmd, pitch_rate)
 
-    def align(self, mach, altitude_m, pitch_rate_cmd, pitch_rate, target_delta):
+    def align(self, sched, pitch_rate_cmd, pitch_rate, target_delta):
         """Bumpless transfer on the selected patch (see ControllerRuntime.align)."""
-        self._select(mach, altitude_m, target="applied")
-        return self.current.align(mach, altitude_m, pitch_rate_cmd, pitch_rate, target_delta)
+        self._select(sched, target="applied")
+        return self.current.align(sched, pitch_rate_cmd, pitch_rate, target_delta)
 
-    def prime(self, mach, altitude_m):
+    def prime(self, sched):
         """Select the patch and start from its trim at this condition."""
-        self._select(mach, altitude_m, target="applied")
-        return self.current.prime(mach, altitude_m)
+        self._select(sched, target="applied")
+        return self.current.prime(sched)
 
     def reset(self):
         """Zero every patch state, forget the last output and the active patch."""
@@ -324,13 +323,13 @@ class BankRuntime:
         self.active = None
         self._tracking = [0] * len(self.runtimes)
 
-    def reloaded(self, controller, mach, altitude_m, pitch_rate_cmd, pitch_rate):
+    def reloaded(self, controller, sched, pitch_rate_cmd, pitch_rate):
         """New runtime (controller or bank file) continuing this one bumplessly
         (:func:`continue_from`); ``self`` is untouched on error."""
         new = make_runtime(controller, self.dt, limits=self.limits,
                            theta_tolerance=self.theta_tolerance, antiwindup=self.antiwindup,
                            aw_r=self.aw_r, discretisation=self.requested_discretisation)
-        return continue_from(new, self, mach, altitude_m, pitch_rate_cmd, pitch_rate)
+        return continue_from(new, self, sched, pitch_rate_cmd, pitch_rate)
 
 
 #: how far (normalised units beyond |theta| = 1) the patch being left is evaluated
@@ -339,7 +338,7 @@ class BankRuntime:
 EXTRAPOLATION = 0.1
 
 
-def continuation(rt, mach, altitude_m, pitch_rate_cmd, pitch_rate):
+def continuation(rt, sched, pitch_rate_cmd, pitch_rate):
     """Total deflection [rad] ``rt`` would command now, before limits: its trim plus
     ``C(theta) x + D(theta) u`` at the *measured* point.
 
@@ -349,10 +348,9 @@ def continuation(rt, mach, altitude_m, pitch_rate_cmd, pitch_rate):
     well posed, else at the clamped theta. The trim schedule is evaluated at the
     measured point (it is held beyond its grid).
     """
-    flight = {"mach": float(mach), "altitude_m": float(altitude_m)}
     ctrl = rt.ctrl
     u = np.array([float(pitch_rate_cmd), float(pitch_rate)])
-    point = {b.name: flight[SCHEDULE_VARIABLES[b.name]] for b in ctrl.blocks}
+    point = block_point(ctrl.scheduling_names, ctrl.si_factors, sched)
     theta = tuple((point[b.name] - b.center) / b.half_range for b in ctrl.blocks)
     if max((abs(t) for t in theta), default=0.0) <= 1.0 + EXTRAPOLATION:
         try:
@@ -362,8 +360,8 @@ def continuation(rt, mach, altitude_m, pitch_rate_cmd, pitch_rate):
         else:
             trim = 0.0 if ctrl.trim is None else ctrl.trim(point)
             return trim + float(C[0] @ rt.x + D[0] @ u)
-    _, _, cpt = rt.schedule(mach, altitude_m)
-    return rt.trim_at(cpt) + rt.output_at(mach, altitude_m, pitch_rate_cmd, pitch_rate)
+    _, _, cpt = rt.schedule(sched)
+    return rt.trim_at(cpt) + rt.output_at(sched, pitch_rate_cmd, pitch_rate)
 
 
 def make_runtime(source, dt, **options):
@@ -378,7 +376,7 @@ def make_runtime(source, dt, **options):
     return ControllerRuntime(source, dt, **options)
 
 
-def continue_from(new, old, mach, altitude_m, pitch_rate_cmd, pitch_rate):
+def continue_from(new, old, sched, pitch_rate_cmd, pitch_rate):
     """Hot reload: make ``new`` (fresh runtime or bank) continue ``old`` bumplessly.
 
     The semantics of :meth:`ControllerRuntime.reloaded` for any pair: the rate
@@ -391,7 +389,7 @@ def continue_from(new, old, mach, altitude_m, pitch_rate_cmd, pitch_rate):
     last = old.last_elevator
     if isinstance(new, BankRuntime):
         new.active = None
-        pt = new.point(mach, altitude_m)
+        pt = new.point(sched)
         if isinstance(old, BankRuntime):
             new.switches = old.switches
             for i, name in enumerate(new.names):
@@ -412,8 +410,8 @@ def continue_from(new, old, mach, altitude_m, pitch_rate_cmd, pitch_rate):
         new.x = old.x.copy()
     new.last_elevator = last
     if last is not None:
-        _, _, point = new.schedule(mach, altitude_m)
-        new.align(mach, altitude_m, pitch_rate_cmd, pitch_rate, last - new.trim_at(point))
+        _, _, point = new.schedule(sched)
+        new.align(sched, pitch_rate_cmd, pitch_rate, last - new.trim_at(point))
     return new
 
 

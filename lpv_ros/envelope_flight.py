@@ -244,8 +244,8 @@ def run_envelope_flight(controller_file, out_dir, *, plan="full", duration_s=Non
         "rate_bounds": bounds,
         "rates": rate_summary(t, arr["mach"], arr["altitude"], bounds),
         "scheduler_rate_estimate": {k: sched_diag.get(k) for k in (
-            "mach_rate_per_s_max_abs", "altitude_rate_m_s_max_abs", "mach_rate_per_s_bound",
-            "altitude_rate_m_s_bound", "rate_exceeded_samples", "clamped_samples")},
+            "mach_rate_per_s_max_abs", "altitude_rate_per_s_max_abs", "mach_rate_per_s_bound",
+            "altitude_rate_per_s_bound", "rate_exceeded_samples", "clamped_samples")},
         "autopilot_diagnostics": ap_diag,
         "steps": steps,
         "levels": [s["level"] for s in steps],

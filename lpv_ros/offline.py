@@ -62,7 +62,7 @@ def simulate_closed_loop(runtime: ControllerRuntime, plant_config: PlantConfig, 
     if (profile is None) == (autopilot is None):
         raise ValueError("give exactly one of profile and autopilot")
     out = plant.output()
-    runtime.prime(out.mach, out.altitude_m)
+    runtime.prime(out.scheduling)
     rows = []
     for _ in range(int(n)):
         throttle = None
@@ -71,7 +71,7 @@ def simulate_closed_loop(runtime: ControllerRuntime, plant_config: PlantConfig, 
         else:
             cmd = autopilot.step(*state_inputs(out.state))
             r, throttle = cmd.pitch_rate_cmd, cmd.throttle
-        res = runtime.step(out.mach, out.altitude_m, r, out.pitch_rate)
+        res = runtime.step(out.scheduling, r, out.pitch_rate)
         out_next = plant.step(res.elevator, throttle)
         rows.append((out.t_ns / 1e9, out.pitch_rate, r, res.elevator, out.mach, out.altitude_m,
                      res.clamped, res.limited, res.theta, out_next.state[-1]))

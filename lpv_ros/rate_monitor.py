@@ -1,14 +1,16 @@
-"""Scheduling-rate monitor: filtered Ṁ and ḣ against the controller's certified rate bounds.
+"""Scheduling-rate monitor: filtered rates of the scheduling parameters against the
+controller's certified rate bounds.
 
 A rate-bounded LPV controller is certified only while the scheduling parameters
 change no faster than the bounds it was designed for (``meta.rate_bounds`` of
-the controller file, written by the rate-bounded synthesis:
-``{"mach": {"per_s": 0.1, "units": "1/s", ...}, "altitude": {"per_s": 250.0,
-"units": "m/s", ...}}``; ``per_s: null`` = arbitrarily fast, not checked).
-:class:`RateMonitor` estimates each parameter's rate from its measured samples
-and flags those beyond their bound. ``scheduler_node`` feeds it every valid
-Mach/altitude message and reports the rates on ``/diagnostics``
-(docs/nodes.md).
+the controller file, written by the rate-bounded synthesis, per scheduling
+block in the block's units per second, e.g. ``{"mach": {"per_s": 0.1,
+"units": "1/s", ...}, "altitude": {"per_s": 250.0, "units": "m/s", ...}}``;
+``per_s: null`` = arbitrarily fast, not checked). :class:`RateMonitor`
+estimates each parameter's rate from its measured samples (in the block's
+units) and flags those beyond their bound. ``scheduler_node`` feeds it every
+valid scheduling message and reports the rates on ``/diagnostics`` as
+``NAME_rate_per_s`` (docs/nodes.md).
 
 Estimator (per parameter): the first-order filtered derivative
 ``d/dt x`` through ``1/(tau s + 1)``, discretised exactly for an input that is
@@ -31,12 +33,20 @@ import math
 from dataclasses import dataclass, field
 
 from lpv_design.errors import ModelFileError
-
-#: parameter name -> (units of the rate, diagnostics key of the estimate)
-MONITORED = {"mach": ("1/s", "mach_rate_per_s"), "altitude": ("m/s", "altitude_rate_m_s")}
+from lpv_design.units import rate_units
 
 
-def parse_rate_bounds(meta_bounds, source="controller file"):
+def rate_key(name):
+    """Diagnostics key of the rate estimate of scheduling parameter ``name``."""
+    return f"{name}_rate_per_s"
+
+
+def block_units(blocks):
+    """``{name: units}`` of the scheduling blocks among ``blocks``."""
+    return {b.name: b.units for b in blocks if b.is_scheduling}
+
+
+def parse_rate_bounds(meta_bounds, units, source="controller file"):
     """``{name: bound}`` from a controller file's ``meta.rate_bounds`` (finite bounds only).
 
     Parameters
@@ -44,19 +54,22 @@ def parse_rate_bounds(meta_bounds, source="controller file"):
     meta_bounds : mapping or None
         ``meta.rate_bounds``: ``{name: {"per_s": float or None, "units": str, ...}}``.
         ``None`` (no bounds recorded) gives ``{}``.
+    units : mapping
+        ``{block name: block units}`` of the controller's scheduling blocks
+        (:func:`block_units`); entries for other names are ignored.
     source : str
         Named in error messages (the file).
 
     Returns
     -------
     dict
-        ``{name: bound}`` for the :data:`MONITORED` parameters with a finite bound.
+        ``{name: bound}`` (block units per second) for the blocks with a finite bound.
 
     Raises
     ------
     ModelFileError
         Not a mapping, an entry without ``per_s``, a ``per_s`` that is not a positive
-        number, or a unit other than the one the scheduler measures in (names the field
+        number, or a rate unit other than the block's units per second (names the field
         and the value).
     """
     if meta_bounds is None:
@@ -76,12 +89,14 @@ def parse_rate_bounds(meta_bounds, source="controller file"):
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not value > 0:
             raise ModelFileError(f"{source}: field '{fld}.per_s': expected a number > 0 or "
                                  f"null, got {value!r}")
-        if name not in MONITORED or math.isinf(value):
+        if name not in units or math.isinf(value):
             continue
-        units = entry.get("units", MONITORED[name][0])
-        if units != MONITORED[name][0]:
-            raise ModelFileError(f"{source}: field '{fld}.units': the scheduler measures "
-                                 f"{name} rates in {MONITORED[name][0]}, got {units!r}")
+        want = rate_units(units[name])
+        got = entry.get("units", want)
+        if got != want:
+            raise ModelFileError(f"{source}: field '{fld}.units': block {name!r} is in "
+                                 f"{units[name]!r}, so its rate is measured in {want}, got "
+                                 f"{got!r}")
         bounds[name] = float(value)
     return bounds
 
@@ -94,7 +109,8 @@ def runtime_rate_bounds(runtime):
     bank = getattr(runtime, "bank", None)
     if bank is None:
         lf = runtime.ctrl.lft_file
-        return parse_rate_bounds(lf.meta.get("rate_bounds"), lf.path or runtime.ctrl.path)
+        return parse_rate_bounds(lf.meta.get("rate_bounds"), block_units(runtime.ctrl.blocks),
+                                 lf.path or runtime.ctrl.path)
     return bank_rate_bounds(bank)
 
 
@@ -102,11 +118,13 @@ def bank_rate_bounds(bank):
     """Rate bounds of a :class:`lpv_design.bank.ControllerBank`: the bank file's
     ``meta.rate_bounds``; without one, the tightest bound per parameter over the patches
     that record one (``{}``: none)."""
+    units = block_units(bank.patches[0].lft.blocks)
     if "rate_bounds" in bank.meta:
-        return parse_rate_bounds(bank.meta["rate_bounds"], str(bank.source))
+        return parse_rate_bounds(bank.meta["rate_bounds"], units, str(bank.source))
     bounds = {}
     for p in bank.patches:
-        for name, v in parse_rate_bounds(p.meta.get("rate_bounds"), str(p.path)).items():
+        for name, v in parse_rate_bounds(p.meta.get("rate_bounds"), units,
+                                         str(p.path)).items():
             bounds[name] = min(v, bounds.get(name, math.inf))
     return bounds
 
@@ -118,7 +136,8 @@ def file_rate_bounds(path):
 
     if is_bank_file(path):
         return bank_rate_bounds(read_bank(path))
-    return parse_rate_bounds(read_lft(path).meta.get("rate_bounds"), str(path))
+    lf = read_lft(path)
+    return parse_rate_bounds(lf.meta.get("rate_bounds"), block_units(lf.lft.blocks), str(path))
 
 
 @dataclass
@@ -166,15 +185,19 @@ class RateMonitor:
         estimated but not checked.
     tau : float
         Filter time constant, s.
+    units : mapping
+        ``{name: units}`` of the monitored parameters (:func:`block_units`): one
+        filter each, samples in these units.
     """
 
-    def __init__(self, bounds, tau):
+    def __init__(self, bounds, tau, units):
         self.bounds = dict(bounds)
-        self.filters = {name: FilteredRate(tau) for name in MONITORED}
+        self.units = {name: rate_units(u) for name, u in units.items()}
+        self.filters = {name: FilteredRate(tau) for name in units}
         self.exceeded_samples = 0
 
     def update(self, name, t, x):
-        """Feed one sample of ``name`` (``"mach"`` or ``"altitude"``).
+        """Feed one sample of parameter ``name`` (in its block's units).
 
         Returns
         -------
@@ -186,16 +209,20 @@ class RateMonitor:
         if bound is None or abs(rate) <= bound:
             return None
         self.exceeded_samples += 1
-        return (f"{name} rate {rate:.4g} {MONITORED[name][0]} exceeds the controller's "
-                f"certified bound {bound:g} {MONITORED[name][0]}")
+        units = self.units[name]
+        return (f"{name} rate {rate:.4g} {units} exceeds the controller's certified bound "
+                f"{bound:g} {units}")
 
     def values(self):
-        """``(key, value)`` pairs for ``/diagnostics`` (estimates, maxima, bounds)."""
+        """``(key, value)`` pairs for ``/diagnostics``: per parameter ``NAME_rate_per_s``
+        (estimate), ``NAME_rate_per_s_max_abs``, ``NAME_rate_per_s_bound`` ("none"
+        without one), ``NAME_rate_units``; and ``rate_exceeded_samples``."""
         out = []
-        for name, (_, key) in MONITORED.items():
-            f = self.filters[name]
+        for name, f in self.filters.items():
+            key = rate_key(name)
             bound = self.bounds.get(name)
             out += [(key, repr(f.rate)), (f"{key}_max_abs", repr(f.max_abs)),
-                    (f"{key}_bound", "none" if bound is None else repr(bound))]
+                    (f"{key}_bound", "none" if bound is None else repr(bound)),
+                    (f"{name}_rate_units", self.units[name])]
         out.append(("rate_exceeded_samples", self.exceeded_samples))
         return out

@@ -1,14 +1,19 @@
 """ROS-free scheduled-controller runtime (the exact code ``scheduler_node`` runs).
 
 A controller file (``lpv-lft/1``, ``kind: controller``) holds an LTI ``K`` and
-scheduling blocks (``mach``, ``altitude``); the scheduled controller is
+scheduling blocks (any names, e.g. ``mach`` and ``altitude``, each with its
+``units``, ``center`` and ``half_range``); the scheduled controller is
 ``Fl(K, Theta(theta))`` -- in this code base's storage convention (block
 channels first) that is ``K.close({...})`` / :func:`frozen_matrices` below.
 
 Per sample ``k`` (period ``dt``) :meth:`ControllerRuntime.step` does:
 
 1. ``theta_i = clip((p_i - center_i) / half_range_i, -1, 1)`` from the
-   measured Mach and altitude [m]; ``clamped`` tells whether a clip was active.
+   measured scheduling values, a mapping block name -> SI value (``sched``,
+   e.g. ``{"mach": 0.6, "altitude": 4572.0}``), each converted into its
+   block's units first (``p_i = f_i sched[name_i]``, :mod:`lpv_design.units`:
+   e.g. m -> ft for a block in ``units: ft``; a block in units without a known
+   conversion is refused at load); ``clamped`` tells whether a clip was active.
 2. Discretised controller at ``theta``, by one of two paths
    (``discretisation``):
 
@@ -69,14 +74,12 @@ from lpv_design.errors import LPVError, ModelFileError, WellPosednessError
 from lpv_design.io import LFTFile, read_lft
 from lpv_design.discretize import zoh
 from lpv_design.lft import ILL_POSED_COND
-from lpv_design.units import DEG
+from lpv_design.units import DEG, UnitsError, si_to_units_factor
 from lpv_ros.fast_path import DiscreteLFT, check_fast_path
 
 #: physical input names of a pitch-rate controller file, and its output
 INPUT_NAMES = ("pitch_rate_cmd", "pitch_rate")
 OUTPUT_NAME = "elevator_cmd"
-#: scheduling block names understood by the runtime -> flight variable
-SCHEDULE_VARIABLES = {"mach": "mach", "altitude": "altitude_m"}
 #: values of ``ControllerRuntime(discretisation=...)``
 DISCRETISATIONS = ("auto", "exact")
 
@@ -139,18 +142,31 @@ class TrimSchedule:
     table: np.ndarray
 
     @classmethod
-    def from_file(cls, lf: LFTFile):
-        """The ``trim`` schedule of a controller file, or None when absent."""
+    def from_file(cls, lf: LFTFile, signal=OUTPUT_NAME):
+        """The ``trim`` schedule of ``signal`` in a file, or None when the file has none.
+
+        Parameters
+        ----------
+        lf : LFTFile
+        signal : str
+            Key of the table in ``trim.values`` (a controller's output
+            ``elevator_cmd``; a plant model's control input).
+
+        Raises
+        ------
+        ModelFileError
+            The file has a ``trim`` without a table for ``signal``.
+        """
         if lf.trim is None:
             return None
         values = lf.trim["values"]
-        if OUTPUT_NAME not in values:
-            raise ModelFileError(f"{lf.path}: field 'trim.values': has no {OUTPUT_NAME!r} "
+        if signal not in values:
+            raise ModelFileError(f"{lf.path}: field 'trim.values': has no {signal!r} "
                                  f"table (keys {sorted(values)}); the runtime needs the trim "
-                                 f"of the controller output")
+                                 f"of {signal!r}")
         axes = tuple(np.asarray(a, dtype=float) for a in lf.trim["grid"])
         return cls(tuple(lf.trim["parameters"]), axes,
-                   np.asarray(values[OUTPUT_NAME], dtype=float))
+                   np.asarray(values[signal], dtype=float))
 
     def __post_init__(self):
         # plain Python copies for the per-sample evaluation (no numpy call per sample)
@@ -192,9 +208,12 @@ class LoadedController:
     ----------
     path, name : str
     blocks : tuple of Block
-        Scheduling blocks (``mach`` and/or ``altitude``).
+        Scheduling blocks (any names and units).
     sizes : tuple of int
         Repetitions per block.
+    si_factors : tuple of float
+        Per block: ``value in the block's units = factor * SI value``
+        (:func:`lpv_design.units.si_to_units_factor`).
     A, Bb, Bu, Cb, Dbb, Dbu, Cy, Dyb, Dyu : ndarray
         Partition of ``M``: ``b`` = block channels, ``u`` = physical inputs
         reordered to :data:`INPUT_NAMES`, ``y`` = the elevator output.
@@ -218,11 +237,17 @@ class LoadedController:
     Dyu: np.ndarray
     dt: float | None
     trim: TrimSchedule | None
+    si_factors: tuple
     lft_file: LFTFile = field(repr=False)
 
     @property
     def nstates(self):
         return self.A.shape[0]
+
+    @property
+    def scheduling_names(self):
+        """Block names in file order: the keys of the ``sched`` mappings."""
+        return tuple(b.name for b in self.blocks)
 
     @property
     def envelope(self):
@@ -242,7 +267,8 @@ def load_controller(source) -> LoadedController:
     ModelFileError
         Bad file (from :func:`lpv_design.io.read_lft`), wrong kind, inputs
         other than ``pitch_rate_cmd``/``pitch_rate``, outputs other than
-        ``elevator_cmd``, uncertainty blocks, unknown scheduling blocks, a bad
+        ``elevator_cmd``, uncertainty blocks, a scheduling block in units
+        without a known conversion from SI (:mod:`lpv_design.units`), a bad
         trim schedule, or a controller that is not well posed at the envelope
         centre.
     """
@@ -264,9 +290,6 @@ def load_controller(source) -> LoadedController:
             raise ModelFileError(f"{where}: field 'blocks': block {b.name!r} is an uncertainty "
                                  f"block ({b.kind}); a controller may only have scheduling "
                                  f"blocks")
-        if b.name not in SCHEDULE_VARIABLES:
-            raise ModelFileError(f"{where}: field 'blocks': scheduling block {b.name!r} is not "
-                                 f"one of {sorted(SCHEDULE_VARIABLES)}")
     nb_in, nb_out = lft.n_block_in, lft.n_block_out
     perm = [lft.input_index(n) for n in INPUT_NAMES]
     B, C, D = lft.B, lft.C, lft.D
@@ -276,17 +299,63 @@ def load_controller(source) -> LoadedController:
     if lft.dt is not None and lft.dt <= 0:
         raise ModelFileError(f"{where}: field 'dt': must be > 0, got {lft.dt}")
     trim = TrimSchedule.from_file(lf)
+    factors = block_si_factors(lft.blocks, where)
     loaded = LoadedController(
         path=str(lf.path), name=lf.name, blocks=tuple(lft.blocks),
         sizes=tuple(b.size for b in lft.blocks), A=lft.A, Bb=B[:, :nb_in], Bu=Bu,
         Cb=C[:nb_out], Dbb=D[:nb_out, :nb_in], Dbu=Dbu, Cy=C[nb_out:], Dyb=D[nb_out:, :nb_in],
-        Dyu=Dyu, dt=lft.dt, trim=trim, lft_file=lf)
+        Dyu=Dyu, dt=lft.dt, trim=trim, si_factors=factors, lft_file=lf)
     try:
         frozen_matrices(loaded, tuple(0.0 for _ in loaded.blocks))
     except WellPosednessError as exc:
         raise ModelFileError(f"{where}: controller is not well posed at the envelope centre: "
                              f"{exc}") from None
     return loaded
+
+
+def block_si_factors(blocks, where):
+    """Per block, the factor from an SI value to the block's units.
+
+    Parameters
+    ----------
+    blocks : sequence of Block
+    where : str
+        The file, named in the error.
+
+    Raises
+    ------
+    ModelFileError
+        A block whose units have no known conversion (names the block and its units).
+    """
+    factors = []
+    for i, b in enumerate(blocks):
+        try:
+            factors.append(si_to_units_factor(b.units))
+        except UnitsError as exc:
+            raise ModelFileError(f"{where}: field 'blocks[{i}].units': scheduling block "
+                                 f"{b.name!r} has {exc}") from None
+    return tuple(factors)
+
+
+def block_point(names, factors, sched):
+    """``{name: value in the block's units}`` from a mapping name -> SI value.
+
+    Raises
+    ------
+    ValueError
+        A block without a value in ``sched`` or a value that is not finite (names it).
+    """
+    point = {}
+    for name, f in zip(names, factors):
+        try:
+            v = float(sched[name])
+        except KeyError:
+            raise ValueError(f"no value for scheduling block {name!r} (got "
+                             f"{sorted(sched)})") from None
+        if not math.isfinite(v):
+            raise ValueError(f"scheduling value {name}={v!r} is not finite")
+        point[name] = v * f
+    return point
 
 
 def frozen_matrices(ctrl: LoadedController, theta):
@@ -437,8 +506,8 @@ class ControllerRuntime:
         self._cache_M = None          # (N, s_state, s_out) at _cache_theta: _matrix
         self._kalman_P = None         # Riccati recursion of the output conditioning
         self.recomputations = 0
-        self._sched = tuple((SCHEDULE_VARIABLES[b.name] == "altitude_m", b.name, b.center,
-                             b.half_range) for b in self.ctrl.blocks)
+        self._names = self.ctrl.scheduling_names
+        self._sched = tuple((b.name, b.center, b.half_range) for b in self.ctrl.blocks)
         self._n = self.ctrl.nstates
         self._xu = np.zeros(self._n + 2)
         self._ones = np.ones(self._n + 1)
@@ -475,28 +544,36 @@ class ControllerRuntime:
                                         "failed: " + self.fast_check.describe())
 
     # ------------------------------------------------------------ scheduling
-    def schedule(self, mach, altitude_m):
+    @property
+    def scheduling_names(self):
+        """Block names: the keys every ``sched`` mapping needs."""
+        return self.ctrl.scheduling_names
+
+    def schedule(self, sched):
         """Normalised, clamped ``theta`` per block and whether a clamp was active.
 
         Parameters
         ----------
-        mach : float
-        altitude_m : float, m
+        sched : mapping block name -> float
+            Measured scheduling values in SI units (e.g. ``{"mach": 0.6,
+            "altitude": 4572.0}``, altitude in m), converted to each block's
+            units. Extra keys are ignored.
 
         Returns
         -------
         theta : tuple of float
         clamped : bool
-        point : dict block name -> clamped physical value
+        point : dict block name -> clamped value in the block's units
+
+        Raises
+        ------
+        ValueError
+            A block without a value, or a value that is not finite.
         """
-        mach, altitude_m = float(mach), float(altitude_m)
-        theta, point, clamped = [], {}, False
-        for is_alt, name, center, half_range in self._sched:
-            value = altitude_m if is_alt else mach
-            if not math.isfinite(value):
-                raise ValueError(f"scheduling value {'altitude_m' if is_alt else 'mach'}="
-                                 f"{value!r} is not finite")
-            t = (value - center) / half_range
+        point = block_point(self._names, self.ctrl.si_factors, sched)
+        theta, clamped = [], False
+        for name, center, half_range in self._sched:
+            t = (point[name] - center) / half_range
             if t > 1.0 or t < -1.0:
                 clamped = True
                 t = 1.0 if t > 1.0 else -1.0
@@ -560,13 +637,13 @@ class ControllerRuntime:
             out = min(max(out, self.last_elevator - step), self.last_elevator + step)
         return out
 
-    def step(self, mach, altitude_m, pitch_rate_cmd, pitch_rate):
+    def step(self, sched, pitch_rate_cmd, pitch_rate):
         """One controller sample.
 
         Parameters
         ----------
-        mach : float
-        altitude_m : float, m
+        sched : mapping block name -> float
+            Scheduling values, SI (:meth:`schedule`).
         pitch_rate_cmd, pitch_rate : float, rad/s
 
         Returns
@@ -577,7 +654,7 @@ class ControllerRuntime:
         if not (math.isfinite(r) and math.isfinite(q)):
             raise ValueError(f"controller inputs must be finite, got pitch_rate_cmd="
                              f"{pitch_rate_cmd!r}, pitch_rate={pitch_rate!r}")
-        theta, clamped, point = self.schedule(mach, altitude_m)
+        theta, clamped, point = self.schedule(sched)
         (N, s_state, s_out), recomputed = self._matrix(theta)
         n = self._n
         xu = self._xu
@@ -587,8 +664,12 @@ class ControllerRuntime:
         out = N.dot(xu)                    # [x+; delta] (unscaled) in one product
         delta_lin = out.item(n) * s_out
         trim = self.trim_at(point)
-        total = self._limit(trim + delta_lin)
-        delta = total - trim
+        unlimited = trim + delta_lin
+        total = self._limit(unlimited)
+        # limited = the limiter changed the command (not "total - trim != delta_lin", which
+        # rounding makes true on most samples and ran the anti-windup update for nothing)
+        limited = total != unlimited
+        delta = total - trim if limited else delta_lin
         if not math.isfinite(out.dot(self._ones)):
             # finite but absurd inputs (e.g. q = 1e308 rad/s) overflow the linear part:
             # reject the sample, keep the state (the node then holds trim and says so)
@@ -596,7 +677,6 @@ class ControllerRuntime:
                              f"{pitch_rate_cmd!r}, pitch_rate={pitch_rate!r}")
         x_next = out[:n]                   # a view of the fresh product: scaled in place
         x_next *= s_state
-        limited = delta != delta_lin
         if limited and self.antiwindup and n:
             x_next = x_next + self._conditioning_gain(N[:n, :n] * s_state, N[n:, :n] * s_out) \
                 * (delta - delta_lin)
@@ -608,16 +688,16 @@ class ControllerRuntime:
                           theta=theta, clamped=clamped, limited=limited,
                           recomputed=recomputed)
 
-    def hold_trim(self, mach, altitude_m):
+    def hold_trim(self, sched):
         """Fail-safe sample: command the trim (through the rate limit), freeze the state.
 
-        ``mach``/``altitude_m`` are the last valid values (clamped to the envelope).
+        ``sched`` holds the last valid scheduling values (SI; clamped to the envelope).
 
         Returns
         -------
         StepResult
         """
-        theta, clamped, point = self.schedule(mach, altitude_m)
+        theta, clamped, point = self.schedule(sched)
         trim = self.trim_at(point)
         total = self._limit(trim)
         self.last_elevator = total
@@ -626,13 +706,13 @@ class ControllerRuntime:
                           recomputed=False)
 
     # ------------------------------------------------------------ bumpless
-    def output_at(self, mach, altitude_m, pitch_rate_cmd, pitch_rate):
+    def output_at(self, sched, pitch_rate_cmd, pitch_rate):
         """Unlimited deviation ``C x + D u`` the controller would output now (no state change)."""
-        theta, _, _ = self.schedule(mach, altitude_m)
+        theta, _, _ = self.schedule(sched)
         (_, _, C, D), _ = self.discretised(theta)
         return float(C[0] @ self.x + D[0] @ np.array([pitch_rate_cmd, pitch_rate], float))
 
-    def align(self, mach, altitude_m, pitch_rate_cmd, pitch_rate, target_delta, horizon=1):
+    def align(self, sched, pitch_rate_cmd, pitch_rate, target_delta, horizon=1):
         """Bumpless transfer: state change ``dx`` so that ``C x + D u = target_delta``.
 
         ``horizon=1``: the minimum-norm ``dx`` (along ``C``). ``horizon=H > 1``:
@@ -645,7 +725,7 @@ class ControllerRuntime:
         Returns the remaining mismatch [rad] (0 unless ``C(theta) = 0``, a
         static controller, whose output cannot be steered).
         """
-        theta, _, _ = self.schedule(mach, altitude_m)
+        theta, _, _ = self.schedule(sched)
         (Phi, _, C, D), _ = self.discretised(theta)
         u = np.array([pitch_rate_cmd, pitch_rate], dtype=float)
         err = float(target_delta) - float(C[0] @ self.x + D[0] @ u)
@@ -667,7 +747,7 @@ class ControllerRuntime:
             err = float(target_delta) - float(C[0] @ self.x + D[0] @ u)
         return err
 
-    def track(self, mach, altitude_m, pitch_rate_cmd, pitch_rate, applied_total):
+    def track(self, sched, pitch_rate_cmd, pitch_rate, applied_total):
         """Shadow sample: advance the state conditioned on a deflection applied by another
         controller (bumpless-transfer warm-up of a standby controller).
 
@@ -687,7 +767,7 @@ class ControllerRuntime:
 
         Parameters
         ----------
-        mach, altitude_m, pitch_rate_cmd, pitch_rate : float
+        sched, pitch_rate_cmd, pitch_rate
             As for :meth:`step`.
         applied_total : float
             Total deflection applied this sample (by the active controller), rad.
@@ -698,7 +778,7 @@ class ControllerRuntime:
             Output mismatch ``delta_applied - (C x + D u)`` before the update, rad.
         """
         u = np.array([float(pitch_rate_cmd), float(pitch_rate)])
-        theta, _, point = self.schedule(mach, altitude_m)
+        theta, _, point = self.schedule(sched)
         (Phi, Gam, C, D), _ = self.discretised(theta)
         err = float(applied_total) - self.trim_at(point) - float(C[0] @ self.x + D[0] @ u)
         x_next = Phi @ self.x + Gam @ u
@@ -716,7 +796,7 @@ class ControllerRuntime:
         """Forget the conditioning covariance (next :meth:`track` restarts from the DARE)."""
         self._kalman_P = None
 
-    def reloaded(self, controller, mach, altitude_m, pitch_rate_cmd, pitch_rate):
+    def reloaded(self, controller, sched, pitch_rate_cmd, pitch_rate):
         """A new runtime for ``controller`` that continues this one bumplessly.
 
         Same ``dt``, limits and options; the new state is chosen (from the old
@@ -733,14 +813,13 @@ class ControllerRuntime:
             new.x = self.x.copy()
         new.last_elevator = self.last_elevator
         if self.last_elevator is not None:
-            _, _, point = new.schedule(mach, altitude_m)
-            new.align(mach, altitude_m, pitch_rate_cmd, pitch_rate,
-                      self.last_elevator - new.trim_at(point))
+            _, _, point = new.schedule(sched)
+            new.align(sched, pitch_rate_cmd, pitch_rate, self.last_elevator - new.trim_at(point))
         return new
 
-    def prime(self, mach, altitude_m):
+    def prime(self, sched):
         """Start from the trim deflection at this condition (rate limiter reference)."""
-        _, _, point = self.schedule(mach, altitude_m)
+        _, _, point = self.schedule(sched)
         self.last_elevator = self.trim_at(point)
         return self.last_elevator
 
@@ -756,5 +835,6 @@ def controller_summary(ctrl: LoadedController):
     """Plain dict describing a loaded controller (for diagnostics / JSON)."""
     return {"path": str(Path(ctrl.path)), "name": ctrl.name, "states": ctrl.nstates,
             "blocks": {b.name: b.size for b in ctrl.blocks},
+            "units": {b.name: b.units for b in ctrl.blocks},
             "time": "continuous" if ctrl.dt is None else f"discrete dt={ctrl.dt}",
             "trim": ctrl.trim is not None, "envelope": ctrl.envelope}

@@ -78,7 +78,7 @@ def sampled_step(model, actuator, runtime, mach, altitude_m, t_end=6.0, substeps
     LPVError
         The sampled-data loop is unstable (spectral radius named).
     """
-    theta, _, _ = runtime.schedule(mach, altitude_m)
+    theta, _, _ = runtime.schedule({"mach": mach, "altitude": altitude_m})
     (Phi, Gam, Ck, Dk), _ = runtime.discretised(theta)
     Ap, Bp, Cp = _plant(model, actuator, mach, altitude_m)
     dt = runtime.dt

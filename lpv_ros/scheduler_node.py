@@ -13,17 +13,23 @@ patch controllers; see docs/nodes.md):
   (``trigger: feedback``, a plant on another host) or once per complete set of
   fresh inputs (``trigger: inputs``, used in
   lockstep simulation);
-* subscribes ``/flight/mach``, ``/flight/altitude`` [m], ``/flight/pitch_rate``
-  [rad/s], ``/pilot/pitch_rate_cmd`` [rad/s] (std_msgs/Float64), publishes
-  ``/control/elevator_cmd`` [rad] = trim + controller output;
+* subscribes one topic per scheduling block of the controller file (SI
+  values, std_msgs/Float64; the topic of block ``NAME`` from the
+  ``scheduling_topics`` item ``NAME=TOPIC``, else the file's
+  ``meta.scheduling.NAME.topic``, else ``/flight/NAME``:
+  :mod:`lpv_ros.scheduling_topics`; converted into the block's units by the
+  runtime, a unit without a known conversion fails configure), plus
+  ``/flight/pitch_rate`` [rad/s] and ``/pilot/pitch_rate_cmd`` [rad/s];
+  publishes ``/control/elevator_cmd`` [rad] = trim + controller output;
 * fail-safes: stale input (any topic silent for ``stale_timeout_s``) -> hold
   trim + diagnostic ERROR, bumpless resume; NaN/inf sample -> rejected,
-  counted, WARN; Mach/altitude outside the envelope -> clamped, WARN;
+  counted, WARN; scheduling values outside the envelope -> clamped, WARN;
 * hot reload: set ``controller_file`` (validated in the set-parameters
   callback: a bad file is rejected with the ModelFileError text and the old
   controller keeps running) or call ``~/reload`` (std_srvs/Trigger) to
   re-read the file; the swap is atomic and bumpless (also between a
-  controller and a bank);
+  controller and a bank); a file with other scheduling blocks (names or
+  units) than the configured one is refused (cleanup and configure again);
 * QoS (``qos_*``, read-only): reliability and depth of the input subscriptions,
   DDS deadline and liveliness lease; a missed deadline or a lost publisher makes
   that input stale at once (docs/nodes.md "QoS across hosts");
@@ -31,7 +37,8 @@ patch controllers; see docs/nodes.md):
   behind every output (loop latency at the plant);
 * ``/diagnostics`` (diagnostic_msgs/DiagnosticArray) every
   ``diagnostics_period_s`` with state and counters (banks: ``active_patch``,
-  ``patch_switches``).
+  ``patch_switches``), per scheduling block ``NAME`` (value in the block's
+  units), ``NAME_units``, ``NAME_topic``, ``NAME_rate_per_s`` (filtered rate).
 """
 
 from __future__ import annotations
@@ -44,6 +51,7 @@ from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
 from rclpy.event_handler import SubscriptionEventCallbacks
 from rclpy.lifecycle import Node, TransitionCallbackReturn
+from rclpy.parameter import Parameter
 from std_msgs.msg import Float64, Header
 from std_srvs.srv import Trigger
 
@@ -51,11 +59,23 @@ from lpv_design.errors import LPVError, ModelFileError
 from lpv_ros.ros_common import (RELIABILITIES, check_choices, declare, declare_qos, kv,
                                 run_node)
 from lpv_ros.bank_runtime import BankRuntime, continue_from, make_runtime
-from lpv_ros.rate_monitor import MONITORED, RateMonitor, runtime_rate_bounds
+from lpv_ros.rate_monitor import RateMonitor, block_units, runtime_rate_bounds
 from lpv_ros.runtime import DISCRETISATIONS, Limits
+from lpv_ros.scheduling_topics import resolve_topics
 
-INPUT_KEYS = ("mach", "altitude", "pitch_rate", "pitch_rate_cmd")
+#: the controller's feedback and command inputs (the scheduling inputs come from its file)
+SIGNAL_KEYS = ("pitch_rate", "pitch_rate_cmd")
 TRIGGERS = ("timer", "inputs", "feedback")
+#: counters kept per input (``rejected_<input>`` ...)
+PER_INPUT_COUNTERS = ("rejected", "deadline_missed", "liveliness_lost")
+
+
+def runtime_meta(rt):
+    """``meta`` of a runtime's file (a bank: the bank's, else its first patch's)."""
+    bank = getattr(rt, "bank", None)
+    if bank is None:
+        return rt.ctrl.lft_file.meta
+    return bank.meta if "scheduling" in bank.meta else bank.patches[0].meta
 
 
 class SchedulerNode(Node):
@@ -100,14 +120,16 @@ class SchedulerNode(Node):
         P["diagnostics_period_s"] = declare(self, "diagnostics_period_s", 1.0, "period of "
                                             "/diagnostics, s", read_only=True,
                                             float_range=(0.01, 60.0))
-        for key, default in (("mach_topic", "/flight/mach"),
-                             ("altitude_topic", "/flight/altitude"),
-                             ("pitch_rate_topic", "/flight/pitch_rate"),
+        P["scheduling_topics"] = declare(
+            self, "scheduling_topics", Parameter.Type.STRING_ARRAY, "NAME=TOPIC per "
+            "scheduling block of the controller (SI values); a block not listed uses the "
+            "file's meta.scheduling.NAME.topic, else /flight/NAME", read_only=True) or []
+        for key, default in (("pitch_rate_topic", "/flight/pitch_rate"),
                              ("pitch_rate_cmd_topic", "/pilot/pitch_rate_cmd"),
                              ("elevator_cmd_topic", "/control/elevator_cmd")):
             P[key] = declare(self, key, default, f"topic name ({key[:-6]})", read_only=True)
         P["rate_filter_s"] = declare(self, "rate_filter_s", 1.0, "time constant of the "
-                                     "filtered Mach/altitude rate estimates checked against "
+                                     "filtered scheduling-rate estimates checked against "
                                      "the controller's meta.rate_bounds, s", read_only=True,
                                      float_range=(0.01, 100.0))
         P["input_stamp_topic"] = declare(self, "input_stamp_topic", "", "std_msgs/Header per "
@@ -125,21 +147,14 @@ class SchedulerNode(Node):
         self._subs = []
         self._pub = None
         self._timer = None
-        self._values = dict.fromkeys(INPUT_KEYS)       # last valid value
-        self._stamps = dict.fromkeys(INPUT_KEYS)       # node-clock ns of last valid value
-        self._source_ns = dict.fromkeys(INPUT_KEYS, 0)  # DDS source time of that value
-        self._dds_stale = {}                           # key -> DDS event (deadline/liveliness)
-        self._stamp_pub = None
-        self._fresh = dict.fromkeys(INPUT_KEYS, False)
         self.counters = {"samples": 0, "failsafe_samples": 0, "stale_events": 0,
                          "clamped_samples": 0, "limited_samples": 0, "reloads": 0,
-                         "reload_failures": 0, "runtime_errors": 0,
-                         **{f"rejected_{k}": 0 for k in INPUT_KEYS},
-                         **{f"deadline_missed_{k}": 0 for k in INPUT_KEYS},
-                         **{f"liveliness_lost_{k}": 0 for k in INPUT_KEYS}}
+                         "reload_failures": 0, "runtime_errors": 0}
+        self._set_inputs((), {}, {})
+        self._dds_stale = {}                           # key -> DDS event (deadline/liveliness)
+        self._stamp_pub = None
         self.failsafe = True          # no data yet
         self._first_sample = True
-        self.stale_inputs = list(INPUT_KEYS)
         self.last_result = None
         self._period_flags = set()    # WARN reasons since the last diagnostics message
         self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
@@ -174,6 +189,35 @@ class SchedulerNode(Node):
                 return response
 
         srv.callback = guarded
+
+    def _set_inputs(self, names, topics, units):
+        """Inputs of the configured controller: its scheduling blocks ``names`` (topics,
+        ``{name: (units, SI-to-units factor)}``) and :data:`SIGNAL_KEYS` (lock held)."""
+        self.sched_names = tuple(names)
+        self.input_keys = self.sched_names + SIGNAL_KEYS
+        self._topics = {**topics, **{k: self.p[f"{k}_topic"] for k in SIGNAL_KEYS}}
+        self._units = dict(units)
+        self._values = dict.fromkeys(self.input_keys)       # last valid value (SI)
+        self._stamps = dict.fromkeys(self.input_keys)       # node-clock ns of that value
+        self._source_ns = dict.fromkeys(self.input_keys, 0)  # DDS source time of that value
+        self._fresh = dict.fromkeys(self.input_keys, False)
+        for c in PER_INPUT_COUNTERS:
+            for k in self.input_keys:
+                self.counters.setdefault(f"{c}_{k}", 0)
+        self.stale_inputs = list(self.input_keys)
+
+    @staticmethod
+    def _scheduling_signature(rt):
+        """``((name, units), ...)`` of a runtime's scheduling blocks."""
+        return tuple(block_units(rt.ctrl.blocks).items())
+
+    def _check_same_scheduling(self, fresh):
+        """A reloaded controller must keep the configured scheduling inputs (subscribed)."""
+        old, new = self._scheduling_signature(self.runtime), self._scheduling_signature(fresh)
+        if old != new:
+            raise ValueError(f"controller scheduling blocks {list(new)} differ from the "
+                             f"configured {list(old)} (name, units): cleanup and configure to "
+                             f"change the scheduling inputs")
 
     # ------------------------------------------------------------ parameters
     def _limits(self, P=None):
@@ -217,10 +261,10 @@ class SchedulerNode(Node):
 
     def _swap(self, fresh, path):
         """Atomic, bumpless replacement of the runtime by ``fresh`` (caller holds the lock)."""
+        self._check_same_scheduling(fresh)
         old = self.runtime
         u = old.last_inputs
-        mach, alt = self._sched_values()
-        new = continue_from(fresh, old, mach, alt, float(u[0]), float(u[1]))
+        new = continue_from(fresh, old, self._sched_values(), float(u[0]), float(u[1]))
         self.rates.bounds = runtime_rate_bounds(new)
         self.runtime = new
         self.counters["reloads"] += 1
@@ -265,25 +309,46 @@ class SchedulerNode(Node):
 
     # ------------------------------------------------------------ lifecycle
     def on_configure(self, state):
+        P = self.p
+        log = self.get_logger()
         try:
-            rt = self._make_runtime(self.p["controller_file"])
-            rates = RateMonitor(runtime_rate_bounds(rt), self.p["rate_filter_s"])
+            rt = self._make_runtime(P["controller_file"])
+            units = block_units(rt.ctrl.blocks)
+            rates = RateMonitor(runtime_rate_bounds(rt), P["rate_filter_s"], units)
+            names = rt.scheduling_names
+            clash = sorted(set(names) & set(SIGNAL_KEYS))
+            if clash:
+                raise ModelFileError(f"{P['controller_file']}: field 'blocks': scheduling "
+                                     f"block name(s) {clash} clash with the controller "
+                                     f"inputs {list(SIGNAL_KEYS)}")
+            topics, origin, unused = resolve_topics(names, P["scheduling_topics"],
+                                                    runtime_meta(rt), P["controller_file"])
         except (ModelFileError, LPVError, ValueError) as exc:
             self.last_error = str(exc)
-            self.get_logger().error(f"configure failed: {exc}")
+            log.error(f"configure failed: {exc}")
             return TransitionCallbackReturn.FAILURE
+        for name in names:
+            if origin[name] == "default":
+                log.info(f"scheduling block {name!r}: not in scheduling_topics and no "
+                         f"meta.scheduling.{name}.topic in the file: subscribing "
+                         f"{topics[name]}")
+        if unused:
+            log.warn(f"scheduling_topics: {unused} are not scheduling blocks of the "
+                     f"controller {list(names)}: ignored")
+        ctrl = rt.ctrl
         with self._lock:
             self.runtime = rt
             self.rates = rates
             self.last_error = ""
-        P = self.p
+            self._set_inputs(names, topics, {b.name: (b.units, f) for b, f in
+                                             zip(ctrl.blocks, ctrl.si_factors)})
         self._pub = self.create_lifecycle_publisher(Float64, P["elevator_cmd_topic"],
                                                     self._pub_qos)
         if P["input_stamp_topic"]:
             self._stamp_pub = self.create_lifecycle_publisher(Header, P["input_stamp_topic"],
                                                               self._pub_qos)
-        for key in INPUT_KEYS:
-            topic = P[f"{key}_topic"]
+        for key in self.input_keys:
+            topic = self._topics[key]
             events = SubscriptionEventCallbacks(
                 deadline=lambda info, k=key: self._on_dds_event(k, "deadline", info),
                 liveliness=lambda info, k=key: self._on_dds_event(k, "liveliness", info),
@@ -296,18 +361,18 @@ class SchedulerNode(Node):
                 self._sub_qos, callback_group=MutuallyExclusiveCallbackGroup(),
                 event_callbacks=events))
         self.state_label = "inactive"
-        self.get_logger().info(f"configured: {self._describe(rt)}, blocks "
-                               f"{[b.name for b in rt.ctrl.blocks]} at {P['rate_hz']} Hz")
+        log.info(f"configured: {self._describe(rt)}, scheduling "
+                 f"{ {n: (u, self._topics[n]) for n, (u, _) in self._units.items()} } "
+                 f"(units, topic) at {P['rate_hz']} Hz")
         self._log_discretisation(rt)
         return TransitionCallbackReturn.SUCCESS
 
     def on_activate(self, state):
         with self._lock:
-            self._fresh = dict.fromkeys(INPUT_KEYS, False)
+            self._fresh = dict.fromkeys(self.input_keys, False)
             self.failsafe = True
             self._first_sample = True
-            mach, alt = self._sched_values()
-            self.runtime.prime(mach, alt)
+            self.runtime.prime(self._sched_values())
         self._timer = self.create_timer(1.0 / self.p["rate_hz"], self._on_timer)
         self.state_label = "active"
         self.get_logger().info("activated")
@@ -332,6 +397,7 @@ class SchedulerNode(Node):
         with self._lock:
             self.runtime = None
             self.rates = None
+            self._set_inputs((), {}, {})
         self.state_label = "unconfigured"
         return TransitionCallbackReturn.SUCCESS
 
@@ -349,7 +415,7 @@ class SchedulerNode(Node):
         A missed deadline or a lost publisher (``alive_count`` 0) makes that input
         stale at once (cleared by its next valid sample); counted per input.
         """
-        topic = self.p[f"{key}_topic"]
+        topic = self._topics[key]
         with self._lock:
             if kind == "incompatible":
                 self.last_error = (f"incompatible QoS offered on {topic} (policy "
@@ -384,8 +450,8 @@ class SchedulerNode(Node):
             self._source_ns[key] = info["source_timestamp"]
             self._dds_stale.pop(key, None)
             self._fresh[key] = True
-            if key in MONITORED and self.rates is not None:
-                self._check_rate(key, value)
+            if key in self._units and self.rates is not None:
+                self._check_rate(key, value * self._units[key][1])
             if self.state_label != "active":
                 return
             trig = self.p["trigger"]
@@ -395,7 +461,8 @@ class SchedulerNode(Node):
                 self._control_sample()
 
     def _check_rate(self, key, value):
-        """Update the filtered rate of ``key``; WARN beyond the certified bound (lock held)."""
+        """Update the filtered rate of ``key`` (``value`` in the block's units); WARN beyond
+        the certified bound (lock held)."""
         warning = self.rates.update(key, self._stamps[key] / 1e9, value)
         if warning:
             self._period_flags.add(f"{key} rate beyond the certified bound")
@@ -412,18 +479,17 @@ class SchedulerNode(Node):
                     self._control_sample()
 
     def _sched_values(self):
-        """Last valid (mach, altitude) or the controller's envelope centre."""
-        rt = self.runtime
-        centre = {b.name: b.center for b in rt.ctrl.blocks} if rt else {}
-        mach = self._values["mach"]
-        alt = self._values["altitude"]
-        return (centre.get("mach", 0.6) if mach is None else mach,
-                centre.get("altitude", 4572.0) if alt is None else alt)
+        """``{block: SI value}``: the last valid values, else the envelope centre."""
+        out = {}
+        for b in self.runtime.ctrl.blocks:
+            v = self._values[b.name]
+            out[b.name] = b.center / self._units[b.name][1] if v is None else v
+        return out
 
     def _stale_list(self):
         now = self.get_clock().now().nanoseconds
         limit = self.p["stale_timeout_s"] * 1e9
-        return [k for k in INPUT_KEYS
+        return [k for k in self.input_keys
                 if self._stamps[k] is None or now - self._stamps[k] > limit
                 or k in self._dds_stale]
 
@@ -434,7 +500,7 @@ class SchedulerNode(Node):
         if rt is None or self._pub is None:
             return
         stale = self._stale_list()
-        mach, alt = self._sched_values()
+        sched = self._sched_values()
         v = self._values
         if stale:
             if not self.failsafe or stale != self.stale_inputs:
@@ -443,7 +509,7 @@ class SchedulerNode(Node):
                                         f"{self.p['stale_timeout_s']} s): holding trim")
             self.failsafe = True
             self.stale_inputs = stale
-            res = rt.hold_trim(mach, alt)
+            res = rt.hold_trim(sched)
             self.counters["failsafe_samples"] += 1
         else:
             try:
@@ -452,7 +518,7 @@ class SchedulerNode(Node):
                     # state (exactly what the offline simulation does)
                     last = rt.last_elevator
                     rt.reset()
-                    rt.prime(mach, alt)
+                    rt.prime(sched)
                     if self.counters["failsafe_samples"]:
                         rt.last_elevator = last     # hold-trim was applied: rate-limit from it
                     self._first_sample = False
@@ -461,43 +527,48 @@ class SchedulerNode(Node):
                     self.stale_inputs = []
                 elif self.failsafe:
                     # bumpless resume: controller output continues from what is applied now
-                    _, _, point = rt.schedule(mach, alt)
-                    rt.align(mach, alt, v["pitch_rate_cmd"], v["pitch_rate"],
+                    _, _, point = rt.schedule(sched)
+                    rt.align(sched, v["pitch_rate_cmd"], v["pitch_rate"],
                              rt.last_elevator - rt.trim_at(point))
                     self.get_logger().info("inputs fresh again: control resumed (bumpless)")
                     self.failsafe = False
                     self.stale_inputs = []
                 switches = getattr(rt, "switches", 0)
-                res = rt.step(mach, alt, v["pitch_rate_cmd"], v["pitch_rate"])
+                res = rt.step(sched, v["pitch_rate_cmd"], v["pitch_rate"])
                 if getattr(rt, "switches", 0) != switches:
                     sw = rt.last_switch
                     self.get_logger().info(f"patch switch {sw['from']!r} -> {sw['to']!r} at "
-                                           f"Mach {mach:.4f} / altitude {alt:.1f} m")
+                                           f"{self._describe_point(sw['point'])}")
             except (LPVError, ValueError, ArithmeticError) as exc:
                 self.counters["runtime_errors"] += 1
                 self.last_error = str(exc)
                 self.get_logger().error(f"controller step failed: {exc}; holding trim",
                                         throttle_duration_sec=1.0)
                 self.failsafe = True
-                res = rt.hold_trim(mach, alt)
+                res = rt.hold_trim(sched)
                 self.counters["failsafe_samples"] += 1
             if res.clamped:
                 self.counters["clamped_samples"] += 1
                 self._period_flags.add("scheduling clamped to the envelope")
                 env = rt.envelope if isinstance(rt, BankRuntime) else rt.ctrl.envelope
-                self.get_logger().warn(f"Mach {mach:.4f} / altitude {alt:.1f} m outside the "
+                point = {n: sched[n] * f for n, (_, f) in self._units.items()}
+                self.get_logger().warn(f"{self._describe_point(point)} outside the "
                                        f"controller envelope {env}: clamped",
                                        throttle_duration_sec=1.0)
             if res.limited:
                 self.counters["limited_samples"] += 1
         self.counters["samples"] += 1
-        self._fresh = dict.fromkeys(INPUT_KEYS, False)
+        self._fresh = dict.fromkeys(self.input_keys, False)
         self.last_result = res
         self._pub.publish(Float64(data=float(res.elevator)))
         if self._stamp_pub is not None:
             h = Header(frame_id=self.get_name())
             h.stamp.sec, h.stamp.nanosec = divmod(self._source_ns["pitch_rate"], 1_000_000_000)
             self._stamp_pub.publish(h)
+
+    def _describe_point(self, point):
+        """``"mach 0.65 1, altitude 4572 m"``: values in the blocks' units."""
+        return ", ".join(f"{n} {point[n]:.6g} {u}" for n, (u, _) in self._units.items())
 
     # ------------------------------------------------------------ diagnostics
     def diagnostics_status(self):
@@ -541,6 +612,10 @@ class SchedulerNode(Node):
             if r is not None:
                 vals += [kv("elevator_cmd_rad", repr(r.elevator)), kv("trim_rad", repr(r.trim)),
                          kv("theta", list(r.theta)), kv("clamped", r.clamped)]
+            for name, (units, f) in self._units.items():
+                v = self._values[name]
+                vals += [kv(name, "none" if v is None else repr(v * f)),
+                         kv(f"{name}_units", units), kv(f"{name}_topic", self._topics[name])]
             if self.rates is not None:
                 vals += [kv(k, v) for k, v in self.rates.values()]
             if self.last_error:

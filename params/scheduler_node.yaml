@@ -15,9 +15,11 @@ scheduler_node:
     antiwindup: true
     autostart: true                 # configure + activate at start (no lifecycle manager)
     diagnostics_period_s: 1.0
-    rate_filter_s: 1.0              # s, filtered Mach/altitude rates checked against meta.rate_bounds
-    mach_topic: "/flight/mach"
-    altitude_topic: "/flight/altitude"
+    rate_filter_s: 1.0              # s, filtered scheduling rates checked against meta.rate_bounds
+    # NAME=TOPIC per scheduling block of the controller file (SI values on the topics; the
+    # node converts them into the block's units). A block not listed here subscribes the
+    # file's meta.scheduling.NAME.topic, else /flight/NAME.
+    scheduling_topics: ["mach=/flight/mach", "altitude=/flight/altitude"]
     pitch_rate_topic: "/flight/pitch_rate"
     pitch_rate_cmd_topic: "/pilot/pitch_rate_cmd"
     elevator_cmd_topic: "/control/elevator_cmd"

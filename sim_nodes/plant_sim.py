@@ -151,6 +151,7 @@ class PlantOutput:
     altitude_m: float
     pitch_rate: float        #: sensor output, rad/s
     state: tuple             #: values in :data:`STATE_LAYOUT` order
+    scheduling: dict         #: scheduling parameter name -> SI value (one topic each)
 
     @property
     def t(self):
@@ -337,7 +338,8 @@ class PlantSim:
         t_ns = self.k * self.config.dt_ns
         throttle = self.throttle if self.config.model == "f16" else math.nan
         state = (t_ns / 1e9, mach, h, vt, al, th, q, position, cmd, self._q_meas, throttle)
-        return PlantOutput(self.k, t_ns, float(mach), float(h), float(self._q_meas), state)
+        return PlantOutput(self.k, t_ns, float(mach), float(h), float(self._q_meas), state,
+                           {"mach": float(mach), "altitude": float(h)})
 
     def step(self, elevator_cmd, throttle=None) -> PlantOutput:
         """Advance one step; return the new output.

@@ -79,3 +79,45 @@ def square_csv(path, amplitude, period, t_end, t0=1.0):
         t += period
     path.write_text("\n".join(rows) + "\n")
     return edges
+
+
+def fc(mach, altitude_m):
+    """Scheduling values of the F-16 test controllers: ``{"mach": M, "altitude": h [m]}``."""
+    return {"mach": mach, "altitude": altitude_m}
+
+
+def rename_blocks(source, out_path, renames, meta=None):
+    """Copy an ``lpv-lft/1`` file with scheduling blocks renamed and re-expressed in other units.
+
+    ``renames`` maps an old block name to ``(new_name, new_units)``; ``center`` and
+    ``half_range`` (and the trim-schedule grid of that block) are converted through SI
+    (:mod:`lpv_design.units`), so the normalised theta -- hence every matrix -- is unchanged:
+    the same controller or model, told in other names and units.
+    """
+    from dataclasses import replace
+
+    from lpv_design.io import read_lft
+    from lpv_design.units import si_to_units_factor
+
+    lf = read_lft(source)
+    factor = {}                       # old name -> new-units value per old-units value
+    blocks = []
+    for b in lf.lft.blocks:
+        if b.name in renames:
+            name, units = renames[b.name]
+            f = si_to_units_factor(units) / si_to_units_factor(b.units)
+            factor[b.name] = f
+            b = replace(b, name=name, units=units, center=b.center * f,
+                        half_range=b.half_range * f)
+        blocks.append(b)
+    lft = lf.lft
+    new = LFTSystem(lft.A, lft.B, lft.C, lft.D, tuple(blocks), lft.inputs, lft.outputs,
+                    lft.states, lft.dt)
+    trim = None
+    if lf.trim is not None:
+        trim = dict(lf.trim)
+        trim["parameters"] = [renames.get(p, (p,))[0] for p in lf.trim["parameters"]]
+        trim["grid"] = [[v * factor.get(p, 1.0) for v in axis]
+                        for p, axis in zip(lf.trim["parameters"], lf.trim["grid"])]
+    return write_lft(out_path, new, kind=lf.kind, name=lf.name + "_renamed", trim=trim,
+                     meta={**lf.meta, **(meta or {})})

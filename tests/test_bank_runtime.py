@@ -14,7 +14,7 @@ import math
 import numpy as np
 import pytest
 
-from _ros_fixtures import pi_lft, random_lft, trim_table
+from _ros_fixtures import fc, pi_lft, random_lft, trim_table
 from lpv_design.bank import read_bank, write_bank
 from lpv_design.errors import ModelFileError
 from lpv_design.io import read_lft, write_lft
@@ -77,19 +77,19 @@ def rand_bank(tmp_path):
     lft = random_lft(3)
     full = write_lft(tmp_path / "full.yaml", lft, kind="controller", name="full",
                      trim=trim_table())
-    bank = write_patch_bank(tmp_path, [("low", lft, {"mach": LOW, "altitude": ALT}),
-                                       ("high", lft, {"mach": HIGH, "altitude": ALT})],
+    bank = write_patch_bank(tmp_path, [("low", lft, fc(LOW, ALT)),
+                                       ("high", lft, fc(HIGH, ALT))],
                             trim=trim_table())
     return lft, full, bank
 
 
 def test_on_box_is_exact_reparametrisation():
     lft = random_lft(3)
-    sub = on_box(lft, {"mach": HIGH, "altitude": (3000.0, 6000.0)})
+    sub = on_box(lft, fc(HIGH, (3000.0, 6000.0)))
     assert sub.blocks[0].center == pytest.approx(0.675) and sub.blocks[1].half_range == 1500.0
     for m, h in ((0.56, 3100.0), (0.7, 4500.0), (0.79, 5999.0)):
-        ref = lft.evaluate({"mach": m, "altitude": h})
-        new = sub.evaluate({"mach": m, "altitude": h})
+        ref = lft.evaluate(fc(m, h))
+        new = sub.evaluate(fc(m, h))
         for x, y in ((ref.A, new.A), (ref.B, new.B), (ref.C, new.C), (ref.D, new.D)):
             np.testing.assert_allclose(y, x, rtol=1e-10, atol=1e-10)
 
@@ -115,19 +115,19 @@ def test_bank_of_one_patch_equals_single_runtime(tmp_path):
     n = 400
     machs = _ramp(n, 0.3, 0.95)                    # leaves the box: clamped samples too
     r, q = _inputs(n)
-    single.prime(machs[0], 4000.0)
-    one.prime(machs[0], 4000.0)
+    single.prime(fc(machs[0], 4000.0))
+    one.prime(fc(machs[0], 4000.0))
     clamped = limited = 0
     for k in range(n):
-        a = single.step(machs[k], 4000.0 + 2.0 * k, r[k] * 4, q[k] * 4)
-        b = one.step(machs[k], 4000.0 + 2.0 * k, r[k] * 4, q[k] * 4)
+        a = single.step(fc(machs[k], 4000.0 + 2.0 * k), r[k] * 4, q[k] * 4)
+        b = one.step(fc(machs[k], 4000.0 + 2.0 * k), r[k] * 4, q[k] * 4)
         assert a == b, k                           # every field identical (not approx)
         np.testing.assert_array_equal(single.x, one.x)
         clamped += a.clamped
         limited += a.limited
     assert clamped > 50 and limited > 10 and one.switches == 0
-    h1 = single.hold_trim(0.9, 9000.0)
-    h2 = one.hold_trim(0.9, 9000.0)
+    h1 = single.hold_trim(fc(0.9, 9000.0))
+    h2 = one.hold_trim(fc(0.9, 9000.0))
     assert h1 == h2
 
 
@@ -141,9 +141,9 @@ def test_switch_exactly_when_leaving_the_active_box(rand_bank):
     machs = _ramp(n, 0.45, 0.75)
     r, q = _inputs(n)
     log = []
-    rt.prime(machs[0], 4000.0)
+    rt.prime(fc(machs[0], 4000.0))
     for k in range(n):
-        rt.step(machs[k], 4000.0, r[k], q[k])
+        rt.step(fc(machs[k], 4000.0), r[k], q[k])
         log.append(rt.active_patch)
     up = next(k for k in range(1, n) if log[k] != log[k - 1])
     assert log[0] == "low" and log[up] == "high"
@@ -166,10 +166,10 @@ def test_no_chattering_for_a_point_oscillating_in_the_overlap(rand_bank, start, 
     machs[50:] = 0.6 + 0.045 * np.sin(2 * np.pi * 3.0 * t[50:])   # inside [0.55, 0.65]
     # altitude noise across the whole range does not matter (both boxes span it)
     alts = 4572.0 + 2900.0 * np.sin(2 * np.pi * 7.0 * t)
-    rt.prime(start, 4572.0)
+    rt.prime(fc(start, 4572.0))
     names = []
     for k in range(n):
-        rt.step(machs[k], alts[k], r[k], q[k])
+        rt.step(fc(machs[k], alts[k]), r[k], q[k])
         names.append(rt.active_patch)
     # the point crosses the other box's edge 24 times per direction, and stays in the overlap
     crossings = int(np.sum(np.diff(np.sign(machs[50:] - (0.55 if expect == "high" else 0.65)))
@@ -178,9 +178,9 @@ def test_no_chattering_for_a_point_oscillating_in_the_overlap(rand_bank, start, 
     # a point oscillating *across* the active box's edge does switch back and forth: the
     # hysteresis band is the overlap, not more
     rt2 = BankRuntime(bank, 0.01, limits=NOLIM)
-    rt2.prime(0.5, 4572.0)
+    rt2.prime(fc(0.5, 4572.0))
     for k in range(400):
-        rt2.step(0.6 + 0.1 * math.sin(2 * math.pi * 2.0 * k * 0.01), 4572.0, r[k], q[k])
+        rt2.step(fc(0.6 + 0.1 * math.sin(2 * math.pi * 2.0 * k * 0.01), 4572.0), r[k], q[k])
     assert rt2.switches == 16     # 8 periods of 0.5..0.7: leaves low above 0.65, high below 0.55
 
 
@@ -195,8 +195,8 @@ def _bank_vs_single(full, bank, warm, n=600):
     r, q = _inputs(n)
     a, b, names, xerr = [], [], [], []
     for k in range(n):
-        a.append(single.step(machs[k], alts[k], r[k], q[k]).elevator)
-        b.append(rt.step(machs[k], alts[k], r[k], q[k]).elevator)
+        a.append(single.step(fc(machs[k], alts[k]), r[k], q[k]).elevator)
+        b.append(rt.step(fc(machs[k], alts[k]), r[k], q[k]).elevator)
         names.append(rt.active_patch)
         other = rt.runtimes[1 - rt.active]
         xerr.append(np.linalg.norm(other.x - single.x) if rt._tracking[1 - rt.active]
@@ -240,8 +240,8 @@ def test_bank_of_copies_reproduces_the_controller_warm_and_cold(rand_bank):
 def _pi_bank(d):
     """Two genuinely different scheduled PI patch controllers split in Mach."""
     return write_patch_bank(d, [
-        ("low", pi_lft(kp=2.0, ki=8.0), {"mach": LOW, "altitude": ALT}),
-        ("high", pi_lft(kp=1.4, ki=5.5, a_m=-0.3), {"mach": HIGH, "altitude": ALT})])
+        ("low", pi_lft(kp=2.0, ki=8.0), fc(LOW, ALT)),
+        ("high", pi_lft(kp=1.4, ki=5.5, a_m=-0.3), fc(HIGH, ALT))])
 
 
 def test_switch_continuity_in_closed_loop_with_different_patches(tmp_path):
@@ -287,24 +287,24 @@ def test_make_runtime_dispatches_and_hot_reload_is_bumpless(tmp_path, rand_bank)
     assert isinstance(make_runtime(full, 0.01, warm_start=True), ControllerRuntime)
     single = ControllerRuntime(full, 0.01)
     for _ in range(30):
-        last = single.step(0.62, 5000.0, 0.05, 0.01)
-    b = continue_from(make_runtime(bank, 0.01), single, 0.62, 5000.0, 0.05, 0.01)
+        last = single.step(fc(0.62, 5000.0), 0.05, 0.01)
+    b = continue_from(make_runtime(bank, 0.01), single, fc(0.62, 5000.0), 0.05, 0.01)
     assert b.active_patch == "high"   # overlap point, nearest centre (theta 0.76 vs -0.44)
-    first = b.step(0.62, 5000.0, 0.05, 0.01)
+    first = b.step(fc(0.62, 5000.0), 0.05, 0.01)
     assert first.elevator == pytest.approx(last.elevator, abs=1e-12)
     # same bank reloaded: active patch and every patch state carried over, then the reload
     # alignment (as ControllerRuntime.reloaded: output = deviation applied last)
     for _ in range(5):
-        b.step(0.6, 5000.0, 0.05, 0.02)              # both patches hold a state (overlap)
-    b2 = b.reloaded(bank, 0.6, 5000.0, 0.05, 0.02)
+        b.step(fc(0.6, 5000.0), 0.05, 0.02)              # both patches hold a state (overlap)
+    b2 = b.reloaded(bank, fc(0.6, 5000.0), 0.05, 0.02)
     assert b2.active_patch == b.active_patch and b2.switches == b.switches
     np.testing.assert_array_equal(b2.runtimes[0].x, b.runtimes[0].x)      # standby 'low'
-    assert b2.step(0.6, 5000.0, 0.05, 0.02).elevator == pytest.approx(b.last_elevator,
+    assert b2.step(fc(0.6, 5000.0), 0.05, 0.02).elevator == pytest.approx(b.last_elevator,
                                                                         abs=1e-12)
     # bank -> single controller again
-    s2 = b2.reloaded(full, 0.62, 5000.0, 0.05, 0.02)
+    s2 = b2.reloaded(full, fc(0.62, 5000.0), 0.05, 0.02)
     assert isinstance(s2, ControllerRuntime)
-    assert s2.step(0.62, 5000.0, 0.05, 0.02).elevator == pytest.approx(
+    assert s2.step(fc(0.62, 5000.0), 0.05, 0.02).elevator == pytest.approx(
         b2.last_elevator, abs=1e-12)
 
 
@@ -312,22 +312,22 @@ def test_hold_trim_switches_patch_and_resume_aligns(rand_bank):
     _, _, bank = rand_bank
     rt = BankRuntime(bank, 0.01)
     for _ in range(50):
-        rt.step(0.5, 4572.0, 0.05, 0.0)
-    outs = [rt.hold_trim(0.7, 4572.0).elevator for _ in range(30)]   # jumps into 'high'
+        rt.step(fc(0.5, 4572.0), 0.05, 0.0)
+    outs = [rt.hold_trim(fc(0.7, 4572.0)).elevator for _ in range(30)]   # jumps into 'high'
     assert rt.active_patch == "high" and rt.switches == 1
-    trim = rt.trim_at({"mach": 0.7, "altitude": 4572.0})
+    trim = rt.trim_at(fc(0.7, 4572.0))
     assert outs[-1] == pytest.approx(trim, abs=1e-12)
-    _, _, pt = rt.schedule(0.7, 4572.0)
-    assert abs(rt.align(0.7, 4572.0, 0.05, 0.0, rt.last_elevator - rt.trim_at(pt))) < 1e-14
-    assert rt.step(0.7, 4572.0, 0.05, 0.0).elevator == pytest.approx(outs[-1], abs=1e-12)
+    _, _, pt = rt.schedule(fc(0.7, 4572.0))
+    assert abs(rt.align(fc(0.7, 4572.0), 0.05, 0.0, rt.last_elevator - rt.trim_at(pt))) < 1e-14
+    assert rt.step(fc(0.7, 4572.0), 0.05, 0.0).elevator == pytest.approx(outs[-1], abs=1e-12)
 
 
 def test_patch_the_runtime_cannot_use_is_named(tmp_path):
     lft = pi_lft()
     bad = LFTSystem(lft.A, lft.B, lft.C, lft.D, lft.blocks,
                     (Signal("q_ref", "rad/s"), Signal("pitch_rate", "rad/s")), lft.outputs)
-    bank = write_patch_bank(tmp_path, [("low", bad, {"mach": LOW, "altitude": ALT}),
-                                       ("high", bad, {"mach": HIGH, "altitude": ALT})])
+    bank = write_patch_bank(tmp_path, [("low", bad, fc(LOW, ALT)),
+                                       ("high", bad, fc(HIGH, ALT))])
     with pytest.raises(ModelFileError, match=r"bank\.yaml: patch 'low'.*field 'inputs'"):
         BankRuntime(bank, 0.01)
     with pytest.raises(ModelFileError, match="patch"):
@@ -351,10 +351,10 @@ def test_align_with_horizon_keeps_the_correction_in_the_free_response(tmp_path):
     for H in (1, 15):
         rt = ControllerRuntime(path, 0.01, limits=NOLIM)
         for k in range(40):
-            rt.step(0.6, 4572.0, 0.05 * math.sin(0.1 * k), 0.01)
+            rt.step(fc(0.6, 4572.0), 0.05 * math.sin(0.1 * k), 0.01)
         x0 = rt.x.copy()
-        before = rt.output_at(0.6, 4572.0, 0.05, 0.01)
-        assert abs(rt.align(0.6, 4572.0, 0.05, 0.01, before + 0.01, horizon=H)) < 1e-14
+        before = rt.output_at(fc(0.6, 4572.0), 0.05, 0.01)
+        assert abs(rt.align(fc(0.6, 4572.0), 0.05, 0.01, before + 0.01, horizon=H)) < 1e-14
         (Phi, _, C, _), _ = rt.discretised((0.0, 0.0))
         dx, resp = rt.x - x0, []
         for _ in range(15):
@@ -376,14 +376,14 @@ def test_track_is_the_antiwindup_observer_at_frozen_theta(tmp_path):
     path = write_lft(tmp_path / "c.yaml", random_lft(4, n=5), kind="controller", name="c",
                      trim=trim_table())
     rt = ControllerRuntime(path, 0.01)
-    (Phi, Gam, C, D), _ = rt.discretised(rt.schedule(0.62, 5000.0)[0])
+    (Phi, Gam, C, D), _ = rt.discretised(rt.schedule(fc(0.62, 5000.0))[0])
     L = antiwindup_riccati(Phi, C, rt.aw_r)[1][:, 0]
-    trim = rt.trim_at(rt.schedule(0.62, 5000.0)[2])
+    trim = rt.trim_at(rt.schedule(fc(0.62, 5000.0))[2])
     rng = np.random.default_rng(2)
     x = np.zeros(5)
     for _ in range(30):
         r, q, applied = rng.normal(0, 0.05, 3)
-        err = rt.track(0.62, 5000.0, r, q, applied)
+        err = rt.track(fc(0.62, 5000.0), r, q, applied)
         e_ref = applied - trim - (C[0] @ x + D[0] @ np.array([r, q]))
         x = Phi @ x + Gam @ np.array([r, q]) + L * e_ref
         assert err == pytest.approx(e_ref, abs=1e-12)
@@ -404,8 +404,8 @@ def test_ensure_trim_schedule_handles_banks(tmp_path):
     ts = TrimSchedule(tuple(ref["parameters"]), tuple(np.array(a) for a in ref["grid"]),
                       np.array(ref["values"]["elevator_cmd"]))
     for m in (0.45, 0.7):
-        res = rt.step(m, 4000.0, 0.0, 0.0)
-        assert res.trim == pytest.approx(ts({"mach": m, "altitude": 4000.0}), abs=1e-12)
+        res = rt.step(fc(m, 4000.0), 0.0, 0.0)
+        assert res.trim == pytest.approx(ts(fc(m, 4000.0)), abs=1e-12)
     assert [p.name for p in read_bank(out).patches] == ["low", "high"]
     again, src = ensure_trim_schedule(out, tmp_path / "run2")
     assert again == out and src == "file"

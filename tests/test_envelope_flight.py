@@ -86,7 +86,7 @@ def _fly_and_compare(tmp_path, duration_s=None, overrides=None):
     assert res["rates"]["altitude"]["max_abs_rate"] == pytest.approx(hdot, rel=1e-12)
     assert res["rates"]["mach"]["within"] and res["rates"]["altitude"]["within"]
     for key, series in (("mach_rate_per_s_max_abs", sig["mach"]),
-                        ("altitude_rate_m_s_max_abs", sig["altitude"])):
+                        ("altitude_rate_per_s_max_abs", sig["altitude"])):
         f = FilteredRate(1.0)
         for tk, x in zip(t, series):
             f.update(tk, x)
@@ -164,7 +164,7 @@ def test_scheduler_warns_beyond_the_certified_rate_bound_and_recovers(tmp_path):
         d, m, a = _feed(h, 1.0, lambda t: 0.6, lambda t: 4000.0,
                         until=lambda d: d[2] == 0 and "mach_rate_per_s" in d[4])
         assert float(d[4]["mach_rate_per_s_bound"]) == 0.1
-        assert float(d[4]["altitude_rate_m_s_bound"]) == 250.0
+        assert float(d[4]["altitude_rate_per_s_bound"]) == 250.0
         # Mach triangle wave at +-0.25 /s (bound 0.1 /s) inside the envelope: WARN
         d, m, a = _feed(h, 1.0, lambda t: 0.6 + _triangle(t, 0.25, 0.15), lambda t: a,
                         until=lambda d: d[2] == 1)
@@ -180,9 +180,9 @@ def test_scheduler_warns_beyond_the_certified_rate_bound_and_recovers(tmp_path):
         d, m, a = _feed(h, 1.0, lambda t: m, lambda t: 4000.0 + _triangle(t, 400.0, 400.0),
                         until=lambda d: d[2] == 1)
         assert "altitude rate beyond the certified bound" in d[3], d[3]
-        assert 320.0 < float(d[4]["altitude_rate_m_s_max_abs"]) < 800.0
+        assert 320.0 < float(d[4]["altitude_rate_per_s_max_abs"]) < 800.0
         d, m, a = _feed(h, 1.0, lambda t: m, lambda t: a, until=lambda d: d[2] == 0)
-        assert abs(float(d[4]["altitude_rate_m_s"])) < 250.0
+        assert abs(float(d[4]["altitude_rate_per_s"])) < 250.0
 
 
 def _triangle(t, slope, amplitude):

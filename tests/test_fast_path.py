@@ -13,7 +13,7 @@ import pytest
 import scipy.signal
 from hypothesis import given, settings, strategies as st
 
-from _ros_fixtures import INPUTS, OUTPUTS, pi_lft, random_lft, write_pi_controller
+from _ros_fixtures import INPUTS, OUTPUTS, fc, pi_lft, random_lft, write_pi_controller
 from lpv_design.discretize import fitted_step, fitted_weights, zoh
 from lpv_design.io import write_lft
 from lpv_design.lft import LFTSystem
@@ -44,7 +44,7 @@ def test_single_sample_weights_give_the_zero_order_hold(A):
 def test_trapezoid_weights_are_scipy_bilinear_state_update():
     """E = I, Lam = I/2 is scipy's bilinear (gbt alpha 0.5) state update (independent code)."""
     lft = random_lft(3)
-    ss = lft.evaluate({"mach": 0.7, "altitude": 3000.0})
+    ss = lft.evaluate(fc(0.7, 3000.0))
     n = ss.A.shape[0]
     Phi, Gam = fitted_step(ss.A, ss.B, 0.01, np.eye(n), 0.5 * np.eye(n))
     Ad, Bd, _, _, _ = scipy.signal.cont2discrete((ss.A, ss.B, ss.C, ss.D), 0.01, "bilinear")
@@ -113,7 +113,7 @@ def test_check_fails_at_a_low_rate_and_the_runtime_says_so(tmp_path):
     assert "check failed" in rt.discretisation_note and "%" in rt.discretisation_note
     exact = ControllerRuntime(path, 0.1, discretisation="exact")
     for _ in range(5):
-        assert rt.step(0.65, 5000.0, 0.1, 0.0) == exact.step(0.65, 5000.0, 0.1, 0.0)
+        assert rt.step(fc(0.65, 5000.0), 0.1, 0.0) == exact.step(fc(0.65, 5000.0), 0.1, 0.0)
     print(rt.discretisation_note)
     # the same controller at 100 Hz passes
     assert ControllerRuntime(path, 0.01).discretisation == "fast"
@@ -141,7 +141,7 @@ def test_pi_controller_fast_path_is_the_exact_hold(tmp_path):
                                                                    discretisation="exact")
     assert fast.discretisation == "fast"
     for m, h in ((0.45, 2000.0), (0.6, 4572.0), (0.79, 7000.0)):
-        f, e = fast.step(m, h, 0.1, 0.02), exact.step(m, h, 0.1, 0.02)
+        f, e = fast.step(fc(m, h), 0.1, 0.02), exact.step(fc(m, h), 0.1, 0.02)
         assert abs(f.elevator - e.elevator) < 1e-14
     assert fast.fast_check.response_error < 1e-12
 

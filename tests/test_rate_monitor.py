@@ -13,6 +13,7 @@ from lpv_ros.rate_monitor import FilteredRate, RateMonitor, parse_rate_bounds, r
 
 BOUNDS = {"mach": {"per_s": 0.1, "units": "1/s", "normalised_per_s": 0.5},
           "altitude": {"per_s": 250.0, "units": "m/s", "normalised_per_s": 0.082}}
+UNITS = {"mach": "1", "altitude": "m"}
 
 
 def test_ramp_is_estimated_exactly_at_irregular_sample_times():
@@ -53,29 +54,46 @@ def test_non_increasing_stamps_are_skipped_and_spanned_by_the_next_sample():
 
 
 def test_monitor_flags_only_bounded_parameters_beyond_their_bound():
-    m = RateMonitor({"mach": 0.1}, tau=0.1)
+    m = RateMonitor({"mach": 0.1}, tau=0.1, units=UNITS)
     warnings = [m.update("mach", k * 0.01, 0.5 + 0.2 * k * 0.01) for k in range(200)]
     assert warnings[-1] is not None and "mach rate" in warnings[-1] and "0.1" in warnings[-1]
     assert m.exceeded_samples > 0
     assert all(m.update("altitude", k * 0.01, 400.0 * k * 0.01) is None for k in range(200))
     vals = dict(m.values())
     assert float(vals["mach_rate_per_s"]) == pytest.approx(0.2, rel=1e-6)
-    assert float(vals["altitude_rate_m_s"]) == pytest.approx(400.0, rel=1e-6)
-    assert vals["altitude_rate_m_s_bound"] == "none" and float(vals["mach_rate_per_s_bound"]) == 0.1
+    assert float(vals["altitude_rate_per_s"]) == pytest.approx(400.0, rel=1e-6)
+    assert vals["altitude_rate_per_s_bound"] == "none" and float(vals["mach_rate_per_s_bound"]) == 0.1
+    assert vals["mach_rate_units"] == "1/s" and vals["altitude_rate_units"] == "m/s"
+
+
+def test_monitor_and_bounds_work_per_block_name_in_the_blocks_units():
+    units = {"M": "1", "h": "ft"}
+    bounds = parse_rate_bounds({"M": {"per_s": 0.1, "units": "1/s"},
+                                "h": {"per_s": 820.0, "units": "ft/s"}}, units, "k.yaml")
+    assert bounds == {"M": 0.1, "h": 820.0}
+    m = RateMonitor(bounds, tau=0.1, units=units)
+    warn = [m.update("h", k * 0.01, 1000.0 * k * 0.01) for k in range(200)]
+    assert warn[-1] is not None and "h rate" in warn[-1] and "ft/s" in warn[-1]
+    vals = dict(m.values())
+    assert float(vals["h_rate_per_s"]) == pytest.approx(1000.0, rel=1e-6)
+    assert vals["h_rate_units"] == "ft/s" and float(vals["h_rate_per_s_bound"]) == 820.0
+    with pytest.raises(ModelFileError, match=r"meta\.rate_bounds\.h\.units.*'ft'.*ft/s"):
+        parse_rate_bounds({"h": {"per_s": 250.0, "units": "m/s"}}, units, "k.yaml")
 
 
 def test_parse_rate_bounds_formats_and_errors():
-    assert parse_rate_bounds(BOUNDS) == {"mach": 0.1, "altitude": 250.0}
-    assert parse_rate_bounds(None) == {}
+    assert parse_rate_bounds(BOUNDS, UNITS) == {"mach": 0.1, "altitude": 250.0}
+    assert parse_rate_bounds(None, UNITS) == {}
     assert parse_rate_bounds({"mach": {"per_s": None, "units": "1/s"},
-                              "altitude": {"per_s": 250.0, "units": "m/s"}}) == {"altitude": 250.0}
+                              "altitude": {"per_s": 250.0, "units": "m/s"}},
+                             UNITS) == {"altitude": 250.0}
     for bad, field in (([1], "meta.rate_bounds'"), ({"mach": 0.1}, "meta.rate_bounds.mach'"),
                        ({"mach": {"per_s": -1.0}}, "meta.rate_bounds.mach.per_s"),
                        ({"mach": {"per_s": "fast"}}, "meta.rate_bounds.mach.per_s"),
                        ({"altitude": {"per_s": 80.0, "units": "ft/s"}},
                         "meta.rate_bounds.altitude.units")):
         with pytest.raises(ModelFileError, match=field.replace(".", r"\.")) as e:
-            parse_rate_bounds(bad, "k.yaml")
+            parse_rate_bounds(bad, UNITS, "k.yaml")
         assert "k.yaml" in str(e.value)
 
 

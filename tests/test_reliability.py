@@ -14,7 +14,7 @@ from hypothesis import given, settings, strategies as st
 
 from lpv_design.cli import main
 from lpv_ros.runtime import ControllerRuntime
-from _ros_fixtures import write_pi_controller
+from _ros_fixtures import fc, write_pi_controller
 
 
 @pytest.fixture(scope="module")
@@ -98,7 +98,7 @@ def test_runtime_output_stays_finite_and_limited(runtime_file, mach, alt, qcmd, 
     for _ in range(3):
         before = rt.x.copy()
         try:
-            res = rt.step(mach, alt, qcmd, q)
+            res = rt.step(fc(mach, alt), qcmd, q)
         except ValueError as exc:       # overflow of absurd values: rejected, state kept
             assert "not finite" in str(exc)
             np.testing.assert_array_equal(rt.x, before)
@@ -106,7 +106,7 @@ def test_runtime_output_stays_finite_and_limited(runtime_file, mach, alt, qcmd, 
         assert math.isfinite(res.elevator)
         assert abs(res.elevator) <= math.radians(25.0) + 1e-12
     # out-of-envelope schedules are clamped and flagged
-    theta, clamped, _ = rt.schedule(mach, alt)
+    theta, clamped, _ = rt.schedule(fc(mach, alt))
     assert all(-1.0 <= t <= 1.0 for t in theta)
     assert clamped == (abs((mach - 0.6) / 0.2) > 1 or abs((alt - 4572.0) / 3048.0) > 1)
 
@@ -115,8 +115,8 @@ def test_runtime_output_stays_finite_and_limited(runtime_file, mach, alt, qcmd, 
 def test_runtime_rejects_non_finite_inputs_naming_them(runtime_file, bad):
     rt = ControllerRuntime(runtime_file, 0.01)
     with pytest.raises(ValueError, match="finite"):
-        rt.step(0.6, 4572.0, bad, 0.0)
+        rt.step(fc(0.6, 4572.0), bad, 0.0)
     with pytest.raises(ValueError, match="mach"):
-        rt.step(bad, 4572.0, 0.0, 0.0)
+        rt.step(fc(bad, 4572.0), 0.0, 0.0)
     before = rt.x.copy()
     np.testing.assert_array_equal(rt.x, before)   # a rejected sample leaves the state alone

@@ -10,7 +10,7 @@ import scipy.interpolate
 import scipy.signal
 from hypothesis import given, settings, strategies as st
 
-from _ros_fixtures import pi_gain, pi_lft, random_lft, trim_table, write_pi_controller
+from _ros_fixtures import fc, pi_gain, pi_lft, random_lft, trim_table, write_pi_controller
 from lpv_design.discretize import fitted_step
 from lpv_design.errors import ModelFileError
 from lpv_design.io import read_lft, write_lft
@@ -43,7 +43,7 @@ def test_frozen_matrices_match_lft_close(tmp_path_factory, tm, th, seed):
     path = write_lft(tmp_path_factory.mktemp("c") / "r.yaml", lft, kind="controller", name="r")
     ctrl = load_controller(path)
     A, B, C, D = frozen_matrices(ctrl, (tm, th))
-    ref = lft.close({"mach": tm, "altitude": th}, normalised=True)
+    ref = lft.close(fc(tm, th), normalised=True)
     assert ref.blocks == ()
     # runtime orders inputs as (pitch_rate_cmd, pitch_rate), the same as the file here
     for ours, theirs in ((A, ref.A), (B, ref.B), (C, ref.C), (D, ref.D)):
@@ -62,7 +62,7 @@ def test_input_order_is_by_name(tmp_path):
 
 def test_zoh_matches_python_control():
     lft = random_lft(2)
-    ss = lft.evaluate({"mach": 0.7, "altitude": 3000.0})
+    ss = lft.evaluate(fc(0.7, 3000.0))
     Phi, Gam = zoh(ss.A, ss.B, 0.01)
     d = control.c2d(ss, 0.01, method="zoh")
     np.testing.assert_allclose(Phi, d.A, atol=1e-12)
@@ -78,8 +78,8 @@ def test_step_equals_discrete_lti_simulation_at_frozen_theta(rand_file, discreti
     mach, alt = 0.55, 6000.0
     rng = np.random.default_rng(4)
     u = rng.standard_normal((200, 2)) * 0.1
-    ours = np.array([rt.step(mach, alt, r, q).delta for r, q in u])
-    ss = read_lft(rand_file).lft.evaluate({"mach": mach, "altitude": alt})
+    ours = np.array([rt.step(fc(mach, alt), r, q).delta for r, q in u])
+    ss = read_lft(rand_file).lft.evaluate(fc(mach, alt))
     if discretisation == "exact":
         d = control.c2d(ss, 0.01, method="zoh")
         Ad, Bd = d.A, d.B
@@ -99,7 +99,7 @@ def test_pi_controller_analytic(tmp_path):
     xi = 0.0
     for k in range(50):
         r, q = 0.1, 0.02 * k / 50
-        res = rt.step(mach, alt, r, q)
+        res = rt.step(fc(mach, alt), r, q)
         e = r - q
         assert res.delta == pytest.approx(-g * (0.6 * e + 3.0 * xi), abs=1e-12)
         xi += 0.01 * e       # integrator under ZOH is exact
@@ -108,13 +108,13 @@ def test_pi_controller_analytic(tmp_path):
 
 def test_schedule_clamps_and_flags(tmp_path):
     rt = ControllerRuntime(write_pi_controller(tmp_path / "pi.yaml"), 0.01)
-    theta, clamped, point = rt.schedule(0.9, 100.0)
+    theta, clamped, point = rt.schedule(fc(0.9, 100.0))
     assert theta == (1.0, -1.0) and clamped
-    assert point == {"mach": pytest.approx(0.8), "altitude": pytest.approx(1524.0)}
-    theta, clamped, _ = rt.schedule(0.6, 4572.0)
+    assert point == fc(pytest.approx(0.8), pytest.approx(1524.0))
+    theta, clamped, _ = rt.schedule(fc(0.6, 4572.0))
     assert theta == (0.0, 0.0) and not clamped
     with pytest.raises(ValueError, match="mach"):
-        rt.schedule(float("nan"), 1000.0)
+        rt.schedule(fc(float("nan"), 1000.0))
 
 
 def test_trim_schedule_matches_scipy(tmp_path):
@@ -123,24 +123,24 @@ def test_trim_schedule_matches_scipy(tmp_path):
     ref = scipy.interpolate.RegularGridInterpolator(ts.axes, ts.table)
     rng = np.random.default_rng(0)
     for m, h in zip(rng.uniform(0.4, 0.8, 50), rng.uniform(1524, 7620, 50)):
-        assert ts({"mach": m, "altitude": h}) == pytest.approx(float(ref([m, h])[0]), abs=1e-14)
+        assert ts(fc(m, h)) == pytest.approx(float(ref([m, h])[0]), abs=1e-14)
     # beyond the grid: held at the edge
-    assert ts({"mach": 1.5, "altitude": 1e5}) == pytest.approx(ts.table[-1, -1])
+    assert ts(fc(1.5, 1e5)) == pytest.approx(ts.table[-1, -1])
     rt = ControllerRuntime(lf, 0.01, limits=NOLIM)
-    res = rt.step(0.7, 3000.0, 0.0, 0.0)
+    res = rt.step(fc(0.7, 3000.0), 0.0, 0.0)
     assert res.trim == pytest.approx(-0.02 - 0.03 * 0.1 + 3e-3, abs=1e-12)
     assert res.elevator == pytest.approx(res.trim + res.delta)
 
 
 def test_trim_absent_is_zero(tmp_path):
     rt = ControllerRuntime(write_pi_controller(tmp_path / "pi.yaml"), 0.01)
-    assert rt.step(0.6, 4572.0, 0.0, 0.0).trim == 0.0
+    assert rt.step(fc(0.6, 4572.0), 0.0, 0.0).trim == 0.0
 
 
 def test_rate_and_magnitude_limits(tmp_path):
     lim = Limits(magnitude=0.1, rate=1.0)
     rt = ControllerRuntime(write_pi_controller(tmp_path / "pi.yaml"), 0.01, limits=lim)
-    outs = [rt.step(0.6, 4572.0, -1.0, 0.0).elevator for _ in range(100)]
+    outs = [rt.step(fc(0.6, 4572.0), -1.0, 0.0).elevator for _ in range(100)]
     d = np.diff(outs)
     assert np.all(np.abs(d) <= 1.0 * 0.01 + 1e-15)
     assert max(np.abs(outs)) <= 0.1 + 1e-15
@@ -154,7 +154,7 @@ def _windup_run(path, antiwindup, n=800, machs=None):
     a = math.exp(-0.01)
     q, qs, xs = 0.0, [], []
     for k in range(n):
-        res = rt.step(0.6 if machs is None else machs[k], 4572.0, 0.5, q)
+        res = rt.step(fc(0.6 if machs is None else machs[k], 4572.0), 0.5, q)
         q = a * q + (1 - a) * (-12.0 * res.elevator)
         qs.append(q)
         xs.append(rt.x[0])
@@ -194,9 +194,9 @@ def test_align_and_bumpless_reload(tmp_path, rand_file):
     pi = write_pi_controller(tmp_path / "pi.yaml", trim=trim_table())
     rt = ControllerRuntime(pi, 0.01)
     for _ in range(30):
-        last = rt.step(0.65, 5000.0, 0.05, 0.01)
-    new = rt.reloaded(rand_file, 0.65, 5000.0, 0.05, 0.01)
-    first = new.step(0.65, 5000.0, 0.05, 0.01)
+        last = rt.step(fc(0.65, 5000.0), 0.05, 0.01)
+    new = rt.reloaded(rand_file, fc(0.65, 5000.0), 0.05, 0.01)
+    first = new.step(fc(0.65, 5000.0), 0.05, 0.01)
     # the random controller has no trim: its deviation absorbs the old trim; total continuous
     assert first.elevator == pytest.approx(last.elevator, abs=1e-12)
     assert not first.limited
@@ -207,15 +207,15 @@ def test_align_and_bumpless_reload(tmp_path, rand_file):
 def test_hold_trim_and_resume(tmp_path):
     rt = ControllerRuntime(write_pi_controller(tmp_path / "pi.yaml", trim=trim_table()), 0.01)
     for _ in range(50):
-        res = rt.step(0.6, 4572.0, 0.05, 0.0)
+        res = rt.step(fc(0.6, 4572.0), 0.05, 0.0)
     x_frozen = rt.x.copy()
-    outs = [rt.hold_trim(0.6, 4572.0).elevator for _ in range(20)]
+    outs = [rt.hold_trim(fc(0.6, 4572.0)).elevator for _ in range(20)]
     assert outs[-1] == pytest.approx(res.trim, abs=1e-15)
     np.testing.assert_array_equal(rt.x, x_frozen)
     # bumpless resume: align on the applied deviation (0 at trim)
-    err = rt.align(0.6, 4572.0, 0.05, 0.0, rt.last_elevator - res.trim)
+    err = rt.align(fc(0.6, 4572.0), 0.05, 0.0, rt.last_elevator - res.trim)
     assert abs(err) < 1e-15
-    nxt = rt.step(0.6, 4572.0, 0.05, 0.0)
+    nxt = rt.step(fc(0.6, 4572.0), 0.05, 0.0)
     assert nxt.elevator == pytest.approx(outs[-1], abs=1e-12)
 
 
@@ -223,7 +223,7 @@ def test_hold_trim_and_resume(tmp_path):
     (lambda d: d.update(kind="model"), "kind"),
     (lambda d: d["inputs"][0].update(name="q_ref"), "inputs"),
     (lambda d: d["outputs"][0].update(name="de"), "outputs"),
-    (lambda d: d["blocks"][0].update(name="alpha"), "blocks"),
+    (lambda d: d["blocks"][1].update(units="furlong"), r"blocks\[1\]\.units.*'altitude'.*furlong"),
     (lambda d: d.update(trim={"parameters": ["mach"], "grid": [[0.4, 0.8]],
                               "values": {"other": [0.0, 0.0]}}), "trim.values"),
 ])
@@ -254,19 +254,19 @@ def test_discrete_controller_dt_must_match(tmp_path):
     with pytest.raises(ModelFileError, match="dt"):
         ControllerRuntime(path, 0.01)
     rt = ControllerRuntime(path, 0.02, limits=NOLIM)
-    rt.step(0.6, 4572.0, 1.0, 0.0)
+    rt.step(fc(0.6, 4572.0), 1.0, 0.0)
     assert rt.x[0] == pytest.approx(0.02)
 
 
 def test_theta_tolerance_reuses_discretisation(tmp_path, rand_file):
     exact = ControllerRuntime(rand_file, 0.01, limits=NOLIM)
     machs = np.linspace(0.5, 0.7, 200)
-    ye = np.array([exact.step(m, 4572.0, 0.1, 0.0).delta for m in machs])
+    ye = np.array([exact.step(fc(m, 4572.0), 0.1, 0.0).delta for m in machs])
     assert exact.recomputations == 200
     errs = {}
     for tol, max_recomp in ((0.05, 21), (0.02, 51)):
         cached = ControllerRuntime(rand_file, 0.01, limits=NOLIM, theta_tolerance=tol)
-        yc = np.array([cached.step(m, 4572.0, 0.1, 0.0).delta for m in machs])
+        yc = np.array([cached.step(fc(m, 4572.0), 0.1, 0.0).delta for m in machs])
         assert cached.recomputations <= max_recomp
         errs[tol] = np.max(np.abs(ye - yc))
     # the mismatch is not zero and shrinks roughly in proportion to the tolerance

@@ -1,0 +1,115 @@
+"""Which ROS topic carries which scheduling parameter (ROS-free; used by the nodes).
+
+A node's ``scheduling_topics`` parameter is a string array of ``NAME=TOPIC``
+items (e.g. ``["mach=/flight/mach", "altitude=/flight/altitude"]``). Per
+scheduling block ``NAME`` of the controller (or plant model) file the topic is,
+in this order:
+
+1. the ``scheduling_topics`` item of that name;
+2. the file's ``meta.scheduling.NAME.topic`` (e.g. ``meta: {scheduling:
+   {M: {topic: /air_data/mach}}}``);
+3. ``/flight/NAME``.
+
+Topics carry SI values; the runtime converts them into the block's units.
+"""
+
+from __future__ import annotations
+
+from lpv_design.errors import ModelFileError
+
+#: prefix of the default topic of a scheduling parameter
+DEFAULT_PREFIX = "/flight/"
+
+
+def parse_topic_items(items, parameter="scheduling_topics"):
+    """``{NAME: TOPIC}`` from ``NAME=TOPIC`` strings.
+
+    Parameters
+    ----------
+    items : sequence of str or None
+    parameter : str
+        Named in errors.
+
+    Raises
+    ------
+    ValueError
+        An item without ``=``, an empty name or topic, or a name given twice (the
+        message names the parameter and the item).
+    """
+    out = {}
+    for item in items or ():
+        name, sep, topic = str(item).partition("=")
+        name, topic = name.strip(), topic.strip()
+        if not sep or not name or not topic:
+            raise ValueError(f"parameter {parameter}: item {item!r} is not NAME=TOPIC "
+                             f"(e.g. 'mach=/flight/mach')")
+        if name in out:
+            raise ValueError(f"parameter {parameter}: {name!r} given twice ({out[name]!r} and "
+                             f"{topic!r})")
+        out[name] = topic
+    return out
+
+
+def meta_topics(meta, source):
+    """``{NAME: TOPIC}`` from a file's ``meta.scheduling`` (``{}`` when absent).
+
+    Raises
+    ------
+    ModelFileError
+        ``meta.scheduling`` not a mapping of mappings, or a ``topic`` that is not a
+        non-empty string (names the file and field).
+    """
+    sched = (meta or {}).get("scheduling")
+    if sched is None:
+        return {}
+    if not isinstance(sched, dict):
+        raise ModelFileError(f"{source}: field 'meta.scheduling': expected a mapping NAME -> "
+                             f"{{topic: ...}}, got {sched!r}")
+    out = {}
+    for name, entry in sched.items():
+        if not isinstance(entry, dict):
+            raise ModelFileError(f"{source}: field 'meta.scheduling.{name}': expected a "
+                                 f"mapping, got {entry!r}")
+        if "topic" in entry:
+            topic = entry["topic"]
+            if not isinstance(topic, str) or not topic.strip():
+                raise ModelFileError(f"{source}: field 'meta.scheduling.{name}.topic': "
+                                     f"expected a topic name, got {topic!r}")
+            out[name] = topic.strip()
+    return out
+
+
+def resolve_topics(names, items, meta=None, source="file"):
+    """Topic per scheduling parameter and where it came from.
+
+    Parameters
+    ----------
+    names : sequence of str
+        Scheduling block names of the file.
+    items : sequence of str or None
+        The ``scheduling_topics`` parameter (:func:`parse_topic_items`).
+    meta : mapping, optional
+        The file's ``meta`` (:func:`meta_topics`).
+    source : str
+        The file, named in errors.
+
+    Returns
+    -------
+    topics : dict
+        ``{name: topic}`` in ``names`` order.
+    origin : dict
+        ``{name: "parameter" | "meta" | "default"}``.
+    unused : list of str
+        ``scheduling_topics`` names that are not blocks of the file.
+    """
+    given = parse_topic_items(items)
+    from_meta = meta_topics(meta, source)
+    topics, origin = {}, {}
+    for name in names:
+        if name in given:
+            topics[name], origin[name] = given[name], "parameter"
+        elif name in from_meta:
+            topics[name], origin[name] = from_meta[name], "meta"
+        else:
+            topics[name], origin[name] = DEFAULT_PREFIX + name, "default"
+    return topics, origin, sorted(set(given) - set(names))
