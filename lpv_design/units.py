@@ -17,7 +17,7 @@ SI.
 
 import math
 
-from lpv_design.errors import LPVError
+from lpv_design.errors import LPVError, ModelFileError
 
 #: metres per international foot (exact)
 FT = 0.3048
@@ -37,7 +37,7 @@ SI_PER_UNIT = {
 }
 
 __all__ = ["FT", "DEG", "G0", "PSF", "SI_PER_UNIT", "UnitsError", "si_unit",
-           "si_to_units_factor", "rate_units"]
+           "si_to_units_factor", "rate_units", "block_si_factors"]
 
 
 class UnitsError(LPVError, ValueError):
@@ -78,6 +78,39 @@ def si_to_units_factor(units):
 def rate_units(units):
     """Units of the time derivative of a quantity in ``units`` (``"1/s"``, ``"ft/s"``...)."""
     return "1/s" if si_unit(units) == "1" else f"{units}/s"
+
+
+def block_si_factors(blocks, where):
+    """Per scheduling block, the factor from an SI value to the block's units.
+
+    Parameters
+    ----------
+    blocks : sequence of lpv_design.lft.Block
+        The blocks of a file, in file order (uncertainty blocks are skipped).
+    where : str
+        The file, named in the error.
+
+    Returns
+    -------
+    tuple of float
+        ``value in the block's units = factor * SI value``, scheduling blocks in order.
+
+    Raises
+    ------
+    ModelFileError
+        A block whose units have no known conversion (names the file, the field
+        ``blocks[i].units``, the block and its units).
+    """
+    factors = []
+    for i, b in enumerate(blocks):
+        if not b.is_scheduling:
+            continue
+        try:
+            factors.append(si_to_units_factor(b.units))
+        except UnitsError as exc:
+            raise ModelFileError(f"{where}: field 'blocks[{i}].units': scheduling block "
+                                 f"{b.name!r} has {exc}") from None
+    return tuple(factors)
 
 
 def _lookup(units):

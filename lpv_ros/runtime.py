@@ -74,7 +74,7 @@ from lpv_design.errors import LPVError, ModelFileError, WellPosednessError
 from lpv_design.io import LFTFile, read_lft
 from lpv_design.discretize import zoh
 from lpv_design.lft import ILL_POSED_COND
-from lpv_design.units import DEG, UnitsError, si_to_units_factor
+from lpv_design.units import DEG, block_si_factors
 from lpv_ros.fast_path import DiscreteLFT, check_fast_path
 
 #: physical input names of a pitch-rate controller file, and its output
@@ -311,30 +311,6 @@ def load_controller(source) -> LoadedController:
         raise ModelFileError(f"{where}: controller is not well posed at the envelope centre: "
                              f"{exc}") from None
     return loaded
-
-
-def block_si_factors(blocks, where):
-    """Per block, the factor from an SI value to the block's units.
-
-    Parameters
-    ----------
-    blocks : sequence of Block
-    where : str
-        The file, named in the error.
-
-    Raises
-    ------
-    ModelFileError
-        A block whose units have no known conversion (names the block and its units).
-    """
-    factors = []
-    for i, b in enumerate(blocks):
-        try:
-            factors.append(si_to_units_factor(b.units))
-        except UnitsError as exc:
-            raise ModelFileError(f"{where}: field 'blocks[{i}].units': scheduling block "
-                                 f"{b.name!r} has {exc}") from None
-    return tuple(factors)
 
 
 def block_point(names, factors, sched):

@@ -1,4 +1,5 @@
-"""Which ROS topic carries which scheduling parameter (ROS-free; used by the nodes).
+"""Which ROS topic carries which scheduling parameter, and ``NAME=VALUE`` node parameters
+(ROS-free; used by scheduler_node and plant_node).
 
 A node's ``scheduling_topics`` parameter is a string array of ``NAME=TOPIC``
 items (e.g. ``["mach=/flight/mach", "altitude=/flight/altitude"]``). Per
@@ -14,6 +15,8 @@ Topics carry SI values; the runtime converts them into the block's units.
 """
 
 from __future__ import annotations
+
+import math
 
 from lpv_design.errors import ModelFileError
 
@@ -36,17 +39,42 @@ def parse_topic_items(items, parameter="scheduling_topics"):
         An item without ``=``, an empty name or topic, or a name given twice (the
         message names the parameter and the item).
     """
+    return _parse_items(items, parameter, str, "mach=/flight/mach")
+
+
+def parse_value_items(items, parameter):
+    """``{NAME: float}`` from ``NAME=VALUE`` strings (e.g. ``scheduling_values``).
+
+    Raises
+    ------
+    ValueError
+        As :func:`parse_topic_items`, or a value that is not a finite number.
+    """
+    def number(text):
+        v = float(text)
+        if not math.isfinite(v):
+            raise ValueError
+        return v
+
+    return _parse_items(items, parameter, number, "mach=0.6")
+
+
+def _parse_items(items, parameter, convert, example):
     out = {}
     for item in items or ():
-        name, sep, topic = str(item).partition("=")
-        name, topic = name.strip(), topic.strip()
-        if not sep or not name or not topic:
-            raise ValueError(f"parameter {parameter}: item {item!r} is not NAME=TOPIC "
-                             f"(e.g. 'mach=/flight/mach')")
+        name, sep, value = str(item).partition("=")
+        name, value = name.strip(), value.strip()
+        if not sep or not name or not value:
+            raise ValueError(f"parameter {parameter}: item {item!r} is not NAME=VALUE "
+                             f"(e.g. {example!r})")
         if name in out:
             raise ValueError(f"parameter {parameter}: {name!r} given twice ({out[name]!r} and "
-                             f"{topic!r})")
-        out[name] = topic
+                             f"{value!r})")
+        try:
+            out[name] = convert(value)
+        except ValueError:
+            raise ValueError(f"parameter {parameter}: item {item!r}: {value!r} is not a finite "
+                             f"number") from None
     return out
 
 

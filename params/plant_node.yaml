@@ -2,7 +2,14 @@
 #   ros2 run sim_nodes plant_node --ros-args --params-file params/plant_node.yaml
 plant_node:
   ros__parameters:
-    model: "f16"                    # f16 | f16_paper_lpv | hl20 (HL-20 glide at mach; altitude from its trajectory)
+    model: "f16"                    # f16 | f16_paper_lpv | hl20 (HL-20 glide at mach; altitude from its trajectory) | lpv_file
+    # model: lpv_file flies model_file (lpv-lft/1, kind model/plant; docs/nodes.md), e.g.
+    # model_file: "my_aircraft.yaml"
+    # control_input: "elevator"      # model input driven by the actuator, rad
+    # measured_output: "q"           # model output measured by the pitch-rate sensor
+    # scheduling_values: ["M=0.5", "h=3000.0"]   # SI (h in m even if the block is in ft)
+    # scheduling_rates: ["h=10.0"]               # SI per second
+    # uncertainty_values: ["dCma=0.5"]           # normalised -1..1; default 0 (nominal)
     mach: 0.6                       # initial trim Mach
     altitude_m: 4572.0              # initial trim altitude, m (15000 ft)
     xcg: 0.30                       # centre of gravity, chord fraction
@@ -20,8 +27,9 @@ plant_node:
     lockstep_min_subscribers: 1
     lockstep_start_delay_s: 0.5
     max_steps: 0                    # 0 = run forever
-    mach_topic: "/flight/mach"
-    altitude_topic: "/flight/altitude"
+    # NAME=TOPIC per scheduling parameter (SI); unlisted: the model file's
+    # meta.scheduling.NAME.topic, else /flight/NAME (the built-in models: mach, altitude)
+    scheduling_topics: ["mach=/flight/mach", "altitude=/flight/altitude"]
     pitch_rate_topic: "/flight/pitch_rate"
     state_topic: "/flight/state"
     elevator_cmd_topic: "/control/elevator_cmd"

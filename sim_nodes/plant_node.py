@@ -1,8 +1,11 @@
 """``plant_node``: the simulated aircraft (thin shell over :mod:`sim_nodes.plant_sim`).
 
-Publishes ``/clock`` (rosgraph_msgs/Clock, sim time ``t_k = k dt``),
-``/flight/mach``, ``/flight/altitude`` [m], ``/flight/pitch_rate`` [rad/s,
-sensor output] (std_msgs/Float64) and ``/flight/state``
+Publishes ``/clock`` (rosgraph_msgs/Clock, sim time ``t_k = k dt``), one
+std_msgs/Float64 per scheduling parameter (SI; the built-in models:
+``/flight/mach``, ``/flight/altitude`` [m]; ``model: lpv_file``: each scheduling
+block ``NAME`` of ``model_file`` on its ``scheduling_topics`` item, else the
+file's ``meta.scheduling.NAME.topic``, else ``/flight/NAME``),
+``/flight/pitch_rate`` [rad/s, sensor output] and ``/flight/state``
 (std_msgs/Float64MultiArray, layout :data:`sim_nodes.plant_sim.STATE_LAYOUT`,
 labelled in ``layout.dim[0].label``); subscribes ``/control/elevator_cmd``
 [rad, total deflection] and ``/control/throttle_cmd`` [throttle 0..1, f16
@@ -38,8 +41,11 @@ from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 from std_srvs.srv import Trigger
 
 from lpv_design.errors import LPVError
-from lpv_ros.ros_common import (RELIABILITIES, check_choices, data_qos, declare, declare_qos, kv,
-                                run_node)
+from rclpy.parameter import Parameter
+
+from lpv_ros.ros_common import (RELIABILITIES, ParameterValueError, check_choices, data_qos,
+                                declare, declare_qos, kv, run_node)
+from lpv_ros.scheduling_topics import parse_value_items, resolve_topics
 from sim_nodes.plant_sim import LPV_TRIMS, MODELS, STATE_LAYOUT, PlantConfig, PlantSim
 
 MODES = ("realtime", "lockstep")
@@ -52,7 +58,25 @@ class PlantNode(Node):
         super().__init__(node_name, **kwargs)
         P = self.p = {}
         ro = dict(read_only=True)
-        P["model"] = declare(self, "model", "f16", "plant model", choices=MODELS, **ro)
+        P["model"] = declare(self, "model", "f16", "plant model (lpv_file: the model_file)",
+                             choices=MODELS, **ro)
+        P["model_file"] = declare(self, "model_file", "", "model lpv_file: lpv-lft/1 model "
+                                  "file (kind model or plant, frozen or scheduled)", **ro)
+        P["control_input"] = declare(self, "control_input", "elevator", "model lpv_file: the "
+                                     "model input driven by the actuator (rad)", **ro)
+        P["measured_output"] = declare(self, "measured_output", "q", "model lpv_file: the "
+                                       "model output measured by the pitch-rate sensor", **ro)
+        for key, text in (("scheduling_values", "NAME=VALUE: initial SI value per scheduling "
+                                                "block (default: its centre)"),
+                          ("scheduling_rates", "NAME=RATE: prescribed SI rate per scheduling "
+                                               "block, 1/s (default 0)"),
+                          ("uncertainty_values", "NAME=VALUE: normalised value (-1..1) per "
+                                                 "uncertainty block (default 0: nominal)"),
+                          ("scheduling_topics", "NAME=TOPIC per scheduling parameter (default "
+                                                "meta.scheduling.NAME.topic, else "
+                                                "/flight/NAME)")):
+            P[key] = declare(self, key, Parameter.Type.STRING_ARRAY, ("" if key ==
+                             "scheduling_topics" else "model lpv_file: ") + text, **ro) or []
         P["mach"] = declare(self, "mach", 0.6, "initial trim Mach", float_range=(0.1, 2.0), **ro)
         P["altitude_m"] = declare(self, "altitude_m", 4572.0, "initial trim altitude, m",
                                   float_range=(0.0, 20000.0), **ro)
@@ -87,9 +111,7 @@ class PlantNode(Node):
                                               float_range=(0.0, 60.0), **ro)
         P["max_steps"] = declare(self, "max_steps", 0, "stop after this many steps (0 = never)",
                                  int_range=(0, 2**62))
-        for key, default in (("mach_topic", "/flight/mach"),
-                             ("altitude_topic", "/flight/altitude"),
-                             ("pitch_rate_topic", "/flight/pitch_rate"),
+        for key, default in (("pitch_rate_topic", "/flight/pitch_rate"),
                              ("state_topic", "/flight/state"),
                              ("elevator_cmd_topic", "/control/elevator_cmd"),
                              ("throttle_cmd_topic", "/control/throttle_cmd")):
@@ -100,13 +122,40 @@ class PlantNode(Node):
             raise ValueError("plant_node publishes /clock itself: use_sim_time must be false")
 
         dt_ns = round(1e9 / P["rate_hz"])
-        cfg = PlantConfig(model=P["model"], mach=P["mach"], altitude_m=P["altitude_m"],
-                          xcg=P["xcg"], dt=dt_ns / 1e9, noise_std=P["noise_std"],
-                          seed=P["seed"], sensor_corner=P["sensor_corner"],
-                          throttle=None if P["throttle"] < 0 else P["throttle"],
-                          lpv_trim=P["lpv_trim"], mach_rate=P["mach_rate"],
-                          climb_rate=P["climb_rate"])
-        self.sim = PlantSim(cfg)
+        try:
+            file_opts = {} if P["model"] != "lpv_file" else dict(
+                model_file=P["model_file"], control_input=P["control_input"],
+                measured_output=P["measured_output"],
+                scheduling_values=parse_value_items(P["scheduling_values"],
+                                                    "scheduling_values"),
+                scheduling_rates=parse_value_items(P["scheduling_rates"], "scheduling_rates"),
+                uncertainty_values=parse_value_items(P["uncertainty_values"],
+                                                     "uncertainty_values"))
+            cfg = PlantConfig(model=P["model"], mach=P["mach"], altitude_m=P["altitude_m"],
+                              xcg=P["xcg"], dt=dt_ns / 1e9, noise_std=P["noise_std"],
+                              seed=P["seed"], sensor_corner=P["sensor_corner"],
+                              throttle=None if P["throttle"] < 0 else P["throttle"],
+                              lpv_trim=P["lpv_trim"], mach_rate=P["mach_rate"],
+                              climb_rate=P["climb_rate"], **file_opts)
+            self.sim = PlantSim(cfg)
+            first = self.sim.output()
+            lf = getattr(self.sim, "lpv", None)
+            topics, _, unused = resolve_topics(tuple(first.scheduling), P["scheduling_topics"],
+                                               self.sim.model_meta, P["model_file"] or P["model"])
+        except LPVError as exc:
+            self.get_logger().error(f"plant not started: {exc}")
+            raise
+        except ValueError as exc:
+            self.get_logger().error(f"plant not started: {exc}")
+            raise ParameterValueError(str(exc)) from None
+        if unused:
+            self.get_logger().warn(f"scheduling_topics: {unused} are not scheduling parameters "
+                                   f"of the plant {list(topics)}: ignored")
+        if lf is not None and P["model"] == "lpv_file":
+            self.get_logger().info(f"model file {P['model_file']}: scheduling "
+                                   f"{ {n: (lf.units[n], topics[n]) for n in topics} } (units, "
+                                   f"topic), input {cfg.control_input!r}, measured "
+                                   f"{cfg.measured_output!r}, uncertainty {lf.uncertainty or 0}")
         self._lock = threading.Lock()
         self.command = self.sim.trim_elevator
         self.throttle_cmd = None           # None: keep the plant's throttle
@@ -116,8 +165,11 @@ class PlantNode(Node):
                          "command_liveliness_lost": 0, "throttle_commands": 0,
                          "rejected_throttle_commands": 0}
         self.command_event = ""       # last DDS event on the command topic, cleared by a command
-        self._pubs = {k: self.create_publisher(Float64, P[f"{k}_topic"], pub_qos)
-                      for k in ("mach", "altitude", "pitch_rate")}
+        self.scheduling_topics = topics
+        self._sched_pubs = {n: self.create_publisher(Float64, t, pub_qos)
+                            for n, t in topics.items()}
+        self._pubs = {"pitch_rate": self.create_publisher(Float64, P["pitch_rate_topic"],
+                                                          pub_qos)}
         self._state_pub = self.create_publisher(Float64MultiArray, P["state_topic"], pub_qos)
         self._clock_pub = self.create_publisher(Clock, "/clock", pub_qos) \
             if P["publish_clock"] else None
@@ -163,8 +215,8 @@ class PlantNode(Node):
             c = Clock()
             c.clock.sec, c.clock.nanosec = divmod(out.t_ns, 1_000_000_000)
             self._clock_pub.publish(c)
-        self._pubs["mach"].publish(Float64(data=out.mach))
-        self._pubs["altitude"].publish(Float64(data=out.altitude_m))
+        for name, value in out.scheduling.items():
+            self._sched_pubs[name].publish(Float64(data=float(value)))
         arr = Float64MultiArray()
         arr.layout.dim = [MultiArrayDimension(label=",".join(STATE_LAYOUT),
                                               size=len(STATE_LAYOUT), stride=len(STATE_LAYOUT))]
@@ -294,6 +346,7 @@ class PlantNode(Node):
             st.values = [kv("mode", self.p["mode"]), kv("started", self.started),
                          kv("sim_time_s", repr(out.t)), kv("mach", repr(out.mach)),
                          kv("altitude_m", repr(out.altitude_m)),
+                         *[kv(f"{n}_si", repr(v)) for n, v in out.scheduling.items()],
                          kv("throttle", repr(out.state[-1]))] + \
                         [kv(k, v) for k, v in self.counters.items()]
         arr = DiagnosticArray()

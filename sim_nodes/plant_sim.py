@@ -1,6 +1,6 @@
 """ROS-free fixed-step plant simulation shared by ``plant_node`` and offline runs.
 
-Three plant models (``PlantConfig.model``):
+Four plant models (``PlantConfig.model``):
 
 ``f16``
     The nonlinear Stevens & Lewis F-16 longitudinal model
@@ -12,12 +12,23 @@ Three plant models (``PlantConfig.model``):
 ``f16_paper_lpv``
     The paper's short-period LPV model (:func:`lpv_design.problems.f16_pitch.
     paper_lpv_model`) closed at the current Mach/altitude and advanced with
-    an exact zero-order-hold step; states are deviations from trim, and its
+    an exact zero-order-hold step (:class:`sim_nodes.lpv_plant.LPVPlant`); states are deviations from trim, and its
     elevator input is ``deflection - trim_elevator(M, h)`` where the trim is
     0 (``lpv_trim="zero"``) or the nonlinear F-16's level-flight trim
     (``lpv_trim="f16"``: exact at a fixed condition, bilinear in a trim table
     when Mach/altitude move). Mach and altitude follow prescribed ramps
     ``mach_rate`` [1/s] and ``climb_rate`` [m/s] (a scheduled manoeuvre).
+``lpv_file``
+    Any ``lpv-lft/1`` model file (``model_file``; frozen or scheduled, any block
+    names and units) flown by :class:`sim_nodes.lpv_plant.LPVPlant` like
+    ``f16_paper_lpv``: exact zero-order hold per step at the current scheduling
+    point, states = deviations from trim, control input ``control_input`` =
+    deflection minus the file's ``trim`` schedule for that input (0 without one),
+    the pitch-rate sensor on output ``measured_output``, scheduling values from
+    ``scheduling_values`` (SI) moving at ``scheduling_rates``, uncertainty blocks at
+    ``uncertainty_values`` (default 0: nominal). ``/flight/state`` has ``mach`` /
+    ``altitude_m`` from blocks of those names (else NaN), ``vt`` NaN, ``alpha`` from
+    an output ``alpha`` (else NaN), ``theta`` the integral of the measured output.
 ``hl20``
     The nonlinear HL-20 lifting body (:class:`sim_nodes.models.hl20_sim.
     HL20Simulator`: spherical-Earth longitudinal equations, TM-4302
@@ -52,13 +63,15 @@ from __future__ import annotations
 
 import functools
 import math
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, field, replace
 
 import numpy as np
 
 from lpv_design.errors import TrimError
 
-MODELS = ("f16", "f16_paper_lpv", "hl20")
+MODELS = ("f16", "f16_paper_lpv", "hl20", "lpv_file")
+#: models flown by :class:`sim_nodes.lpv_plant.LPVPlant`
+LPV_MODELS = ("f16_paper_lpv", "lpv_file")
 LPV_TRIMS = ("zero", "f16")
 STATE_LAYOUT = ("t", "mach", "altitude_m", "vt_mps", "alpha_rad", "theta_rad", "q_rad_s",
                 "elevator_rad", "elevator_cmd_rad", "q_meas_rad_s", "throttle")
@@ -73,9 +86,9 @@ class PlantConfig:
 
     Parameters
     ----------
-    model : {"f16", "f16_paper_lpv"}
+    model : {"f16", "f16_paper_lpv", "hl20", "lpv_file"}
     mach, altitude_m : float
-        Initial trim condition.
+        Initial trim condition (the built-in models).
     xcg : float
         Centre of gravity, chord fraction (f16 and the f16 trim of the LPV plant).
     dt : float
@@ -94,6 +107,16 @@ class PlantConfig:
         f16_paper_lpv only: prescribed dM/dt [1/s] and dh/dt [m/s].
     actuator_bandwidth, actuator_position_limit, actuator_rate_limit : float
         rad/s, rad, rad/s.
+    model_file : str
+        lpv_file only: the ``lpv-lft/1`` model file (``kind: model`` or ``plant``).
+    control_input, measured_output : str
+        lpv_file only: the model's control input (driven by the actuator) and the
+        output the pitch-rate sensor measures.
+    scheduling_values, scheduling_rates : mapping
+        lpv_file only: initial SI value per scheduling block (default: its centre)
+        and its prescribed rate, SI per second (default 0).
+    uncertainty_values : mapping
+        lpv_file only: normalised value per scalar uncertainty block (default 0).
     """
 
     model: str = "f16"
@@ -111,6 +134,12 @@ class PlantConfig:
     actuator_bandwidth: float = 20.2
     actuator_position_limit: float = math.radians(25.0)
     actuator_rate_limit: float = math.radians(60.0)
+    model_file: str = ""
+    control_input: str = "elevator"
+    measured_output: str = "q"
+    scheduling_values: dict = field(default_factory=dict)
+    scheduling_rates: dict = field(default_factory=dict)
+    uncertainty_values: dict = field(default_factory=dict)
 
     def __post_init__(self):
         if self.model not in MODELS:
@@ -134,7 +163,15 @@ class PlantConfig:
             raise ValueError(f"throttle must be in [0, 1] or None, got {self.throttle!r}")
         if self.model != "f16_paper_lpv" and (self.mach_rate or self.climb_rate):
             raise ValueError("mach_rate/climb_rate prescribe the scheduling trajectory of the "
-                             "f16_paper_lpv plant only; the nonlinear f16 flies its own")
+                             "f16_paper_lpv plant only; the nonlinear f16 flies its own "
+                             "(an lpv_file plant: scheduling_rates)")
+        if self.model == "lpv_file" and not self.model_file:
+            raise ValueError("model 'lpv_file' needs model_file (an lpv-lft/1 model file)")
+        for name in ("model_file", "scheduling_values", "scheduling_rates",
+                     "uncertainty_values"):
+            if self.model != "lpv_file" and getattr(self, name):
+                raise ValueError(f"{name} is for model 'lpv_file' only (model is "
+                                 f"{self.model!r})")
 
     @property
     def dt_ns(self):
@@ -222,10 +259,13 @@ class PlantSim:
         self._dt = c.dt_ns / 1e9
         self.k = 0
         self.last_cmd = None
+        self.model_meta = {}       #: ``meta`` of the model file (lpv_file)
         if c.model == "f16":
             self._init_f16()
         elif c.model == "hl20":
             self._init_hl20()
+        elif c.model == "lpv_file":
+            self._init_lpv_file()
         else:
             self._init_lpv()
         self.sensor.reset(self._true_q())
@@ -266,14 +306,9 @@ class PlantSim:
     # ------------------------------------------------------------------ lpv
     def _init_lpv(self):
         from lpv_design.problems.f16_pitch import paper_lpv_model
+        from sim_nodes.lpv_plant import LPVPlant
 
         c = self.config
-        self.lpv = paper_lpv_model()
-        self._mach, self._alt = float(c.mach), float(c.altitude_m)
-        self._x = np.zeros(2)          # alpha, q deviations
-        self._theta = 0.0              # pitch-attitude deviation (integral of q)
-        self._frozen_at = None
-        self._frozen = None
         self._fixed_trim = None
         if c.lpv_trim == "f16":
             from sim_nodes.models.f16_trim import trim_level
@@ -281,7 +316,34 @@ class PlantSim:
             if not (c.mach_rate or c.climb_rate):
                 self._fixed_trim = trim_level(mach=c.mach, altitude_m=c.altitude_m,
                                               xcg=c.xcg).elevator_rad
-        self.trim_elevator = self._lpv_trim(self._mach, self._alt)
+        # states: alpha, q deviations from trim; theta: pitch-attitude deviation
+        self.lpv = LPVPlant(paper_lpv_model(), self._dt,
+                            scheduling={"mach": c.mach, "altitude": c.altitude_m},
+                            rates={"mach": c.mach_rate, "altitude": c.climb_rate},
+                            trim=lambda p: self._lpv_trim(p["mach"], p["altitude"]),
+                            where="f16_paper_lpv")
+        self.trim_elevator = self.lpv.trim()
+        self.actuator.reset(self.trim_elevator)
+
+    def _init_lpv_file(self):
+        from lpv_design.errors import ModelFileError
+        from lpv_design.io import read_lft
+        from lpv_ros.runtime import TrimSchedule
+        from sim_nodes.lpv_plant import LPVPlant
+
+        c = self.config
+        lf = read_lft(c.model_file)
+        if lf.kind not in ("model", "plant"):
+            raise ModelFileError(f"{c.model_file}: field 'kind': plant_node flies a 'model' "
+                                 f"or 'plant' file, got {lf.kind!r}")
+        self.model_meta = lf.meta
+        trim = TrimSchedule.from_file(lf, c.control_input)
+        self.lpv = LPVPlant(lf.lft, self._dt, control_input=c.control_input,
+                            measured_output=c.measured_output,
+                            scheduling=c.scheduling_values, rates=c.scheduling_rates,
+                            uncertainty=c.uncertainty_values, trim=trim,
+                            where=str(c.model_file))
+        self.trim_elevator = self.lpv.trim()
         self.actuator.reset(self.trim_elevator)
 
     def _lpv_trim(self, mach, alt):
@@ -296,21 +358,13 @@ class PlantSim:
             raise TrimError(f"f16_paper_lpv trim table at xcg={c.xcg}: {exc}") from None
         return _bilinear(TRIM_TABLE_MACH, TRIM_TABLE_ALT_M, tab, mach, alt)
 
-    def _lpv_matrices(self, mach, alt):
-        from lpv_design.discretize import zoh
-
-        key = (mach, alt)
-        if self._frozen_at != key:
-            sys = self.lpv.close({"mach": mach, "altitude": alt})
-            self._frozen = zoh(sys.A, sys.B, self._dt)
-            self._frozen_at = key
-        return self._frozen
-
     # ------------------------------------------------------------------ common
     def _true_q(self):
         if self.config.model == "hl20":
             return float(self.hl20.x[0])
-        return self._s[3] if self.config.model == "f16" else float(self._x[1])
+        if self.config.model == "f16":
+            return self._s[3]
+        return self.lpv.measured(self.actuator.position - self.lpv.trim())
 
     def _flight(self):
         """(mach, altitude_m, vt, alpha, theta, q) now."""
@@ -323,11 +377,17 @@ class PlantSim:
             vt, h = s[0] * self._FT, s[4] * self._FT
             mach, _ = self.model.air_data(vt, h)
             return mach, h, vt, s[1], s[2], s[3]
-        from lpv_design.units import FT
-        from sim_nodes.models.atmosphere import speed_of_sound_book_fps
+        lpv = self.lpv
+        u = self.actuator.position - lpv.trim()
+        mach = lpv.scheduling.get("mach", math.nan)
+        alt = lpv.scheduling.get("altitude", math.nan)
+        vt = math.nan
+        if self.config.model == "f16_paper_lpv":
+            from lpv_design.units import FT
+            from sim_nodes.models.atmosphere import speed_of_sound_book_fps
 
-        vt = self._mach * speed_of_sound_book_fps(self._alt / FT) * FT
-        return self._mach, self._alt, vt, float(self._x[0]), self._theta, float(self._x[1])
+            vt = mach * speed_of_sound_book_fps(alt / FT) * FT
+        return mach, alt, vt, lpv.alpha(u), lpv.theta, lpv.measured(u)
 
     def output(self) -> PlantOutput:
         """The measurement at the current sample."""
@@ -338,8 +398,10 @@ class PlantSim:
         t_ns = self.k * self.config.dt_ns
         throttle = self.throttle if self.config.model == "f16" else math.nan
         state = (t_ns / 1e9, mach, h, vt, al, th, q, position, cmd, self._q_meas, throttle)
+        sched = (dict(self.lpv.scheduling) if self.config.model in LPV_MODELS
+                 else {"mach": float(mach), "altitude": float(h)})
         return PlantOutput(self.k, t_ns, float(mach), float(h), float(self._q_meas), state,
-                           {"mach": float(mach), "altitude": float(h)})
+                           sched)
 
     def step(self, elevator_cmd, throttle=None) -> PlantOutput:
         """Advance one step; return the new output.
@@ -379,13 +441,7 @@ class PlantSim:
             if not all(math.isfinite(v) for v in self._s):
                 raise FloatingPointError(f"f16 state diverged at k={self.k}: {self._s}")
         else:
-            Phi, Gam = self._lpv_matrices(self._mach, self._alt)
-            u = deflection - self._lpv_trim(self._mach, self._alt)
-            q0 = float(self._x[1])
-            self._x = Phi @ self._x + Gam[:, 0] * u
-            self._theta += 0.5 * dt * (q0 + float(self._x[1]))
-            self._mach += self.config.mach_rate * dt
-            self._alt += self.config.climb_rate * dt
+            self.lpv.step(deflection - self.lpv.trim())
         self.actuator.step(cmd, dt)
         self.last_cmd = cmd
         self._q_meas = self.sensor.step(self._true_q(), dt)
