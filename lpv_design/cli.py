@@ -77,17 +77,42 @@ def _jsonable(value):
     return value
 
 
+def _fmt(value):
+    """Human-readable scalar: floats to 4 significant digits, lists and dicts compact."""
+    if isinstance(value, bool) or value is None:
+        return str(value)
+    if isinstance(value, float):
+        text = f"{value:.4g}"
+        return f"{value:.0f}" if "e+" in text and abs(value) < 1e9 else text
+    if isinstance(value, dict):
+        return "{" + ", ".join(f"{k}: {_fmt(v)}" for k, v in value.items()) + "}"
+    if isinstance(value, list):
+        return "[" + ", ".join(_fmt(v) for v in value) + "]"
+    return str(value)
+
+
+def _print_table(rows, indent):
+    """A list of dicts as an aligned table, one row per item (columns: every key seen)."""
+    cols = []
+    for row in rows:
+        cols.extend(k for k in row if k not in cols)
+    cells = [[_fmt(row.get(c, "")) if c in row else "" for c in cols] for row in rows]
+    widths = [max(len(c), *(len(r[i]) for r in cells)) for i, c in enumerate(cols)]
+    print(indent + "  ".join(c.ljust(w) for c, w in zip(cols, widths)).rstrip())
+    for r in cells:
+        print(indent + "  ".join(v.ljust(w) for v, w in zip(r, widths)).rstrip())
+
+
 def _print_human(result, indent=""):
     for key, value in result.items():
         if isinstance(value, dict):
             print(f"{indent}{key}:")
             _print_human(value, indent + "  ")
-        elif isinstance(value, list) and value and isinstance(value[0], dict):
+        elif isinstance(value, list) and value and all(isinstance(v, dict) for v in value):
             print(f"{indent}{key}:")
-            for item in value:
-                print(f"{indent}  - " + ", ".join(f"{k}={v}" for k, v in item.items()))
+            _print_table(value, indent + "  ")
         else:
-            print(f"{indent}{key}: {value}")
+            print(f"{indent}{key}: {_fmt(value)}")
 
 
 def _one_line(exc):

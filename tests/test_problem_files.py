@@ -248,3 +248,33 @@ def test_renamed_problem_gives_the_f16_design_plant(renamed_problem):
                     (ref.lft.A, ref.lft.B, ref.lft.C, ref.lft.D)):
         np.testing.assert_allclose(a, b, rtol=0, atol=1e-12)
     assert [(b.name, b.units) for b in got.scheduling_blocks] == [("M", "1"), ("h", "ft")]
+
+
+def test_recorded_weights_changed_needs_override(tmp_path, capsys):
+    """Weights edited after the design (digest differs): an error naming the file; with
+    --weights FILE --override the analysis runs and says what replaced the record."""
+    w = tmp_path / "w.yaml"
+    w.write_text(WEIGHTS.read_text())
+    meta = {"problem": "f16-paper", "model": "generator f16-paper", "weights": str(w),
+            "weights_sha256": file_digest(w), "envelope_fraction": 1.0}
+    k = tmp_path / "k.yaml"
+    write_lft(k, pi_controller(), kind="controller", name="pi", meta=meta)
+    w.write_text(WEIGHTS.read_text() + "# edited\n")
+    rc, _, err = _analyze(["--controller", str(k), "--t-end", "3"], capsys)
+    assert rc == 2 and "meta.weights" in err and "not found" in err
+    rc, _, err = _analyze(["--controller", str(k), "--t-end", "3", "--weights", str(w)], capsys)
+    assert rc == 2 and "contradicts" in err
+    rc, res, err = _analyze(["--controller", str(k), "--t-end", "3", "--weights", str(w),
+                             "--override"], capsys)
+    assert rc == 0 and res["sources"]["replaced"] == {"weights": str(w)}
+
+
+def test_human_output_is_a_table(tmp_path, capsys):
+    write_lft(tmp_path / "k.yaml", pi_controller(), kind="controller", name="pi")
+    assert main(["analyze", "--controller", str(tmp_path / "k.yaml"), "--no-mu", "--t-end",
+                 "3"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    head = next(i for i, line in enumerate(out) if line.strip().startswith("mach"))
+    assert out[head].split()[:4] == ["mach", "altitude_m", "stable", "q_ss"]
+    row = out[head + 1].split()
+    assert row[:2] == ["0.4", "1524"] and len(row[3]) <= 6      # 4 significant digits

@@ -172,20 +172,27 @@ def _model_file(problem, path):
 
 
 def _recorded_file(meta, key, controller_path):
-    """The file a controller's meta names under ``key`` (path as recorded, or beside the
-    controller), with its recorded digest; ``(path or None, digest or None)``."""
+    """The file a controller's meta names under ``key``: ``(recorded text, path found, digest)``.
+
+    The path is looked for as recorded and beside the controller, and must have the
+    recorded digest; ``path found`` is None when it is not there (or no file is recorded).
+    """
     rec = meta.get(key)
     if not isinstance(rec, str) or rec.startswith(_LEGACY_BUILTIN):
-        return None, None
+        return None, None, None
     digest = meta.get(f"{key}_sha256")
     for cand in (Path(rec), Path(controller_path).parent / rec,
                  Path(controller_path).parent / Path(rec).name):
         if cand.is_file() and (digest is None or file_digest(cand) == digest):
-            return str(cand), digest
-    raise ModelFileError(f"{controller_path}: meta.{key}: the design {key} {rec!r} "
-                         f"{'(sha256 ' + digest[:12] + '...) ' if digest else ''}is not found "
-                         f"(looked beside the controller too); pass --{key} FILE --override to "
-                         f"rate it against another {key}")
+            return rec, str(cand), digest
+    return rec, None, digest
+
+
+def _missing(controller_path, key, rec, digest):
+    return ModelFileError(f"{controller_path}: meta.{key}: the design {key} file {rec!r} "
+                          f"{'(sha256 ' + digest[:12] + '...) ' if digest else ''}is not found "
+                          f"(looked beside the controller too); pass --{key} FILE --override "
+                          f"to use another file")
 
 
 def _same_file(path, recorded, digest):
@@ -239,27 +246,33 @@ def sources_from_record(meta, controller_path, problem=None, model_file=None, we
         if rec_problem is None:
             notes.append(f"{controller_path} records no design problem; using {prob.name}")
 
-    rec_model, model_digest = _recorded_file(meta, "model", controller_path)
+    rec_text, rec_model, model_digest = _recorded_file(meta, "model", controller_path)
     rec_builtin = isinstance(meta.get("model"), str) and meta["model"].startswith(_LEGACY_BUILTIN)
     if model_file is not None:
-        if rec_model is not None and not _same_file(model_file, rec_model, model_digest):
-            conflict("--model", model_file, rec_model)
+        if rec_text is not None and not _same_file(model_file, rec_model or rec_text,
+                                                   model_digest):
+            conflict("--model", model_file, rec_text)
         elif rec_builtin:
             conflict("--model", model_file, meta["model"])
         full, src, trim = _model_file(prob, model_file)
     elif rec_model is not None:
         full, src, trim = _model_file(prob, rec_model)
+    elif rec_text is not None:
+        raise _missing(controller_path, "model", rec_text, model_digest)
     else:
         if "model" not in meta:
             notes.append(f"{controller_path} records no design model; using the {prob.name} "
                          f"problem's")
         full, src, trim = load_model(prob)
 
-    rec_weights, w_digest = _recorded_file(meta, "weights", controller_path)
+    rec_text, rec_weights, w_digest = _recorded_file(meta, "weights", controller_path)
     if weights_file is not None:
-        if rec_weights is not None and not _same_file(weights_file, rec_weights, w_digest):
-            conflict("--weights", weights_file, rec_weights)
+        if rec_text is not None and not _same_file(weights_file, rec_weights or rec_text,
+                                                   w_digest):
+            conflict("--weights", weights_file, rec_text)
         weights = _load_weights(weights_file)
+    elif rec_text is not None and rec_weights is None:
+        raise _missing(controller_path, "weights", rec_text, w_digest)
     else:
         if rec_weights is None:
             notes.append(f"{controller_path} records no design weights; using the {prob.name} "
