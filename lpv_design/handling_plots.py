@@ -1,6 +1,6 @@
 """Figures for the pitch-rate handling criteria (computation in :mod:`lpv_design.handling`).
 
-``plot_step_grid``: pitch-rate step responses on a (Mach, altitude) grid with
+``plot_step_grid``: pitch-rate step responses on a grid of flight conditions with
 the Level 1 limits drawn: the max-slope tangent, the ``t1`` limit (vertical
 line at ``t_step + 0.12 s``), the window allowed for the tangent's crossing of
 the steady state (``t1 + 9/VT ... t1 + 500/VT``, shaded on the ``q_ss`` line)
@@ -41,14 +41,24 @@ def draw_step(ax: Any, t: Any, q: Any, assessment: Assessment, *, t_step: float 
     ax.grid(True, alpha=0.3)
 
 
-def plot_step_grid(cases: Sequence[dict], *, path: str | None = None, t_step: float = 0.0, dpi: int = 120):
-    """Grid of step responses, rows = altitudes (descending), columns = Mach numbers.
+def _label(key, value):
+    """``mach 0.6`` / ``altitude 4572 m`` / ``h 15000 ft`` from a unit-suffixed condition key."""
+    name, _, unit = key.partition("_")
+    return f"{name} {value:.6g}" + (f" {unit}" if unit else "")
+
+
+def plot_step_grid(cases: Sequence[dict], *, path: str | None = None, t_step: float = 0.0,
+                   dpi: int = 120):
+    """Grid of step responses: columns = the first condition parameter, rows = the second
+    (descending); one row for a single parameter.
 
     Parameters
     ----------
     cases : sequence of dict
-        Each with ``mach``, ``altitude_m``, ``t`` (s), ``q`` and ``assessment``
-        (:class:`lpv_design.handling.Assessment`).
+        Each with ``condition`` (ordered ``{key: value}``, keys with their unit as
+        ``mach``, ``altitude_m``, ``h_ft``; or the F-16 keys ``mach`` and ``altitude_m``
+        directly), ``t`` (s), ``q`` (response to a unit pitch-rate command) and
+        ``assessment`` (:class:`lpv_design.handling.Assessment`); optional ``patch``.
     path : str, optional
         Save as PNG.
     t_step : float
@@ -65,21 +75,32 @@ def plot_step_grid(cases: Sequence[dict], *, path: str | None = None, t_step: fl
 
     if not cases:
         raise ValueError("cases is empty: nothing to plot")
-    machs = sorted({float(c["mach"]) for c in cases})
-    alts = sorted({float(c["altitude_m"]) for c in cases}, reverse=True)
-    fig, axes = plt.subplots(len(alts), len(machs), figsize=(2.2 * len(machs), 1.8 * len(alts)),
+    conds = [c.get("condition") or {"mach": c["mach"], "altitude_m": c["altitude_m"]}
+             for c in cases]
+    keys = list(conds[0])
+    cols = sorted({float(d[keys[0]]) for d in conds})
+    rows = sorted({float(d[keys[1]]) for d in conds}, reverse=True) if len(keys) > 1 else [None]
+    fig, axes = plt.subplots(len(rows), len(cols), figsize=(2.2 * len(cols), 1.9 * len(rows)),
                              squeeze=False, sharex=True)
     used = np.zeros(axes.shape, dtype=bool)
-    for c in cases:
-        i, j = alts.index(float(c["altitude_m"])), machs.index(float(c["mach"]))
+    for c, d in zip(cases, conds):
+        i = rows.index(float(d[keys[1]])) if len(keys) > 1 else 0
+        j = cols.index(float(d[keys[0]]))
         a = c["assessment"]
+        where = ", ".join(_label(k, d[k]) for k in keys[:2])
+        patch = f" [{c['patch']}]" if c.get("patch") else ""
         draw_step(axes[i, j], c["t"], c["q"], a, t_step=t_step,
-                  title=f"M {c['mach']:.2f}, h {c['altitude_m']:.0f} m: L{a.level}")
+                  title=f"{where}: L{a.level}{patch}")
         used[i, j] = True
     for ax in axes[~used]:
         ax.set_visible(False)
-    fig.suptitle("Pitch-rate step responses with Level 1 limits (dashed: tangent; red: t1 max, dip max; "
-                 "green: allowed Δt window)", fontsize=8)
+    for ax in axes[-1]:
+        ax.set_xlabel("time after the step [s]", fontsize=7)
+    for ax in axes[:, 0]:
+        ax.set_ylabel("q per unit command [-]", fontsize=7)
+    fig.suptitle("Pitch-rate responses to a unit pitch-rate command step, with the Level 1 limits "
+                 "(dashed: max-slope tangent; red dotted: t1 max and dip max; green: allowed Δt "
+                 "window on q_ss; grey: q_ss)", fontsize=8)
     fig.tight_layout()
     if path is not None:
         fig.savefig(path, dpi=dpi, bbox_inches="tight")

@@ -121,11 +121,13 @@ def test_renamed_aircraft_analyze_equals_f16(renamed_problem, tmp_path, capsys):
     rc, ref, err = _analyze(["--controller", str(tmp_path / "k.yaml")], capsys)
     assert rc == 0 and "records no design problem; using f16-paper" in err
     rc, got, _ = _analyze(["--controller", str(tmp_path / "k_renamed.yaml"), "--problem",
-                           str(renamed_problem)], capsys)
+                           str(renamed_problem), "--figures", str(tmp_path / "figs")], capsys)
     assert rc == 0, got
+    assert (tmp_path / "figs" / "step_grid.png").stat().st_size > 10000
     assert len(got["hq"]) == 25 and got["sources"]["problem"] == "renamed"
     for a, b in zip(ref["hq"], got["hq"]):
         assert b["M"] == a["mach"] and b["h_ft"] == pytest.approx(a["altitude_m"] / FT, abs=1e-9)
+        assert b["steady_error"] == pytest.approx(1.0 - b["q_ss"], abs=1e-15)
         for key in ("t1", "dq2_dq1", "dt", "q_ss", "vt_fps"):
             assert b[key] == pytest.approx(a[key], rel=1e-9), key
         assert b["level"] == a["level"]

@@ -154,12 +154,14 @@ def _misses(points, hq):
             for p, d in zip(points, hq) if d.get("level") != 1]
 
 
-def _step_grid_figure(directory, points):
-    """Write ``directory/step_grid.png`` of the rated grid points; returns the paths written."""
+def _step_grid_figure(directory, points, patches=None):
+    """Write ``directory/step_grid.png`` of the rated grid points (with each point's bank patch
+    if given); returns the paths written."""
     if not directory:
         return []
-    cases = [{"mach": p.mach, "altitude_m": p.altitude_m, "t": p.t, "q": p.q,
-              "assessment": p.assessment} for p in points if p.assessment is not None]
+    cases = [{"condition": p.condition(), "t": p.t, "q": p.q, "assessment": p.assessment,
+              "patch": patches[k] if patches else None}
+             for k, p in enumerate(points) if p.assessment is not None]
     if not cases:
         return []
     import matplotlib.pyplot as plt
@@ -215,5 +217,6 @@ def _run_bank(args, t0):
             "stable_everywhere": stable, "level1_everywhere": not misses,
             "level_counts": counts, "misses": misses, "controller": args.controller,
             "controller_order": max(p.lft.nstates for p in bank.patches),
-            "figures": _step_grid_figure(args.figures, pts), "sources": src.record(),
+            "figures": _step_grid_figure(args.figures, pts, [d["patch"] for d in hq]),
+            "sources": src.record(),
             "total_time_s": time.perf_counter() - t0}

@@ -173,7 +173,8 @@ class HQPoint:
         d = {**self.condition(), "stable": self.stable}
         if self.assessment is not None:
             m = self.assessment.metrics
-            d.update(q_ss=m.q_ss, t1=m.t1, dq2_dq1=m.dq2_dq1, dt=m.dt, level=self.assessment.level,
+            d.update(q_ss=m.q_ss, steady_error=1.0 - m.q_ss, t1=m.t1, dq2_dq1=m.dq2_dq1, dt=m.dt,
+                     level=self.assessment.level,
                      vt_fps=self.assessment.vt_fps,
                      margins={f"{c.name}_{c.kind}_L{c.level}": c.margin
                               for c in self.assessment.checks if c.level == 1},
