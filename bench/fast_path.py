@@ -63,7 +63,7 @@ def _worst(rows, key):
 
 
 def rows(controllers=None, model=None, rates=RATES_HZ):
-    from lpv_design.problems.f16_design import load_weights
+    from lpv_design.synthesis.pitch_rate_plant import load_weights
     from lpv_design.io import read_lft
     from lpv_design.problems.f16_pitch import paper_lpv_model
     from lpv_ros.fast_path import RESPONSE_TOLERANCE

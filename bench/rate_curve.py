@@ -17,13 +17,12 @@ ROOT = Path(__file__).resolve().parents[1]
 
 
 def measure():
-    from lpv_design.problems.f16_design import design_plant
-    from lpv_design.problems.f16_pitch import paper_lpv_model
+    from lpv_design.problems.design_sources import sources_from_problem
     from lpv_design.synthesis.lpv_hinf import minimize_gamma, balance_states
     from lpv_design.synthesis.rate_basis import parse_rate_bounds, unit_grid
     from lpv_design.synthesis.rate_bounded import frozen_gamma_max, rate_bounded_hinf
 
-    plant = design_plant(paper_lpv_model())
+    plant = sources_from_problem("f16-paper").plant()
     pd = plant.plant_data()
     base = parse_rate_bounds("mach=0.1,altitude=250", plant.scheduling_blocks)
     t = time.perf_counter()

@@ -16,10 +16,9 @@ import numpy as np
 
 
 def _f16_plant():
-    from lpv_design.problems.f16_design import design_plant
-    from lpv_design.problems.f16_pitch import paper_lpv_model
+    from lpv_design.problems.design_sources import sources_from_problem
 
-    return design_plant(paper_lpv_model())
+    return sources_from_problem("f16-paper").plant()
 
 
 def _random_lti(seed, n=4, nd=2, nu=1, ne=2, ny=1):

@@ -59,7 +59,7 @@ def pi_bank(tmp_path_factory):
 
 
 def test_bank_grid_analysis_uses_selected_patch(pi_bank):
-    from lpv_design.problems.f16_design import design_plant, load_weights
+    from lpv_design.synthesis.pitch_rate_plant import design_plant, load_weights
     from lpv_design.synthesis.dkd import default_omegas, mu_on_grid
 
     bank, gains, _ = pi_bank
@@ -141,7 +141,7 @@ def test_cli_bank_tiny(tmp_path, capsys):
         assert (out_dir / f"{p.name}.full.yaml").exists()
         assert p.meta["patch"] == p.name and p.meta["mu_peak"] == rec["mu_reduced"]
     # the reduced μ recorded is the μ of the written controller (independent re-evaluation)
-    from lpv_design.problems.f16_design import design_plant, load_weights
+    from lpv_design.synthesis.pitch_rate_plant import design_plant, load_weights
     from lpv_design.synthesis.dkd import default_omegas, mu_on_grid
 
     p = b.patches[1]
@@ -154,7 +154,7 @@ def test_cli_bank_tiny(tmp_path, capsys):
 @pytest.mark.slow
 def test_bank_2x2_paper_reaches_mu_below_one(tmp_path):
     """The documented 2x2 design (docs/bank.md): every patch mu < 1 after reduction (~100 s)."""
-    from lpv_design.problems.f16_design import load_weights
+    from lpv_design.synthesis.pitch_rate_plant import load_weights
     from lpv_design.synthesis.bank_design import design_bank
 
     designs, path = design_bank(paper_lpv_model(), load_weights("params/f16_weights_dkd.yaml"),

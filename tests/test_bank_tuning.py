@@ -83,7 +83,7 @@ def test_parse_gains():
 
 # ------------------------------------------------------------------ Wp scaling
 def test_scaled_weights_is_g_times_wp_in_the_design_plant():
-    from lpv_design.problems.f16_design import design_plant, load_weights
+    from lpv_design.synthesis.pitch_rate_plant import design_plant, load_weights
 
     w = load_weights(WEIGHTS)
     g = 2.5
@@ -159,7 +159,7 @@ def test_rating_grid_contains_the_analyze_grid():
 
 
 def test_rate_hq_matches_hq_grid():
-    from lpv_design.problems.f16_design import load_weights
+    from lpv_design.synthesis.pitch_rate_plant import load_weights
 
     from test_analyze import pi_controller
 
@@ -204,7 +204,7 @@ def test_tune_patch_ladder(monkeypatch):
             raise SynthesisError("D-K-D failed at g 1.5")
         return _fake_design(g, *plan[round(g, 12)])
 
-    from lpv_design.problems.f16_design import load_weights
+    from lpv_design.synthesis.pitch_rate_plant import load_weights
 
     monkeypatch.setattr(bank_design, "design_patch", fake)
     w = load_weights(WEIGHTS)
@@ -272,7 +272,7 @@ def test_tuned_2x2_paper_bank(tmp_path, capsys):
 
 def test_design_patch_picks_the_reduction_by_hq_then_mu():
     """A rating that favours one reduction wins over μ; the recorded μ are the candidates' μ."""
-    from lpv_design.problems.f16_design import design_plant, load_weights
+    from lpv_design.synthesis.pitch_rate_plant import design_plant, load_weights
     from lpv_design.synthesis.bank_design import design_patch
     from lpv_design.synthesis.dkd import default_omegas, mu_on_grid
     from lpv_design.synthesis.dkd_io import box_envelope

@@ -180,11 +180,10 @@ def test_cli_dkd_and_reduce_on_plant_file(tmp_path, capsys):
 @pytest.mark.slow
 def test_f16_dkd_paper_model():
     """Full F-16 D-K-D (1-3 minutes): mu decreases from iteration 1; 7-state reduction keeps it."""
-    from lpv_design.problems.f16_design import design_plant
-    from lpv_design.problems.f16_pitch import paper_lpv_model
+    from lpv_design.problems.design_sources import sources_from_problem
     from lpv_design.synthesis.controller_reduction import reduce_controller
 
-    gp = design_plant(paper_lpv_model())
+    gp = sources_from_problem("f16-paper").plant()
     res = dkd(gp, iterations=4)
     h = res.history
     assert len(h) >= 2

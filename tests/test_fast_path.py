@@ -150,7 +150,7 @@ def test_designed_controller_fast_path_keeps_the_handling_qualities(synth_contro
     """The session's D-K-D controller (lpv-design dkd + reduce): sampled-data loops with the
     paper LPV aircraft on the 5 x 5 grid of its envelope, 100 Hz, fast path vs exact hold:
     t1 and Delta t within 1 % everywhere (measured 0.04-0.06 %)."""
-    from lpv_design.problems.f16_design import load_weights
+    from lpv_design.synthesis.pitch_rate_plant import load_weights
     from lpv_design.problems.f16_pitch import paper_lpv_model
     from lpv_ros.sampled_hq import compare_discretisations, envelope_grid
 

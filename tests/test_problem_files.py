@@ -14,7 +14,7 @@ from lpv_design.io import write_lft
 from lpv_design.lft import LFTSystem, Signal
 from lpv_design.problems.design_sources import (SourceConflictError, sources_from_problem,
                                                 sources_from_record)
-from lpv_design.problems.f16_design import design_plant, load_weights
+from lpv_design.synthesis.pitch_rate_plant import design_plant, load_weights
 from lpv_design.problems.f16_pitch import FT, paper_lpv_model
 from lpv_design.problems.problem_file import (analysis_points, file_digest, find_problem,
                                               read_problem)

@@ -7,6 +7,8 @@
 * degenerate and infeasible cases raise specific errors with the numbers.
 """
 
+from pathlib import Path
+
 import control
 import numpy as np
 import pytest
@@ -18,6 +20,8 @@ from lpv_design.synthesis.plant import (closed_loop, controller_lft, plant_from_
                                         read_plant, scale_uncertainty_channels, write_plant)
 from lpv_design.synthesis.riccati import hinf_norm, riccati_gamma_opt
 from lpv_design.synthesis.verify import verify_controller
+
+F16_WEIGHTS = Path(__file__).resolve().parents[1] / "params" / "f16_weights.yaml"
 
 
 # ----------------------------------------------------------------------------- problems
@@ -273,8 +277,8 @@ def test_scale_uncertainty_channels_preserves_closed_system():
 
 # ----------------------------------------------------------------------------- weights file
 def test_weights_file_default_loads():
-    from lpv_design.problems.f16_design import load_weights
-    w = load_weights()
+    from lpv_design.synthesis.pitch_rate_plant import load_weights
+    w = load_weights(F16_WEIGHTS)
     assert w.rate_weight == pytest.approx(1 / np.deg2rad(70.0))
     assert w.reference_model == ((16.0,), (1.0, 4.0, 16.0))
 
@@ -290,8 +294,8 @@ def test_weights_file_default_loads():
 ])
 def test_weights_file_malformed(tmp_path, edit, match):
     import yaml
-    from lpv_design.problems.f16_design import default_weights_path, load_weights
-    data = yaml.safe_load(default_weights_path().read_text())
+    from lpv_design.synthesis.pitch_rate_plant import load_weights
+    data = yaml.safe_load(F16_WEIGHTS.read_text())
     edit(data)
     p = tmp_path / "w.yaml"
     p.write_text(yaml.safe_dump(data))
@@ -300,7 +304,7 @@ def test_weights_file_malformed(tmp_path, edit, match):
 
 
 def test_weights_file_not_yaml(tmp_path):
-    from lpv_design.problems.f16_design import load_weights
+    from lpv_design.synthesis.pitch_rate_plant import load_weights
     p = tmp_path / "w.yaml"
     p.write_text("a: [1, 2\n")
     with pytest.raises(ModelFileError, match="not valid YAML"):
@@ -313,8 +317,8 @@ def test_weights_file_not_yaml(tmp_path):
 def test_f16_design_plant_matches_hand_interconnection():
     """Frozen design plant at M=0.6, h=15000 ft versus transfer functions assembled by hand."""
     from lpv_design.problems import f16_pitch as fp
-    from lpv_design.problems.f16_design import design_plant, load_weights
-    w = load_weights()
+    from lpv_design.synthesis.pitch_rate_plant import design_plant, load_weights
+    w = load_weights(F16_WEIGHTS)
     gp = design_plant(fp.paper_lpv_model(), w)
     sys = gp.lft.evaluate({"mach": 0.6, "altitude": 15000 * fp.FT, "input_unc": 0.0})
     A, B, C, D = fp.short_period_matrices(fp.paper_coefficients(0.6, 15000.0))
@@ -352,9 +356,8 @@ def test_f16_design_plant_matches_hand_interconnection():
 
 @pytest.mark.slow
 def test_f16_synthesis_verified():
-    from lpv_design.problems.f16_pitch import paper_lpv_model
-    from lpv_design.problems.f16_design import design_plant
-    gp = design_plant(paper_lpv_model())
+    from lpv_design.problems.design_sources import sources_from_problem
+    gp = sources_from_problem("f16-paper").plant()
     res = lpv_hinf(gp.plant_data())
     K = controller_lft(res.controller, gp)
     rep = verify_controller(gp, K, res.gamma)
@@ -407,7 +410,7 @@ def test_spec_fixed_point_matches_bisection():
 
 
 def _narrow_box_plant():
-    from lpv_design.problems.f16_design import design_plant, load_weights
+    from lpv_design.synthesis.pitch_rate_plant import design_plant, load_weights
     from lpv_design.problems.f16_pitch import paper_lpv_model
     from lpv_design.synthesis.dkd_io import apply_envelope
 

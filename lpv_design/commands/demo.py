@@ -114,7 +114,7 @@ def write_validation_model(model_file, weights_file, path, mach=0.6, altitude_m=
     import numpy as np
 
     from lpv_design.io import read_lft, write_lft
-    from lpv_design.problems.f16_design import load_weights
+    from lpv_design.synthesis.pitch_rate_plant import load_weights
     from lpv_design.validation.cases import linearised_f16_model
 
     frozen = read_lft(model_file).lft.evaluate({"mach": mach, "altitude": altitude_m})

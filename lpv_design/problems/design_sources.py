@@ -77,8 +77,8 @@ class DesignSources:
     notes: list = field(default_factory=list)
 
     def plant(self):
-        """The weighted design plant (:func:`lpv_design.problems.f16_design.design_plant`)."""
-        from lpv_design.problems.f16_design import design_plant
+        """The weighted design plant (:func:`lpv_design.synthesis.pitch_rate_plant.design_plant`)."""
+        from lpv_design.synthesis.pitch_rate_plant import design_plant
 
         return design_plant(self.model, self.weights, control=self.problem.control,
                             measured=self.problem.measured)
@@ -106,7 +106,7 @@ class DesignSources:
 
 
 def _load_weights(path):
-    from lpv_design.problems.f16_design import load_weights
+    from lpv_design.synthesis.pitch_rate_plant import load_weights
 
     return load_weights(path)
 

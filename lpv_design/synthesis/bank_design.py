@@ -161,7 +161,7 @@ def design_patch(name, model, weights, box, iterations=3, order=7, n_grid=3, ome
     name : str
     model : LFTSystem
         LPV aircraft model over the full envelope (input elevator, output q).
-    weights : lpv_design.problems.f16_design.Weights
+    weights : lpv_design.synthesis.pitch_rate_plant.Weights
     box : dict
         ``{"mach": (lo, hi), "altitude": (lo, hi)}``, physical (Mach, m).
     iterations : int
@@ -196,7 +196,7 @@ def design_patch(name, model, weights, box, iterations=3, order=7, n_grid=3, ome
         D-K-D failure, or a frozen closed loop with the reduced controller unstable
         for every candidate (names the patch and the order).
     """
-    from lpv_design.problems.f16_design import design_plant
+    from lpv_design.synthesis.pitch_rate_plant import design_plant
     from lpv_design.synthesis.bank_tuning import candidate_key, hq_score
     from lpv_design.synthesis.controller_reduction import reduce_controller
     from lpv_design.synthesis.dkd import default_omegas, dkd, mu_on_grid
@@ -491,7 +491,7 @@ def bank_grid_analysis(bank, model, weights, machs, alts_ft, t_end=10.0, dt=0.00
         ``mu``: per patch ``{"points": [...phys], "peaks": [...], "peak", "peak_at"}``
         (empty without ``mu``).
     """
-    from lpv_design.problems.f16_design import design_plant
+    from lpv_design.synthesis.pitch_rate_plant import design_plant
     from lpv_design.synthesis.closed_loop_hq import hq_grid
     from lpv_design.units import FT
     from lpv_design.synthesis.dkd import default_omegas, mu_on_grid

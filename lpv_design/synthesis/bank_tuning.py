@@ -95,7 +95,7 @@ def scaled_weights(weights, gain):
 
     Parameters
     ----------
-    weights : lpv_design.problems.f16_design.Weights
+    weights : lpv_design.synthesis.pitch_rate_plant.Weights
     gain : float
         > 0, finite.
 

@@ -1,15 +1,14 @@
-"""F-16 pitch-rate weighted design plant (docs/method.md §4, paper 1 §3.2 Fig. 3).
+"""Weighted pitch-rate design plant of any aircraft, and its weights file (docs/method.md §4).
 
 Model matching: the pilot's pitch-rate command ``r`` drives the reference
-model ``T_ref(s) = 16/(s² + 4s + 16)``; the performance output is
+model ``T_ref(s)`` (F-16: ``16/(s² + 4s + 16)``); the performance output is
 ``Wp (q - q_ref)``. The elevator command ``u`` passes through the actuator
-``20.2/(s + 20.2)`` (deflection ``de``) and the input multiplicative
+(F-16: ``20.2/(s + 20.2)``, deflection ``de``) and the input multiplicative
 uncertainty ``de + Δ Wu de`` (Δ a complex scalar block ``input_unc``) into
-the LPV short-period model (any LFT with input ``elevator`` [rad] and output
-``q`` [rad/s], e.g.
-:func:`lpv_design.problems.f16_pitch.paper_lpv_model` or a nonlinear-fit
-model). The elevator rate, weighted by ``Wc = 1/(70 deg/s)``, is the second
-performance output. The controller measures ``[pitch_rate_cmd,
+the LPV aircraft model (any LFT with an elevator input [rad] and a pitch-rate
+output [rad/s], named by the design problem; e.g. the F-16 paper polynomials
+or a nonlinear-fit model). The elevator rate, weighted by ``Wc = 1/(rate
+limit)``, is the second performance output. The controller measures ``[pitch_rate_cmd,
 pitch_rate]`` = ``[r, q + Wn n]`` and commands ``elevator_cmd``.
 
 The uncertainty sits after the actuator: placed before a first-order
@@ -20,8 +19,9 @@ Signals (SI): exogenous inputs ``pitch_rate_cmd_ref`` [1] (normalised; the
 command is ``r = command_gain * pitch_rate_cmd_ref`` rad/s),
 ``sensor_noise`` [1]; control input ``elevator_cmd`` [rad]; performance
 outputs ``tracking_error``, ``elevator_rate_weighted`` [1]; measured outputs
-``pitch_rate_cmd``, ``pitch_rate`` [rad/s]. Weights come from
-``params/f16_weights.yaml`` (:func:`load_weights`).
+``pitch_rate_cmd``, ``pitch_rate`` [rad/s]. Weights come from an
+``lpv-design-weights/1`` file (:func:`load_weights`; the F-16's is
+``params/f16_weights.yaml``).
 """
 
 from __future__ import annotations
@@ -36,7 +36,7 @@ from lpv_design.errors import ModelFileError
 from lpv_design.lft import Block, LFTSystem, Signal, connect, from_matrix, scalar_block_system
 from lpv_design.synthesis.plant import GeneralizedPlant
 
-__all__ = ["Weights", "load_weights", "default_weights_path", "design_plant", "tf_lft",
+__all__ = ["Weights", "load_weights", "design_plant", "tf_lft",
            "UNCERTAINTY_BLOCK"]
 
 UNCERTAINTY_BLOCK = "input_unc"
@@ -64,11 +64,6 @@ class Weights:
     def rate_weight(self):
         """Wc = 1 / (rate limit in rad/s)."""
         return 1.0 / np.deg2rad(self.rate_limit_deg_s)
-
-
-def default_weights_path():
-    """``params/f16_weights.yaml`` of the source tree."""
-    return Path(__file__).resolve().parents[2] / "params" / "f16_weights.yaml"
 
 
 def _poly(path, field, key, value):
@@ -103,13 +98,12 @@ def _tf(path, field, value, strictly_proper=False):
     return tuple(num), tuple(den)
 
 
-def load_weights(path=None) -> Weights:
+def load_weights(path) -> Weights:
     """Read and validate a weights file.
 
     Parameters
     ----------
-    path : str or Path, optional
-        Default :func:`default_weights_path`.
+    path : str or Path
 
     Raises
     ------
@@ -117,7 +111,7 @@ def load_weights(path=None) -> Weights:
         Unreadable file, wrong format tag, missing/extra field, bad value
         (message names the file and the field).
     """
-    path = Path(path) if path is not None else default_weights_path()
+    path = Path(path)
     try:
         text = path.read_text()
     except OSError as exc:
@@ -174,7 +168,7 @@ def tf_lft(num, den, inp, out, prefix):
     return LFTSystem(A, B, C, [[d0]], (), [inp], [out], [f"{prefix}{k}" for k in range(n)])
 
 
-def design_plant(model: LFTSystem, weights: Weights | None = None, control: str = "elevator",
+def design_plant(model: LFTSystem, weights: Weights, control: str = "elevator",
                  measured: str = "q") -> GeneralizedPlant:
     """Weighted pitch-rate design plant around an LPV aircraft model.
 
@@ -184,8 +178,7 @@ def design_plant(model: LFTSystem, weights: Weights | None = None, control: str 
         LPV aircraft model with physical input ``control`` [rad] and output
         ``measured`` [rad/s] (other inputs and outputs are ignored); any blocks
         (scheduling, uncertainty) are kept.
-    weights : Weights, optional
-        Default :func:`load_weights` ``()``.
+    weights : Weights
     control, measured : str
         The model's elevator input and pitch-rate output (default ``elevator``, ``q``).
 
@@ -194,7 +187,7 @@ def design_plant(model: LFTSystem, weights: Weights | None = None, control: str 
     GeneralizedPlant
         Blocks: the model's blocks plus ``input_unc`` (complex scalar).
     """
-    w = weights or load_weights()
+    w = weights
     names_in = [s.name for s in model.inputs]
     names_out = [s.name for s in model.outputs]
     if control not in names_in or measured not in names_out:
