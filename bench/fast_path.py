@@ -40,8 +40,8 @@ class _Alternative:
     def __init__(self, exact, method):
         self.exact, self.method, self.dt = exact, method, exact.dt
 
-    def schedule(self, mach, altitude_m):
-        return self.exact.schedule({"mach": mach, "altitude": altitude_m})
+    def schedule(self, sched):
+        return self.exact.schedule(sched)
 
     def discretised(self, theta):
         from lpv_ros.runtime import frozen_matrices
