@@ -322,7 +322,8 @@ class SchedulerNode(Node):
                                      f"block name(s) {clash} clash with the controller "
                                      f"inputs {list(SIGNAL_KEYS)}")
             topics, origin, unused = resolve_topics(names, P["scheduling_topics"],
-                                                    runtime_meta(rt), P["controller_file"])
+                                                    runtime_meta(rt), P["controller_file"],
+                                                    units)
         except (ModelFileError, LPVError, ValueError) as exc:
             self.last_error = str(exc)
             log.error(f"configure failed: {exc}")

@@ -78,14 +78,24 @@ def _parse_items(items, parameter, convert, example):
     return out
 
 
-def meta_topics(meta, source):
+def meta_topics(meta, source, units=None):
     """``{NAME: TOPIC}`` from a file's ``meta.scheduling`` (``{}`` when absent).
+
+    Parameters
+    ----------
+    meta : mapping or None
+    source : str
+        The file, named in errors.
+    units : mapping, optional
+        ``{block name: units}``: a ``meta.scheduling.NAME.units`` (as the design
+        commands record) must agree with its block's.
 
     Raises
     ------
     ModelFileError
-        ``meta.scheduling`` not a mapping of mappings, or a ``topic`` that is not a
-        non-empty string (names the file and field).
+        ``meta.scheduling`` not a mapping of mappings, a ``topic`` that is not a
+        non-empty string, or recorded units that differ from the block's (names the
+        file and field).
     """
     sched = (meta or {}).get("scheduling")
     if sched is None:
@@ -98,6 +108,11 @@ def meta_topics(meta, source):
         if not isinstance(entry, dict):
             raise ModelFileError(f"{source}: field 'meta.scheduling.{name}': expected a "
                                  f"mapping, got {entry!r}")
+        recorded = entry.get("units")
+        if units and name in units and recorded is not None and recorded != units[name]:
+            raise ModelFileError(f"{source}: field 'meta.scheduling.{name}.units': "
+                                 f"{recorded!r} differs from the units of block {name!r} "
+                                 f"({units[name]!r})")
         if "topic" in entry:
             topic = entry["topic"]
             if not isinstance(topic, str) or not topic.strip():
@@ -107,7 +122,7 @@ def meta_topics(meta, source):
     return out
 
 
-def resolve_topics(names, items, meta=None, source="file"):
+def resolve_topics(names, items, meta=None, source="file", units=None):
     """Topic per scheduling parameter and where it came from.
 
     Parameters
@@ -120,6 +135,8 @@ def resolve_topics(names, items, meta=None, source="file"):
         The file's ``meta`` (:func:`meta_topics`).
     source : str
         The file, named in errors.
+    units : mapping, optional
+        ``{name: units}`` of the blocks, checked against ``meta`` (:func:`meta_topics`).
 
     Returns
     -------
@@ -131,7 +148,7 @@ def resolve_topics(names, items, meta=None, source="file"):
         ``scheduling_topics`` names that are not blocks of the file.
     """
     given = parse_topic_items(items)
-    from_meta = meta_topics(meta, source)
+    from_meta = meta_topics(meta, source, units)
     topics, origin = {}, {}
     for name in names:
         if name in given:

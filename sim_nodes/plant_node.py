@@ -141,7 +141,8 @@ class PlantNode(Node):
             first = self.sim.output()
             lf = getattr(self.sim, "lpv", None)
             topics, _, unused = resolve_topics(tuple(first.scheduling), P["scheduling_topics"],
-                                               self.sim.model_meta, P["model_file"] or P["model"])
+                                               self.sim.model_meta, P["model_file"] or P["model"],
+                                               None if lf is None else lf.units)
         except LPVError as exc:
             self.get_logger().error(f"plant not started: {exc}")
             raise

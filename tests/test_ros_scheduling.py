@@ -52,6 +52,12 @@ def test_topics_from_parameter_then_meta_then_default():
             parse_topic_items(bad)
     with pytest.raises(ModelFileError, match=r"k\.yaml: field 'meta\.scheduling\.h\.topic'"):
         resolve_topics(("h",), [], {"scheduling": {"h": {"topic": 3}}}, "k.yaml")
+    # the units the design commands record must be the block's
+    rec = {"scheduling": {"h": {"units": "m", "topic": "/flight/altitude"}}}
+    assert resolve_topics(("h",), [], rec, "k.yaml", {"h": "m"})[0] == {"h": "/flight/altitude"}
+    with pytest.raises(ModelFileError, match=r"meta\.scheduling\.h\.units': 'm' differs from "
+                                             r"the units of block 'h' \('ft'\)"):
+        resolve_topics(("h",), [], rec, "k.yaml", {"h": "ft"})
 
 
 @pytest.fixture
