@@ -50,7 +50,7 @@ S = 1_000_000_000
 
 def _controller(path=None):
     """The controller file with a trim schedule (bench/ros_loop.py's default when ``None``)."""
-    from lpv_ros.offline import ensure_trim_schedule
+    from sim_nodes.offline import ensure_trim_schedule
 
     spec = importlib.util.spec_from_file_location("bench_ros_loop", HERE / "ros_loop.py")
     ros_loop = importlib.util.module_from_spec(spec)
@@ -104,7 +104,7 @@ def grid(controller=None, seconds=8.0, rate_hz=100.0, workdir=None, seed=0):
 def soak(controller=None, seconds=600.0, rate_hz=200.0, loss=0.01, workdir=None):
     """``seconds`` at ``rate_hz`` with ``loss`` on the link; validator on a third host."""
     from lpv_design.io import write_lft
-    from lpv_design.validation.cases import linearised_f16_model
+    from lpv_design.problems.validation_cases import linearised_f16_model
 
     workdir = Path(workdir or tempfile.mkdtemp(prefix="lpv_soak_"))
     model = workdir / "validation_model.yaml"

@@ -2,7 +2,7 @@
 
 Rows (measured in this run):
 
-* CPU time of ``sim_nodes.models.f16_sim.simulate`` for 10 s at 100 Hz vs the
+* CPU time of ``lpv_design.models.f16_sim.simulate`` for 10 s at 100 Hz vs the
   10 s of real time it represents (ratio = real-time factor);
 * the same flight integrated by ``scipy.integrate.solve_ivp`` (RK45, max step
   0.01 s, rtol 1e-6) on the SI derivative function, elevator held at the step
@@ -19,9 +19,9 @@ import time
 from scipy.integrate import solve_ivp
 
 from lpv_design.units import FT
-from sim_nodes.models.f16 import F16Model
-from sim_nodes.models.f16_sim import simulate
-from sim_nodes.models.f16_trim import trim_level
+from lpv_design.models.f16 import F16Model
+from lpv_design.models.f16_sim import simulate
+from lpv_design.models.f16_trim import trim_level
 
 
 def rows():

@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from lpv_design.problems import hl20_longitudinal as P
-from sim_nodes.models import hl20 as H
+from lpv_design.models import hl20 as H
 
 N = 200
 

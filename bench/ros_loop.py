@@ -88,7 +88,7 @@ def runtime_step_cost(path, n=3000, discretisation="auto", limited=False):
 class _Ctx:
     """Private rclpy context + a SingleThreadedExecutor spinning in a thread.
 
-    Same executor as :class:`lpv_ros.demo_flight.LoopHarness` (rclpy's
+    Same executor as :class:`sim_nodes.demo_flight.LoopHarness` (rclpy's
     MultiThreadedExecutor wakes up ~100 ms late on an idle machine here).
     """
 
@@ -167,7 +167,7 @@ def echo_round_trip(n=500, domain_id=None, topics=1):
     from rclpy.node import Node
     from std_msgs.msg import Float64
 
-    from lpv_ros.demo_flight import default_domain_id
+    from sim_nodes.demo_flight import default_domain_id
     from lpv_ros.ros_common import DATA_QOS
 
     c = _Ctx(default_domain_id(70 + topics) if domain_id is None else domain_id)
@@ -211,7 +211,7 @@ def scheduler_round_trip(path, n=500, domain_id=None):
     from rclpy.parameter import Parameter
     from std_msgs.msg import Float64
 
-    from lpv_ros.demo_flight import default_domain_id
+    from sim_nodes.demo_flight import default_domain_id
     from lpv_ros.ros_common import DATA_QOS
     from lpv_ros.scheduler_node import SchedulerNode
 
@@ -299,8 +299,8 @@ def _rss_mb():
 
 def soak(controller=None, sim_seconds=600.0, rate_hz=200.0):
     """Lockstep soak: returns dict with steps, dropped steps and RSS growth (MB)."""
-    from lpv_ros.demo_flight import LoopHarness, lockstep_params
-    from lpv_ros.offline import ensure_trim_schedule
+    from sim_nodes.demo_flight import LoopHarness, lockstep_params
+    from sim_nodes.offline import ensure_trim_schedule
 
     path, _ = ensure_trim_schedule(controller_file(controller), ROOT / "build")
     n = int(round(sim_seconds * rate_hz))

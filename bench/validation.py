@@ -24,7 +24,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
 
-from lpv_design.validation import cases  # noqa: E402
+from lpv_design.problems import validation_cases as cases  # noqa: E402
 from lpv_design.validation import frequency as F  # noqa: E402
 from lpv_design.validation import time_domain as TD  # noqa: E402
 

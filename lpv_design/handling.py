@@ -139,7 +139,7 @@ class Assessment:
 
 def true_airspeed_m_s(mach: float, altitude_m: float) -> float:
     """True airspeed in m/s from Mach and geometric altitude (ISA 1976 speed of sound)."""
-    from sim_nodes.models.atmosphere import mach_to_tas
+    from lpv_design.models.atmosphere import mach_to_tas
 
     if not (np.isfinite(mach) and mach > 0):
         raise DataError(f"mach must be finite and > 0, got mach={mach!r}")

@@ -163,7 +163,7 @@ def blas_threads(n=None):
     threads only contend with the executor threads: on the 2-core test machine
     one controller sample took 7.7 ms median with the default threads and
     0.29 ms with one (bench/ros_loop.py, docs/nodes.md). The nodes' ``main()``
-    and :class:`lpv_ros.demo_flight.LoopHarness` set 1 (the harness restores
+    and :class:`sim_nodes.demo_flight.LoopHarness` set 1 (the harness restores
     the previous value on exit).
 
     Returns

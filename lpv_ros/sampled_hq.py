@@ -3,7 +3,7 @@
 At a flight condition the LPV aircraft model and the actuator are frozen
 (continuous time) and the runtime's *discrete* controller at that theta
 (:meth:`lpv_ros.runtime.ControllerRuntime.discretised`) closes the loop the
-way the nodes and :func:`lpv_ros.offline.simulate_closed_loop` do: at
+way the nodes and :func:`sim_nodes.offline.simulate_closed_loop` do: at
 ``t_k`` the controller reads ``q(t_k)`` and the command, and the actuator
 input holds its output over ``[t_k, t_k+1)``. The plant is advanced by its
 exact zero-order hold and ``q`` is also evaluated at ``substeps`` points

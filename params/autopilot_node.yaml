@@ -2,7 +2,7 @@
 #   python -m sim_nodes.autopilot_node --ros-args --params-file params/autopilot_node.yaml
 # Outer loop: holds the (Mach, altitude) profile below by a pitch-rate command to scheduler_node
 # and a throttle command to plant_node; superimposes pitch-rate doublets for handling-quality
-# ratings. SI units (m, s, rad). Defaults: the envelope-crossing climb of lpv_ros.envelope_flight.
+# ratings. SI units (m, s, rad). Defaults: the envelope-crossing climb of sim_nodes.envelope_flight.
 autopilot_node:
   ros__parameters:
     # profile: (mach0, altitude0_m) -> (mach1, altitude1_m), from start_s for duration_s after

@@ -52,7 +52,7 @@ settled when the first step comes and the autopilot does not fight the input;
 afterwards the loop fades back in over ``hold_fade_s`` and recaptures the
 path. The speed loop keeps running. Each doublet gives two rated steps:
 ``+a`` at its start and ``-2a`` at its middle (:meth:`DoubletTrain.edges`).
-The altitude excursion this costs is measured (``lpv_ros.envelope_flight``):
+The altitude excursion this costs is measured (``sim_nodes.envelope_flight``):
 the doublet itself leaves about ``V a w^2`` (half period ``w``; gamma follows
 the triangular attitude excursion), which every second doublet, having the
 opposite sign, takes back; holding the attitude in an accelerating climb adds

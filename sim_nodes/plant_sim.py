@@ -4,9 +4,9 @@ Four plant models (``PlantConfig.model``):
 
 ``f16``
     The nonlinear Stevens & Lewis F-16 longitudinal model
-    (:mod:`sim_nodes.models.f16`), trimmed in level flight at the initial
+    (:mod:`lpv_design.models.f16`), trimmed in level flight at the initial
     (Mach, altitude), throttle at its trim value (or ``throttle``) until commanded,
-    integrated with RK4 (:func:`sim_nodes.models.f16_sim.rk4_step_book`), with
+    integrated with RK4 (:func:`lpv_design.models.f16_sim.rk4_step_book`), with
     the first-order elevator actuator (20.2 rad/s, +-25 deg, 60 deg/s) and the
     pitch-rate gyro (first-order filter, optional seeded white noise).
 ``f16_paper_lpv``
@@ -30,7 +30,7 @@ Four plant models (``PlantConfig.model``):
     ``altitude_m`` from blocks of those names (else NaN), ``vt`` NaN, ``alpha`` from
     an output ``alpha`` (else NaN), ``theta`` the integral of the measured output.
 ``hl20``
-    The nonlinear HL-20 lifting body (:class:`sim_nodes.models.hl20_sim.
+    The nonlinear HL-20 lifting body (:class:`lpv_design.models.hl20_sim.
     HL20Simulator`: spherical-Earth longitudinal equations, TM-4302
     aerodynamics, control mixer, 2nd-order actuators with rate limits and
     Padé delay, coloured-noise sensors), started in the equilibrium glide of
@@ -48,7 +48,7 @@ ROS ``/clock`` carries it exactly). :meth:`PlantSim.output` is the
 measurement at ``t_k``; :meth:`PlantSim.step` holds the actuator deflection
 over ``[t_k, t_k+1)``, integrates, then advances actuator and sensor with the
 command received at ``t_k`` (the order used by
-:func:`sim_nodes.models.f16_sim.simulate`).
+:func:`lpv_design.models.f16_sim.simulate`).
 
 ``/flight/state`` layout (:data:`STATE_LAYOUT`, SI): ``t [s], mach [1],
 altitude [m], vt [m/s], alpha [rad], theta [rad], q [rad/s] (true),
@@ -197,7 +197,7 @@ class PlantOutput:
 
 @functools.lru_cache(maxsize=8)
 def _f16_trim_table(xcg):
-    from sim_nodes.models.f16_trim import trim_level
+    from lpv_design.models.f16_trim import trim_level
 
     tab = np.empty((len(TRIM_TABLE_MACH), len(TRIM_TABLE_ALT_M)))
     for i, m in enumerate(TRIM_TABLE_MACH):
@@ -247,8 +247,8 @@ class PlantSim:
     """
 
     def __init__(self, config: PlantConfig):
-        from sim_nodes.models.actuators import FirstOrderActuator
-        from sim_nodes.models.sensors import pitch_rate_sensor
+        from lpv_design.models.actuators import FirstOrderActuator
+        from lpv_design.models.sensors import pitch_rate_sensor
 
         self.config = config
         c = config
@@ -274,8 +274,8 @@ class PlantSim:
     # ------------------------------------------------------------------ f16
     def _init_f16(self):
         from lpv_design.units import FT
-        from sim_nodes.models.f16 import F16Model
-        from sim_nodes.models.f16_trim import trim_level
+        from lpv_design.models.f16 import F16Model
+        from lpv_design.models.f16_trim import trim_level
 
         c = self.config
         self.model = F16Model(c.xcg)
@@ -289,17 +289,19 @@ class PlantSim:
 
     # ------------------------------------------------------------------ hl20
     def _init_hl20(self):
-        from sim_nodes.models.hl20_sim import HL20Simulator
+        from lpv_design.models.hl20_sim import HL20Simulator
+        from lpv_design.problems.hl20_longitudinal import trim as trim_hl20
 
         c = self.config
         noise = {"q": c.noise_std ** 2 * 0.01} if c.noise_std else {}
-        self.hl20, self.trim = HL20Simulator.trimmed(c.mach, noise_power=noise, seed=c.seed)
+        self.trim = trim_hl20(c.mach)     # equilibrium glide on the default trajectory
+        self.hl20 = HL20Simulator.at_trim(self.trim, noise_power=noise, seed=c.seed)
         self.trim_elevator = float(self.trim.u[0])
         self.hl20.measured = dict(zip(self._hl20_outputs(), self.hl20.true_outputs()))
 
     @staticmethod
     def _hl20_outputs():
-        from sim_nodes.models.hl20 import OUTPUTS
+        from lpv_design.models.hl20 import OUTPUTS
 
         return OUTPUTS
 
@@ -311,7 +313,7 @@ class PlantSim:
         c = self.config
         self._fixed_trim = None
         if c.lpv_trim == "f16":
-            from sim_nodes.models.f16_trim import trim_level
+            from lpv_design.models.f16_trim import trim_level
 
             if not (c.mach_rate or c.climb_rate):
                 self._fixed_trim = trim_level(mach=c.mach, altitude_m=c.altitude_m,
@@ -384,7 +386,7 @@ class PlantSim:
         vt = math.nan
         if self.config.model == "f16_paper_lpv":
             from lpv_design.units import FT
-            from sim_nodes.models.atmosphere import speed_of_sound_book_fps
+            from lpv_design.models.atmosphere import speed_of_sound_book_fps
 
             vt = mach * speed_of_sound_book_fps(alt / FT) * FT
         return mach, alt, vt, lpv.alpha(u), lpv.theta, lpv.measured(u)
@@ -434,8 +436,8 @@ class PlantSim:
             return self.output()
         deflection = self.actuator.position
         if self.config.model == "f16":
-            from sim_nodes.models.f16 import RTOD
-            from sim_nodes.models.f16_sim import rk4_step_book
+            from lpv_design.models.f16 import RTOD
+            from lpv_design.models.f16_sim import rk4_step_book
 
             self._s = rk4_step_book(self.model, self._s, self.throttle, deflection * RTOD, dt)
             if not all(math.isfinite(v) for v in self._s):
@@ -457,3 +459,39 @@ def make_plant(**kwargs) -> PlantSim:
 def with_changes(config: PlantConfig, **changes) -> PlantConfig:
     """A copy of ``config`` with fields replaced (validated)."""
     return replace(config, **changes)
+
+
+def paper_lpv_sim_record(effectiveness=1.2, *, T=300, mach=0.55, mach_rate=0.05, dt=0.01,
+                         amplitude=np.deg2rad(0.5), noise_std=2e-4, seed=1):
+    """Open-loop multisine run of ``PlantSim(f16_paper_lpv)`` accelerating at ``mach_rate``.
+
+    The independent simulator behind the time-domain validation test with measured θ(t)
+    (the model side is :func:`lpv_design.problems.validation_cases.paper_lpv_sim_steps`).
+
+    The command is ``effectiveness * multisine`` (lpv trim "zero").
+
+    Returns
+    -------
+    dict ``u`` (command, rad), ``y`` (measured q), ``mach``, ``altitude`` (per sample).
+    """
+    from lpv_design.problems.validation_cases import ALT0_M
+    from lpv_design.validation.frequency import multisine
+
+    m = multisine(T, dt, np.arange(1, min(T // 2 - 1, 15)), amplitude, seed=seed)
+    sim = PlantSim(PlantConfig(model="f16_paper_lpv", mach=mach, altitude_m=ALT0_M,
+                               mach_rate=mach_rate, noise_std=noise_std, seed=seed,
+                               sensor_corner=100.0, lpv_trim="zero"))
+    out = sim.output()
+    y, ma, h = [], [], []
+    for k in range(T):
+        y.append(out.pitch_rate)
+        ma.append(out.mach)
+        h.append(out.altitude_m)
+        out = sim.step(effectiveness * m[k])
+    return {"u": m, "y": np.array(y), "mach": np.array(ma), "altitude": np.array(h), "dt": dt}
+
+
+# ---------------------------------------------------------------------------
+# wrong-model matrix on recorded closed-loop flights (docs/validation.md)
+# ---------------------------------------------------------------------------
+#: (id, label, effectiveness, delay [samples], short-period scale, bound, invalidated?)

@@ -42,7 +42,7 @@ def synth_controller(tmp_path_factory):
         if proc.returncode != 0:
             pytest.fail(f"`lpv-design {' '.join(cmd)}` failed (exit {proc.returncode}):\n"
                         f"{proc.stderr[-3000:]}")
-    from lpv_ros.offline import ensure_trim_schedule
+    from sim_nodes.offline import ensure_trim_schedule
 
     path, source = ensure_trim_schedule(out, d)
     return path, source

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from sim_nodes.models.actuators import FirstOrderActuator, RateLimit, SampleDelay, Saturation
-from sim_nodes.models.sensors import FirstOrderSensor, pitch_rate_sensor
+from lpv_design.models.actuators import FirstOrderActuator, RateLimit, SampleDelay, Saturation
+from lpv_design.models.sensors import FirstOrderSensor, pitch_rate_sensor
 
 DEG = math.pi / 180
 DT = 0.01

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from sim_nodes.models.atmosphere import FT, adc_book, isa, mach_to_tas, tas_to_mach
+from lpv_design.models.atmosphere import FT, adc_book, isa, mach_to_tas, tas_to_mach
 
 # ICAO / US 1976 standard atmosphere by geopotential altitude: H [m] -> (T [K], p [Pa], rho [kg/m^3])
 TABLE = {0.0: (288.15, 101325.0, 1.2250), 5000.0: (255.65, 54019.9, 0.73612),

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from _ros_fixtures import write_pi_controller
-from lpv_ros.offline import ensure_trim_schedule, simulate_closed_loop
+from sim_nodes.offline import ensure_trim_schedule, simulate_closed_loop
 from lpv_ros.runtime import ControllerRuntime
 from sim_nodes.autopilot import (Autopilot, AutopilotGains, ClimbProfile, DoubletTrain,
                                  state_inputs)

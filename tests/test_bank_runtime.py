@@ -20,7 +20,7 @@ from lpv_design.errors import ModelFileError
 from lpv_design.io import read_lft, write_lft
 from lpv_design.lft import Block, LFTSystem, Signal
 from lpv_ros.bank_runtime import BankRuntime, continue_from, make_runtime
-from lpv_ros.offline import simulate_closed_loop
+from sim_nodes.offline import simulate_closed_loop
 from lpv_ros.runtime import ControllerRuntime, Limits
 from sim_nodes.plant_sim import PlantConfig
 from sim_nodes.profiles import make_profile
@@ -392,7 +392,7 @@ def test_track_is_the_antiwindup_observer_at_frozen_theta(tmp_path):
 
 
 def test_ensure_trim_schedule_handles_banks(tmp_path):
-    from lpv_ros.offline import ensure_trim_schedule
+    from sim_nodes.offline import ensure_trim_schedule
     from sim_nodes.plant_sim import f16_trim_schedule
     from lpv_ros.runtime import TrimSchedule
 

@@ -46,8 +46,8 @@ def test_readme_validation_command_on_the_demo_bag(demo, tmp_path):
     uncertainty, operating point) is in the model file, the excitation in the bag. The
     design model passes; models with another control power or an extra delay do not."""
     from lpv_design.io import read_lft, write_lft
-    from lpv_design.validation.cases import with_input_change
-    from lpv_ros.validation_flights import validate
+    from lpv_design.problems.validation_cases import with_input_change
+    from sim_nodes.validation_flights import validate
 
     out, _ = demo
     proc = subprocess.run([sys.executable, "-m", "lpv_design.cli", "validate", "--model",

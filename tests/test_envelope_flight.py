@@ -24,10 +24,10 @@ from _ros_fixtures import pi_lft, trim_table
 from lpv_design.handling import handling_qualities
 from lpv_design.io import write_lft
 from lpv_design.validation.data import read_bag
-from lpv_ros.demo_flight import LoopHarness, default_domain_id
-from lpv_ros.envelope_flight import (BAG_TOPICS, autopilot_parameters, main,
+from sim_nodes.demo_flight import LoopHarness, default_domain_id
+from sim_nodes.envelope_flight import (BAG_TOPICS, autopilot_parameters, main,
                                      run_envelope_flight)
-from lpv_ros.offline import ensure_trim_schedule, simulate_closed_loop
+from sim_nodes.offline import ensure_trim_schedule, simulate_closed_loop
 from lpv_ros.rate_monitor import FilteredRate
 from lpv_ros.runtime import ControllerRuntime
 from sim_nodes.autopilot_node import INT_PARAMETERS, PARAMETERS, build_autopilot

@@ -13,7 +13,7 @@ FT = 0.3048
 
 
 def _model():
-    from sim_nodes.models.f16_trim import F16Model
+    from lpv_design.models.f16_trim import F16Model
 
     return F16Model(0.30)
 
@@ -44,7 +44,7 @@ def test_crossings_are_where_the_trim_meets_a_breakpoint(crossings):
     got = {(c.mach, c.variable, c.breakpoint_deg) for c in crossings}
     assert {(0.4, "alpha", 5.0), (0.4, "alpha", 10.0), (0.45, "alpha", 5.0),
             (0.8, "alpha", 0.0)} <= got
-    from sim_nodes.models.f16_trim import trim_level
+    from lpv_design.models.f16_trim import trim_level
 
     for c in crossings:
         tp = trim_level(mach=c.mach, altitude_m=c.altitude_ft * FT)

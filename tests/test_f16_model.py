@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.interpolate import RegularGridInterpolator
 
-from sim_nodes.models.f16 import F16Model, Table1D, Table2D, load_data, pdot, tgear, thrust
+from lpv_design.models.f16 import F16Model, Table1D, Table2D, load_data, pdot, tgear, thrust
 
 DATA = load_data()
 REF = DATA.raw["reference_results"]

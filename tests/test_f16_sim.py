@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from sim_nodes.models.actuators import FirstOrderActuator
-from sim_nodes.models.f16 import F16Model
-from sim_nodes.models.f16_sim import F16Plant, rk4_step_book, simulate
-from sim_nodes.models.f16_trim import trim_level
-from sim_nodes.models.sensors import pitch_rate_sensor
+from lpv_design.models.actuators import FirstOrderActuator
+from lpv_design.models.f16 import F16Model
+from lpv_design.models.f16_sim import F16Plant, rk4_step_book, simulate
+from lpv_design.models.f16_trim import trim_level
+from lpv_design.models.sensors import pitch_rate_sensor
 
 
 @pytest.fixture(scope="module")

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from lpv_design.errors import LPVError, TrimError
-from sim_nodes.models.f16 import F16Model, load_data
-from sim_nodes.models.f16_sim import simulate
-from sim_nodes.models.f16_trim import (jacobians, linearize, short_period, short_period_at,
+from lpv_design.models.f16 import F16Model, load_data
+from lpv_design.models.f16_sim import simulate
+from lpv_design.models.f16_trim import (jacobians, linearize, short_period, short_period_at,
                                        trim_level)
 
 FT = 0.3048

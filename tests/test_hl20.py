@@ -8,9 +8,9 @@ import pytest
 
 from lpv_design.errors import TrimError
 from lpv_design.problems import hl20_longitudinal as P
-from sim_nodes.models import hl20 as H
-from sim_nodes.models.actuators import PadeDelay, SecondOrderActuator
-from sim_nodes.models.sensors import ColouredNoiseSensor
+from lpv_design.models import hl20 as H
+from lpv_design.models.actuators import PadeDelay, SecondOrderActuator
+from lpv_design.models.sensors import ColouredNoiseSensor
 
 DEG = np.pi / 180
 
@@ -285,7 +285,7 @@ def test_figures_written(tmp_path, figure_data):
 
 # --------------------------------------------------------------------- nonlinear simulation
 def test_simulator_holds_trim_and_matches_linearisation_for_small_steps():
-    from sim_nodes.models.hl20_sim import HL20Simulator, simulate
+    from lpv_design.models.hl20_sim import HL20Simulator, simulate
 
     tp = P.trim(0.45)
     base = simulate(HL20Simulator.at_trim(tp), np.full(300, tp.u[0]))
@@ -303,7 +303,7 @@ def test_simulator_holds_trim_and_matches_linearisation_for_small_steps():
 
 
 def test_simulator_sensor_noise_is_seeded():
-    from sim_nodes.models.hl20_sim import HL20Simulator, simulate
+    from lpv_design.models.hl20_sim import HL20Simulator, simulate
 
     tp = P.trim(0.5)
     runs = [simulate(HL20Simulator.at_trim(tp, noise_power={"q": 1e-8}, seed=s), np.full(50, tp.u[0]))["y"]

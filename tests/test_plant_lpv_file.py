@@ -19,8 +19,8 @@ from lpv_design.handling import handling_qualities
 from lpv_design.io import write_lft
 from lpv_design.lft import Block, LFTSystem
 from lpv_design.problems.f16_pitch import paper_lpv_model
-from lpv_ros.demo_flight import default_domain_id, run_lockstep
-from lpv_ros.offline import ensure_trim_schedule
+from sim_nodes.demo_flight import default_domain_id, run_lockstep
+from sim_nodes.offline import ensure_trim_schedule
 from sim_nodes.plant_sim import PlantConfig, PlantSim, f16_trim_schedule
 
 ROOT = __import__("pathlib").Path(__file__).resolve().parents[1]

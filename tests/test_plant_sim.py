@@ -9,17 +9,17 @@ import scipy.signal
 
 from lpv_design.errors import DataError
 from lpv_design.problems.f16_pitch import FT, paper_coefficients, short_period_matrices
-from sim_nodes.models.actuators import FirstOrderActuator
-from sim_nodes.models.f16 import F16Model
-from sim_nodes.models.f16_sim import simulate
-from sim_nodes.models.f16_trim import trim_level
-from sim_nodes.models.sensors import pitch_rate_sensor
+from lpv_design.models.actuators import FirstOrderActuator
+from lpv_design.models.f16 import F16Model
+from lpv_design.models.f16_sim import simulate
+from lpv_design.models.f16_trim import trim_level
+from lpv_design.models.sensors import pitch_rate_sensor
 from sim_nodes.plant_sim import STATE_LAYOUT, PlantConfig, PlantSim
 from sim_nodes.profiles import Profile, make_profile, read_csv_table
 
 
 def test_f16_plant_matches_f16_sim_simulate():
-    """The plant's stepping order equals sim_nodes.models.f16_sim.simulate (written separately)."""
+    """The plant's stepping order equals lpv_design.models.f16_sim.simulate (written separately)."""
     n = 200
     cmds = -0.0336 + 0.01 * np.sin(np.arange(n) * 0.05)
     plant = PlantSim(PlantConfig(model="f16", noise_std=1e-3, seed=5))

@@ -30,8 +30,8 @@ import pytest
 from _ros_fixtures import pi_lft, square_csv, trim_table, write_pi_controller
 from lpv_design.bank import read_bank
 from lpv_ros.bank_runtime import BankRuntime
-from lpv_ros.demo_flight import LoopHarness, default_domain_id, run_lockstep
-from lpv_ros.offline import simulate_closed_loop
+from sim_nodes.demo_flight import LoopHarness, default_domain_id, run_lockstep
+from sim_nodes.offline import simulate_closed_loop
 from sim_nodes.plant_sim import PlantConfig
 from sim_nodes.profiles import make_profile
 from test_bank_runtime import ALT, HIGH, LOW, write_patch_bank

@@ -19,8 +19,8 @@ import pytest
 from _ros_fixtures import square_csv, write_pi_controller
 from lpv_design.handling import handling_qualities
 from lpv_design.io import read_lft
-from lpv_ros.demo_flight import run_closed_loop, run_lockstep
-from lpv_ros.offline import ensure_trim_schedule, simulate_closed_loop
+from sim_nodes.demo_flight import run_closed_loop, run_lockstep
+from sim_nodes.offline import ensure_trim_schedule, simulate_closed_loop
 from lpv_ros.runtime import ControllerRuntime
 from sim_nodes.plant_sim import PlantConfig
 from sim_nodes.profiles import make_profile

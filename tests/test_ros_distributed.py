@@ -22,7 +22,7 @@ import numpy as np
 import pytest
 
 from _ros_fixtures import trim_table, write_pi_controller
-from lpv_ros.demo_flight import default_domain_id
+from sim_nodes.demo_flight import default_domain_id
 from sim_nodes import hosts
 from sim_nodes.distributed import DistributedLoop, LoopConfig, link_cut_stats, loop_stats
 

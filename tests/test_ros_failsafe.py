@@ -16,7 +16,7 @@ import pytest
 from _ros_fixtures import random_lft, trim_table, write_pi_controller
 from lpv_design.io import read_lft, write_lft
 from lpv_design.lft import LFTSystem
-from lpv_ros.demo_flight import LoopHarness, default_domain_id
+from sim_nodes.demo_flight import LoopHarness, default_domain_id
 from lpv_ros.runtime import TrimSchedule
 
 pytestmark = pytest.mark.ros

@@ -20,7 +20,7 @@ import pytest
 from _env_i import env_i_session, sourced, stop
 from _ros_fixtures import trim_table, write_pi_controller
 from lpv_ros import ros_layout
-from lpv_ros.demo_flight import LoopHarness, default_domain_id
+from sim_nodes.demo_flight import LoopHarness, default_domain_id
 
 ROOT = Path(__file__).resolve().parent.parent
 MARKER = Path("share/ament_index/resource_index/packages")
@@ -145,7 +145,7 @@ def test_readme_ros2_run_lines_under_env_i(tmp_path):
     """Each wrapper, started as ros2 run does from an ``env -i`` shell that sourced only
     ``setup.bash``, runs its node: the four close the loop and all report on /diagnostics."""
     from lpv_design.io import write_lft
-    from lpv_design.validation.cases import linearised_f16_model
+    from lpv_design.problems.validation_cases import linearised_f16_model
 
     prefix = tmp_path / "prefix"
     ros_layout.install(prefix)

@@ -29,7 +29,7 @@ from rclpy.parameter import Parameter, parameter_value_to_python
 from _env_i import ROOT, env_i_session, poison_pythonpath, stop
 from _ros_fixtures import trim_table, write_pi_controller
 from lpv_ros import ros_layout
-from lpv_ros.demo_flight import LoopHarness, default_domain_id
+from sim_nodes.demo_flight import LoopHarness, default_domain_id
 
 pytestmark = pytest.mark.ros
 NUMERIC = {ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_INTEGER,
@@ -192,7 +192,7 @@ def test_lifecycle_through_change_state(tmp_path):
 def four_nodes(tmp_path_factory):
     """plant, pilot, scheduler and validator in one harness (realtime)."""
     from lpv_design.io import write_lft
-    from lpv_design.validation.cases import linearised_f16_model
+    from lpv_design.problems.validation_cases import linearised_f16_model
     from lpv_ros.validator_node import ValidatorNode
 
     d = tmp_path_factory.mktemp("params")

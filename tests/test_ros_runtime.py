@@ -24,7 +24,7 @@ NOLIM = Limits(math.inf, math.inf)
 
 def test_runtime_does_not_import_rclpy():
     import subprocess
-    code = ("import lpv_ros.runtime, lpv_ros.offline, sim_nodes.plant_sim, sim_nodes.profiles, "
+    code = ("import lpv_ros.runtime, sim_nodes.offline, sim_nodes.plant_sim, sim_nodes.profiles, "
             "sys; print('rclpy' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          check=True)

@@ -17,8 +17,8 @@ import pytest
 from _ros_fixtures import rename_blocks, write_pi_controller
 from lpv_design.errors import ModelFileError
 from lpv_design.units import FT, PSF, UnitsError, rate_units, si_to_units_factor
-from lpv_ros.demo_flight import LoopHarness, default_domain_id, run_lockstep
-from lpv_ros.offline import ensure_trim_schedule
+from sim_nodes.demo_flight import LoopHarness, default_domain_id, run_lockstep
+from sim_nodes.offline import ensure_trim_schedule
 from lpv_ros.scheduling_topics import parse_topic_items, resolve_topics
 
 pytestmark = pytest.mark.ros

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from lpv_design.validation import cases
+from lpv_design.problems import validation_cases as cases
 
 IDS = [c["id"] for c in cases.CASES]
 

@@ -7,7 +7,8 @@ import pytest
 
 from lpv_design import cli
 from lpv_design.io import write_lft
-from lpv_design.validation import cases, excitation
+from lpv_design.problems import validation_cases as cases
+from lpv_design.validation import excitation
 from lpv_design.validation import frequency as F
 from lpv_design.validation.data import uniform_signals, write_bag
 

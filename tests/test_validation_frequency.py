@@ -5,7 +5,7 @@ import pytest
 from scipy.optimize import minimize
 
 from lpv_design.errors import DataError
-from lpv_design.validation import cases
+from lpv_design.problems import validation_cases as cases
 from lpv_design.validation import frequency as F
 
 SCHED = {"mach": cases.MACH0, "altitude": cases.ALT0_M}

@@ -17,8 +17,9 @@ from _ros_fixtures import write_pi_controller
 
 from lpv_design.errors import LPVError
 from lpv_design.io import read_lft, write_lft
-from lpv_design.validation import cases, live
-from lpv_ros.offline import ensure_trim_schedule, simulate_closed_loop
+from lpv_design.problems import validation_cases as cases
+from lpv_design.validation import live
+from sim_nodes.offline import ensure_trim_schedule, simulate_closed_loop
 from lpv_ros.runtime import ControllerRuntime
 from sim_nodes.plant_sim import PlantConfig
 from sim_nodes.profiles import make_profile
@@ -109,7 +110,7 @@ def test_sample_window_pairs_by_arrival_order():
 def test_validator_node_ok_for_true_model_error_for_wrong(setup):
     from rclpy.parameter import Parameter
 
-    from lpv_ros.demo_flight import LoopHarness, lockstep_params
+    from sim_nodes.demo_flight import LoopHarness, lockstep_params
     from lpv_ros.validator_node import ValidatorNode
 
     d, ctrl, files = setup

@@ -2,19 +2,19 @@
 
 Flights: the stack's closed loop (nonlinear F-16 plant simulation, controller
 runtime, pilot multisine) in offline lockstep, recorded as rosbag2 with the
-pilot's excitation message (:mod:`lpv_ros.validation_flights`). Each model file
+pilot's excitation message (:mod:`sim_nodes.validation_flights`). Each model file
 states its hypothesis (real ``elevator_eff`` bound, operating point) and is
 judged by ``lpv-design validate`` with no other option. The default suite runs
 a representative subset on one short flight; ``-m slow`` runs the whole matrix
-(:data:`lpv_design.validation.cases.MATRIX`) on the three flights of
+(:data:`lpv_design.problems.validation_cases.MATRIX`) on the three flights of
 docs/validation.md.
 """
 
 import pytest
 from _ros_fixtures import write_pi_controller
 
-from lpv_design.validation.cases import MATRIX
-from lpv_ros import validation_flights as VF
+from lpv_design.problems.validation_cases import MATRIX
+from sim_nodes import validation_flights as VF
 
 #: default-suite subset: the true model, inside the declared 20 %, and one of each wrong kind
 SUBSET = ("true", "eff0.9", "eff1.1", "eff0.8", "eff1.25", "eff10", "sign", "delay30",

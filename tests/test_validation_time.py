@@ -3,9 +3,10 @@
 import numpy as np
 import pytest
 
-from lpv_design.validation import cases
+from lpv_design.problems import validation_cases as cases
 from lpv_design.validation import frequency as F
 from lpv_design.validation import time_domain as TD
+from sim_nodes.plant_sim import paper_lpv_sim_record
 
 DT = 0.02
 
@@ -80,8 +81,8 @@ def test_scheduled_manoeuvre_from_plant_sim():
     # independent simulator: PlantSim(f16_paper_lpv) accelerating M 0.5 -> 0.65 in 3 s,
     # +20 % elevator effectiveness; model = exact sampled structure with measured theta(t)
     T, noise = 300, 2e-5
-    rec = cases.paper_lpv_sim_record(1.2, T=T, mach=0.5, mach_rate=0.05, noise_std=noise,
-                                     amplitude=np.deg2rad(1.0))
+    rec = paper_lpv_sim_record(1.2, T=T, mach=0.5, mach_rate=0.05, noise_std=noise,
+                               amplitude=np.deg2rad(1.0))
     wn = 2 * noise * np.sqrt(T)
     steps = cases.paper_lpv_sim_steps(rec["mach"], rec["altitude"])
     z = np.zeros(4)                                   # replica reproduces the noise-free sim

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from lpv_design.errors import ModelFileError
-from lpv_design.validation import cases
+from lpv_design.problems import validation_cases as cases
 from lpv_design.validation import frequency as F
 from lpv_design.validation import weights as Wt
 

@@ -89,7 +89,7 @@ def _package_file(rel):
 
 
 def _fly(controller, out, validation_model, mach=0.6, altitude_m=4572.0):
-    cmd = [sys.executable, "-m", "lpv_ros.demo_flight", "--controller", str(controller),
+    cmd = [sys.executable, "-m", "sim_nodes.demo_flight", "--controller", str(controller),
            "--out-dir", str(out), "--plant", "f16", "--mach", str(mach),
            "--altitude-m", str(altitude_m)]
     if validation_model is not None:
@@ -115,7 +115,7 @@ def write_validation_model(model_file, weights_file, path, mach=0.6, altitude_m=
 
     from lpv_design.io import read_lft, write_lft
     from lpv_design.synthesis.pitch_rate_plant import load_weights
-    from lpv_design.validation.cases import linearised_f16_model
+    from lpv_design.problems.validation_cases import linearised_f16_model
 
     frozen = read_lft(model_file).lft.evaluate({"mach": mach, "altitude": altitude_m})
     m = linearised_f16_model(airframe=(np.asarray(frozen.A), np.asarray(frozen.B)),

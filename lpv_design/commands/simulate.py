@@ -33,9 +33,9 @@ def configure(parser):
 
 def run(args):
     """Trim, simulate, summarise."""
-    from sim_nodes.models.f16 import F16Model
-    from sim_nodes.models.f16_sim import simulate
-    from sim_nodes.models.f16_trim import trim_level
+    from lpv_design.models.f16 import F16Model
+    from lpv_design.models.f16_sim import simulate
+    from lpv_design.models.f16_trim import trim_level
 
     if not (args.duration > 0 and math.isfinite(args.duration)):
         raise LPVError(f"--duration={args.duration} must be a positive number of seconds")

@@ -26,8 +26,8 @@ def configure(parser):
 
 def run(args):
     """Trim and return the trim values (SI)."""
-    from sim_nodes.models.f16 import F16Model
-    from sim_nodes.models.f16_trim import trim_level
+    from lpv_design.models.f16 import F16Model
+    from lpv_design.models.f16_trim import trim_level
 
     if (args.mach is None) == (args.vt_mps is None):
         raise TrimError(f"give exactly one of --mach ({args.mach}) and --vt-mps ({args.vt_mps})")

@@ -97,14 +97,14 @@ def continuity_bound(eig_below, eig_above):
 
 
 def _trim_deg(model, mach, altitude_ft):
-    from sim_nodes.models.f16_trim import trim_level
+    from lpv_design.models.f16_trim import trim_level
 
     tp = trim_level(model, mach=float(mach), altitude_m=float(altitude_ft) * FT)
     return {"alpha": np.degrees(tp.alpha_rad), "elevator": np.degrees(tp.elevator_rad)}
 
 
 def _eigs(model, mach, altitude_ft):
-    from sim_nodes.models.f16_trim import linearize, short_period, trim_level
+    from lpv_design.models.f16_trim import linearize, short_period, trim_level
 
     tp = trim_level(model, mach=float(mach), altitude_m=float(altitude_ft) * FT)
     return np.asarray(short_period(linearize(model, tp)).eigenvalues())
@@ -129,8 +129,8 @@ def breakpoint_crossings(machs=np.linspace(0.4, 0.8, 9), altitude_range_ft=(5000
     -------
     list of Crossing
     """
-    from sim_nodes.models.f16 import load_data
-    from sim_nodes.models.f16_trim import F16Model
+    from lpv_design.models.f16 import load_data
+    from lpv_design.models.f16_trim import F16Model
 
     grids = load_data().raw["grids"]
     breakpoints = {"alpha": np.asarray(grids["alpha_deg"], float),

@@ -1,7 +1,7 @@
 """F-16 short-period LPV model fitted to the nonlinear Stevens & Lewis plant.
 
 Pipeline (paper 1, section 3, on the public F-16 data): level-flight trim and
-numerical linearisation of :mod:`sim_nodes.models.f16` on the paper's grid
+numerical linearisation of :mod:`lpv_design.models.f16` on the paper's grid
 ``M in {0.35, ..., 0.85} x h in {1000, 5000, 15000, 25000} ft``, extraction of
 the short-period coefficients, least-squares fit of each coefficient with
 the paper's polynomial form, and the LFT with the paper model's
@@ -58,7 +58,7 @@ class GridPoint:
     ----------
     mach : 1 ; altitude_ft : ft ; altitude_m : m
     alpha_rad, throttle, elevator_rad : trim values (SI)
-    coefficients : dict name -> float (see :class:`sim_nodes.models.f16_trim.ShortPeriod`)
+    coefficients : dict name -> float (see :class:`lpv_design.models.f16_trim.ShortPeriod`)
     eigenvalues : ndarray (2,) complex, of the direct (alpha, q) block, 1/s
     """
 
@@ -74,7 +74,7 @@ class GridPoint:
 
 def linearise_point(mach, altitude_ft, xcg=0.30):
     """Trim + linearise the nonlinear F-16 at one point; returns :class:`GridPoint`."""
-    from sim_nodes.models.f16_trim import short_period_at
+    from lpv_design.models.f16_trim import short_period_at
 
     tp, sp = short_period_at(float(mach), float(altitude_ft) * FT, xcg=xcg)
     return GridPoint(float(mach), float(altitude_ft), float(altitude_ft) * FT, tp.alpha_rad,
@@ -320,7 +320,7 @@ def build_model(args):
     extra["eig_error_lower_bound_continuous"] = worst.bound if worst else 0.0
     extra["eig_error_lower_bound_at"] = ([worst.mach, worst.altitude_ft, worst.variable,
                                           worst.breakpoint_deg] if worst else None)
-    meta = {"source": "Stevens & Lewis F-16 (sim_nodes/data/f16_stevens_lewis.json): level trim + "
+    meta = {"source": "Stevens & Lewis F-16 (lpv_design/models/data/f16_stevens_lewis.json): level trim + "
                       "central-difference linearisation on the paper grid, "
                       + ("paper polynomial forms" if degrees is None else
                          f"all monomials dM^a dh^b with a <= {degrees[0]}, b <= {degrees[1]}")

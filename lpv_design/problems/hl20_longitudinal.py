@@ -2,7 +2,7 @@
 
 Pipeline: reference trajectory -> trim at a Mach grid -> one numerical
 linearisation per Mach of the nonlinear model *with* its Delta channels
-(:func:`sim_nodes.models.hl20.lft_dynamics`), giving an LFT-LTI plant per
+(:func:`lpv_design.models.hl20.lft_dynamics`), giving an LFT-LTI plant per
 Mach -> coefficient-by-coefficient least-squares fit in Mach (2nd or 3rd
 order) -> one LFT-LPV model (Mach block + 8 uncertainty blocks) -> n-D
 Kalman order reduction -> validation against direct linearisations.
@@ -25,8 +25,8 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment, root
 
 from lpv_design.errors import TrimError
-from sim_nodes.models import hl20 as H
-from sim_nodes.models.atmosphere import isa
+from lpv_design.models import hl20 as H
+from lpv_design.models.atmosphere import isa
 
 #: allowed trim ranges (data range of TM-4302 in alpha; wing-flap travel)
 ALPHA_RANGE_DEG = (-2.0, 30.0)
@@ -222,7 +222,7 @@ def jacobian(fun, x0, u0, w0=None):
 
 
 def linearize_direct(x0, u0, delta: Mapping | None = None, config: H.HL20Config | None = None):
-    """Linearise the perturbed nonlinear model :func:`~sim_nodes.models.hl20.dynamics` at (x0, u0).
+    """Linearise the perturbed nonlinear model :func:`~lpv_design.models.hl20.dynamics` at (x0, u0).
 
     Returns
     -------
@@ -251,7 +251,7 @@ def linearize_lft(x0, u0, config: H.HL20Config | None = None):
 
 
 def uncertainty_blocks():
-    """The eight ``real_scalar`` blocks (sizes = channel counts of :data:`~sim_nodes.models.hl20.CHANNELS`)."""
+    """The eight ``real_scalar`` blocks (sizes = channel counts of :data:`~lpv_design.models.hl20.CHANNELS`)."""
     from lpv_design.lft import Block
 
     return tuple(Block.uncertainty(name, "real_scalar", size=size)

@@ -150,7 +150,7 @@ def horizon_problem_discrete(steps, u, y, dt, wdelta=1.0, wnoise=1.0):
     steps : sequence of (Ad, Bd, C, D, n_xi, n_eta)
         Discrete model of sample ``t`` (block channels first), e.g. the exact
         sampled structure of a simulator (see
-        :func:`lpv_design.validation.cases.paper_lpv_sim_steps`).
+        :func:`lpv_design.problems.validation_cases.paper_lpv_sim_steps`).
     u, y, dt, wdelta, wnoise
         As :func:`horizon_problem`.
     """

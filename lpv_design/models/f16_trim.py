@@ -1,6 +1,6 @@
 """Trim, linearisation and short-period extraction of the F-16 longitudinal plant.
 
-SI units at this interface (see :mod:`sim_nodes.models.f16`): states
+SI units at this interface (see :mod:`lpv_design.models.f16`): states
 ``[vt m/s, alpha rad, theta rad, q rad/s, h m, x m, pow percent]``, inputs
 ``[throttle (0..1), elevator rad]`` (positive trailing edge down).
 
@@ -22,8 +22,8 @@ from scipy.optimize import least_squares
 
 from lpv_design.errors import LPVError, TrimError
 from lpv_design.units import FT
-from sim_nodes.models.atmosphere import speed_of_sound_book_fps
-from sim_nodes.models.f16 import (INPUT_NAMES, INPUT_UNITS, RTOD, STATE_NAMES, STATE_UNITS,
+from lpv_design.models.atmosphere import speed_of_sound_book_fps
+from lpv_design.models.f16 import (INPUT_NAMES, INPUT_UNITS, RTOD, STATE_NAMES, STATE_UNITS,
                                   F16Model, tgear)
 
 #: trim search bounds: alpha [rad], throttle [1], elevator [rad]

@@ -287,7 +287,7 @@ def write_run_bag(path, delta=None, *, seed=1, storage="mcap", alter=None, n_per
 
 
 # ---------------------------------------------------------------------------
-# cases on data from the nonlinear F-16 plant (sim_nodes.models.f16_sim)
+# cases on data from the nonlinear F-16 plant (lpv_design.models.f16_sim)
 # ---------------------------------------------------------------------------
 def nonlinear_record(effectiveness=1.2, *, mach=0.6, altitude_m=ALT0_M, dt=0.01, period=1000,
                      n_periods=6, bins=None, amplitude=np.deg2rad(0.5), noise_std=2e-4, seed=1):
@@ -304,7 +304,7 @@ def nonlinear_record(effectiveness=1.2, *, mach=0.6, altitude_m=ALT0_M, dt=0.01,
         ``t, u`` (command deviation, rad), ``y`` (q, rad/s), ``mach``, ``altitude``,
         ``elevator_trim``, ``trim`` (TrimPoint), ``dt``, ``period``.
     """
-    from sim_nodes.models.f16_sim import F16Plant
+    from lpv_design.models.f16_sim import F16Plant
 
     bins = np.arange(1, 61) if bins is None else np.asarray(bins)
     from lpv_design.validation.frequency import multisine
@@ -329,8 +329,8 @@ def nonlinear_record(effectiveness=1.2, *, mach=0.6, altitude_m=ALT0_M, dt=0.01,
 @functools.lru_cache(maxsize=16)
 def _f16_linearisation(mach, altitude_m):
     """(A, B_elevator) of the nonlinear F-16 trimmed in level flight (cached per condition)."""
-    from sim_nodes.models.f16 import F16Model
-    from sim_nodes.models.f16_trim import linearize, trim_level
+    from lpv_design.models.f16 import F16Model
+    from lpv_design.models.f16_trim import linearize, trim_level
 
     model = F16Model(0.30)
     lin = linearize(model, trim_level(model, mach=mach, altitude_m=altitude_m))
@@ -412,7 +412,7 @@ def linearised_f16_model(mach=0.6, altitude_m=ALT0_M, dt=0.01, airframe=None,
         Replace the linearisation (e.g. by another model: "wrong model" cases).
     sensor_corner : float, optional
         Pitch-rate gyro filter corner [rad/s] as stepped by
-        :class:`sim_nodes.models.sensors.FirstOrderSensor`:
+        :class:`lpv_design.models.sensors.FirstOrderSensor`:
         ``s_{k+1} = s_k + g (q_{k+1} - s_k)``, ``g = 1 - exp(-corner dt)``,
         ``y_k = s_k`` (``plant_node``'s default is 100 rad/s). ``None``: no filter.
     block : (name, kind)
@@ -423,7 +423,7 @@ def linearised_f16_model(mach=0.6, altitude_m=ALT0_M, dt=0.01, airframe=None,
         Scales the airframe's short-period eigenvalues
         (:func:`scale_short_period`; wrong-model cases).
     """
-    from sim_nodes.models.f16 import STATE_NAMES
+    from lpv_design.models.f16 import STATE_NAMES
 
     if airframe is None:
         A, B = _f16_linearisation(float(mach), float(altitude_m))
@@ -551,38 +551,6 @@ def paper_lpv_sim_steps(mach, altitude, dt=0.01, actuator=20.2, sensor_corner=10
     return out
 
 
-def paper_lpv_sim_record(effectiveness=1.2, *, T=300, mach=0.55, mach_rate=0.05, dt=0.01,
-                         amplitude=np.deg2rad(0.5), noise_std=2e-4, seed=1):
-    """Open-loop multisine run of ``PlantSim(f16_paper_lpv)`` accelerating at ``mach_rate``.
-
-    The command is ``effectiveness * multisine`` (lpv trim "zero").
-
-    Returns
-    -------
-    dict ``u`` (command, rad), ``y`` (measured q), ``mach``, ``altitude`` (per sample).
-    """
-    from sim_nodes.plant_sim import PlantConfig, PlantSim
-
-    from lpv_design.validation.frequency import multisine
-
-    m = multisine(T, dt, np.arange(1, min(T // 2 - 1, 15)), amplitude, seed=seed)
-    sim = PlantSim(PlantConfig(model="f16_paper_lpv", mach=mach, altitude_m=ALT0_M,
-                               mach_rate=mach_rate, noise_std=noise_std, seed=seed,
-                               sensor_corner=100.0, lpv_trim="zero"))
-    out = sim.output()
-    y, ma, h = [], [], []
-    for k in range(T):
-        y.append(out.pitch_rate)
-        ma.append(out.mach)
-        h.append(out.altitude_m)
-        out = sim.step(effectiveness * m[k])
-    return {"u": m, "y": np.array(y), "mach": np.array(ma), "altitude": np.array(h), "dt": dt}
-
-
-# ---------------------------------------------------------------------------
-# wrong-model matrix on recorded closed-loop flights (docs/validation.md)
-# ---------------------------------------------------------------------------
-#: (id, label, effectiveness, delay [samples], short-period scale, bound, invalidated?)
 MATRIX = (
     ("true", "true model", 1.0, 0, 1.0, 0.1, False),
     ("true20", "true model", 1.0, 0, 1.0, 0.2, False),

@@ -1,7 +1,7 @@
 """Stevens & Lewis F-16 model (pure numpy/Python, no ROS).
 
 The aerodynamic, engine and mass data come from the package data file
-``sim_nodes/data/f16_stevens_lewis.json`` (Stevens, Lewis & Johnson,
+``lpv_design/models/data/f16_stevens_lewis.json`` (Stevens, Lewis & Johnson,
 *Aircraft Control and Simulation*, Appendix A; a subset of NASA TP-1538).
 Every table is interpolated piecewise linearly in each dimension with
 *linear extrapolation* outside the grid (the book's ``INT``/``SIGN(1.1, .)``
@@ -39,7 +39,7 @@ from importlib import resources
 import numpy as np
 
 from lpv_design.units import FT
-from sim_nodes.models.atmosphere import adc_book
+from lpv_design.models.atmosphere import adc_book
 
 RTOD = 57.29578          # the book's rad -> deg constant
 DATA_FILE = "f16_stevens_lewis.json"
@@ -256,7 +256,7 @@ def load_data():
     -------
     F16Data
     """
-    text = resources.files("sim_nodes").joinpath("data", DATA_FILE).read_text(encoding="utf-8")
+    text = resources.files("lpv_design.models").joinpath("data", DATA_FILE).read_text(encoding="utf-8")
     return _build(json.loads(text))
 
 

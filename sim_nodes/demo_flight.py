@@ -283,7 +283,7 @@ def run_closed_loop(controller_file, out_dir, *, model="f16", mach=0.6, altitude
         "controller", "plant", ...}`` (also written to closed_loop.json).
     """
     from lpv_design.handling import handling_qualities
-    from lpv_ros.offline import ensure_trim_schedule
+    from sim_nodes.offline import ensure_trim_schedule
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -378,7 +378,7 @@ def record_validation_flight(controller_file, out_dir, validation_model, *, mode
     from rclpy.parameter import Parameter
 
     from lpv_design.validation.data import write_flight_bag
-    from lpv_ros.offline import ensure_trim_schedule
+    from sim_nodes.offline import ensure_trim_schedule
     from lpv_ros.validator_node import ValidatorNode
     from sim_nodes.profiles import make_profile
 
@@ -433,7 +433,7 @@ def record_validation_flight(controller_file, out_dir, validation_model, *, mode
 
 
 def main(argv=None):
-    """``python -m lpv_ros.demo_flight --controller FILE [--out-dir DIR] [--plant f16]``."""
+    """``python -m sim_nodes.demo_flight --controller FILE [--out-dir DIR] [--plant f16]``."""
     import argparse
 
     ap = argparse.ArgumentParser(description="closed-loop pitch-rate step over DDS (lockstep)")

@@ -1,12 +1,12 @@
 """Fixed-step nonlinear simulation of the HL-20 longitudinal plant (pure numpy, ROS-free).
 
 Signal path per sample (paper 2, Figs III-3 and sensors): elevator command
--> control mixer (:func:`sim_nodes.models.hl20.control_mixer`, speed brake
-fixed) -> one :class:`~sim_nodes.models.actuators.SecondOrderActuator` per
+-> control mixer (:func:`lpv_design.models.hl20.control_mixer`, speed brake
+fixed) -> one :class:`~lpv_design.models.actuators.SecondOrderActuator` per
 surface pair (wing flaps, upper body flaps, lower body flaps: 2nd-order
 dynamics -> magnitude limit -> rate limit -> 0.005 s Padé delay) -> airframe
-(:func:`sim_nodes.models.hl20.dynamics`, RK4 with the surface deflections
-held over the step) -> one :class:`~sim_nodes.models.sensors.ColouredNoiseSensor`
+(:func:`lpv_design.models.hl20.dynamics`, RK4 with the surface deflections
+held over the step) -> one :class:`~lpv_design.models.sensors.ColouredNoiseSensor`
 per output (first-order filter, bias, band-limited noise sampled at 0.01 s,
 seeded). SI units throughout.
 
@@ -22,10 +22,10 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from sim_nodes.models import hl20 as H
+from lpv_design.models import hl20 as H
 from lpv_design.units import DEG
-from sim_nodes.models.actuators import SecondOrderActuator
-from sim_nodes.models.sensors import ColouredNoiseSensor
+from lpv_design.models.actuators import SecondOrderActuator
+from lpv_design.models.sensors import ColouredNoiseSensor
 
 #: default sensor corners [rad/s] per output (assumed: no values in the seed)
 SENSOR_CORNERS = {"q": 50.0, "nx": 50.0, "nz": 50.0, "alpha": 20.0, "gamma": 20.0,
@@ -77,17 +77,6 @@ class HL20Simulator:
         self.time = 0.0
 
     @classmethod
-    def trimmed(cls, mach, **kwargs):
-        """Simulator started in the equilibrium glide at ``mach`` on the default reference trajectory.
-
-        Returns ``(simulator, TrimPoint)``; raises TrimError where no trim exists.
-        """
-        from lpv_design.problems.hl20_longitudinal import trim
-
-        tp = trim(mach, delta=kwargs.get("delta") or None, config=kwargs.get("config"))
-        return cls.at_trim(tp, **kwargs), tp
-
-    @classmethod
     def at_trim(cls, point, **kwargs):
         """Start in the trimmed glide ``point`` (a TrimPoint: ``x``, ``u``, ``mach``)."""
         cfg = kwargs.get("config") or H.HL20Config()
@@ -108,7 +97,7 @@ class HL20Simulator:
     def step(self, elevator_cmd, dt=0.01):
         """Advance ``dt`` s; return ``{output: measurement}`` (SI) at the end of the step.
 
-        Same order as :class:`sim_nodes.models.f16_sim.F16Plant`: the airframe
+        Same order as :class:`lpv_design.models.f16_sim.F16Plant`: the airframe
         is integrated (RK4) with the surface deflections of the start of the
         step held, then the actuators are stepped with the mixed command
         ``elevator_cmd`` [rad] (mixer at the start-of-step Mach) and the

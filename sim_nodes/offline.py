@@ -89,7 +89,7 @@ def record_flight(path, runtime: ControllerRuntime, plant_config: PlantConfig, p
 
     The bag holds the flight topics and, for a periodic multisine profile,
     the pilot's excitation message (:func:`lpv_design.validation.data.
-    write_flight_bag`, the writer :func:`lpv_ros.demo_flight.record_validation_flight`
+    write_flight_bag`, the writer :func:`sim_nodes.demo_flight.record_validation_flight`
     uses for the DDS flight).
 
     Returns
@@ -136,7 +136,7 @@ def ensure_trim_schedule(controller_file, out_dir, xcg=0.30):
             entries.append((p.name, path))
             source = src if src != "file" else source
         meta = dict(bank.meta)
-        meta["trim_added_by"] = "lpv_ros.offline.ensure_trim_schedule"
+        meta["trim_added_by"] = "sim_nodes.offline.ensure_trim_schedule"
         out = out_dir / (Path(controller_file).stem + "_with_trim.yaml")
         return write_bank(out, entries, description=bank.description, meta=meta), source
     lf = read_lft(controller_file)
@@ -145,7 +145,7 @@ def ensure_trim_schedule(controller_file, out_dir, xcg=0.30):
     trim = f16_trim_schedule(xcg)
     out = Path(out_dir) / (Path(controller_file).stem + "_with_trim.yaml")
     meta = dict(lf.meta)
-    meta["trim_added_by"] = "lpv_ros.offline.ensure_trim_schedule"
+    meta["trim_added_by"] = "sim_nodes.offline.ensure_trim_schedule"
     write_lft(out, lf.lft, kind=lf.kind, name=lf.name, trim=trim, meta=meta,
               partition=lf.partition)
     return out, trim["source"]

@@ -4,7 +4,7 @@
 file under test) and ``autopilot_node`` (:mod:`sim_nodes.autopilot`: holds a
 Mach/altitude profile by pitch-rate and throttle commands, superimposes
 pitch-rate doublets) fly in one process over real DDS
-(:class:`lpv_ros.demo_flight.LoopHarness`). The run gives
+(:class:`sim_nodes.demo_flight.LoopHarness`). The run gives
 
 * a rosbag2 directory ``flight_bag/`` (the ``rosbags`` library, stamped with the
   simulation time): ``/flight/mach``, ``/flight/altitude`` [m],
@@ -23,7 +23,7 @@ pitch-rate doublets) fly in one process over real DDS
 * ``envelope_flight.json`` and the figure ``envelope_flight.png`` (q and
   q_cmd, elevator, Mach, altitude, throttle, Level per step).
 
-``python -m lpv_ros.envelope_flight --controller FILE --out DIR [--plan short]``;
+``python -m sim_nodes.envelope_flight --controller FILE --out DIR [--plan short]``;
 the plans are :data:`PLANS` (docs/nodes.md, "Envelope-crossing flight").
 """
 
@@ -176,8 +176,8 @@ def run_envelope_flight(controller_file, out_dir, *, plan="full", duration_s=Non
     from rclpy.parameter import Parameter
 
     from lpv_design.validation.data import write_bag
-    from lpv_ros.demo_flight import LoopHarness, lockstep_params
-    from lpv_ros.offline import ensure_trim_schedule
+    from sim_nodes.demo_flight import LoopHarness, lockstep_params
+    from sim_nodes.offline import ensure_trim_schedule
     from sim_nodes.autopilot_node import AutopilotNode, build_autopilot
 
     out = Path(out_dir)
@@ -349,7 +349,7 @@ def plot_envelope_flight(t, arr, throttle, ref, steps, path, info):
 
 
 def main(argv=None):
-    """``python -m lpv_ros.envelope_flight --controller FILE --out DIR [--plan short]``."""
+    """``python -m sim_nodes.envelope_flight --controller FILE --out DIR [--plan short]``."""
     import argparse
 
     ap = argparse.ArgumentParser(description="envelope-crossing climb over DDS (lockstep), "

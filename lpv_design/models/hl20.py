@@ -10,7 +10,7 @@ Earth, states ``x = [q, alpha, V, gamma, R]`` (rad/s, rad, m/s, rad, m)::
     q'     = M_y / I_yy
 
 Aerodynamics: the NASA TM-4302 subsonic polynomials in alpha [deg]
-(``sim_nodes/data/hl20_tm4302.json``): basic airframe (CN_o, Cm_o, CA_o),
+(``lpv_design/models/data/hl20_tm4302.json``): basic airframe (CN_o, Cm_o, CA_o),
 symmetric wing flaps (the elevator, DEL = DER = delta_ele), lower body flaps
 (df+, positive only) and upper body flaps (df-, negative only) driven by the
 control mixer :func:`control_mixer` with the speed brake held fixed, plus the
@@ -62,7 +62,7 @@ from typing import Mapping
 
 import numpy as np
 
-from sim_nodes.models.atmosphere import isa
+from lpv_design.models.atmosphere import isa
 
 # ---------------------------------------------------------------------------
 # constants
@@ -73,7 +73,7 @@ from lpv_design.units import FT, G0  # G0: load-factor unit
 MU_EARTH = 3.986004418e14        # m^3/s^2
 R_EARTH = 6_371_000.0            # m, spherical Earth radius
 
-DATA_FILE = Path(__file__).resolve().parent.parent / "data" / "hl20_tm4302.json"
+DATA_FILE = Path(__file__).resolve().parent / "data" / "hl20_tm4302.json"
 
 STATES = ("q", "alpha", "V", "gamma", "R")
 STATE_UNITS = ("rad/s", "rad", "m/s", "rad", "m")

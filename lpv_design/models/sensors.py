@@ -3,7 +3,7 @@
 A sensor turns the true value of a signal into a measurement:
 first-order (coloured) filter → bias → additive white Gaussian noise drawn
 from a seeded ``np.random.default_rng(seed)`` once per sample. Noise is off
-by default. The API mirrors :mod:`sim_nodes.models.actuators`::
+by default. The API mirrors :mod:`lpv_design.models.actuators`::
 
     gyro = pitch_rate_sensor(noise_std=1e-3, seed=7)
     gyro.reset(q0)

@@ -2,10 +2,10 @@
 
 Each flight is the stack's closed loop -- nonlinear F-16 plant simulation,
 controller runtime, pilot multisine -- run offline in lockstep
-(:func:`lpv_ros.offline.record_flight`, sample for sample what the DDS run
+(:func:`sim_nodes.offline.record_flight`, sample for sample what the DDS run
 records) and written as a rosbag2 with the pilot's excitation message, as
 ``lpv-design demo`` records its flight. Every model of
-:data:`lpv_design.validation.cases.MATRIX` is written as an ``lpv-lft/1``
+:data:`lpv_design.problems.validation_cases.MATRIX` is written as an ``lpv-lft/1``
 file stating its hypothesis (block bound, operating point) and judged by
 ``lpv-design validate`` with no other option -- the command a user runs.
 Used by ``tests/test_validation_matrix.py`` and ``bench/validation_matrix.py``.
@@ -56,7 +56,7 @@ def record(flight, controller_file, out_dir, dt=0.01):
     Path
         The rosbag2 directory.
     """
-    from lpv_ros.offline import ensure_trim_schedule, record_flight
+    from sim_nodes.offline import ensure_trim_schedule, record_flight
     from lpv_ros.runtime import ControllerRuntime
     from sim_nodes.plant_sim import PlantConfig
     from sim_nodes.profiles import make_profile
@@ -91,7 +91,7 @@ def write_model(row, condition, path, bound=None, effectiveness=1.0):
     ``effectiveness`` multiplies the row's control power (detection study).
     """
     from lpv_design.io import write_lft
-    from lpv_design.validation.cases import matrix_model, with_input_change
+    from lpv_design.problems.validation_cases import matrix_model, with_input_change
 
     model = matrix_model(row, *condition)
     if effectiveness != 1.0:
@@ -134,7 +134,7 @@ def run_matrix(bags, out_dir, rows=None):
         ``row, label, bound, expect, flight, gamma_max, invalidated,
         gamma_complex, worst_frequency, method``.
     """
-    from lpv_design.validation.cases import MATRIX
+    from lpv_design.problems.validation_cases import MATRIX
 
     out = []
     for flight, bag in bags.items():
@@ -163,7 +163,7 @@ def detection_threshold(bag, condition, out_dir, bound, side, lo=1e-3, hi=3.0, r
     less) between ``lo`` and ``hi``; the models state ``bound`` on
     ``elevator_eff``. ``None`` when even ``hi`` passes.
     """
-    from lpv_design.validation.cases import MATRIX
+    from lpv_design.problems.validation_cases import MATRIX
 
     path = Path(out_dir) / "power_model.yaml"
 
@@ -194,7 +194,7 @@ def power_table(controller_file, out_dir, bounds=(0.0, 0.1)):
         ``under``: smallest detected relative error of too much / too little
         control power; ``true_gamma``: the true model's level).
     """
-    from lpv_design.validation.cases import MATRIX
+    from lpv_design.problems.validation_cases import MATRIX
 
     out = []
     for noise in POWER_NOISE:
@@ -223,7 +223,7 @@ def markdown(matrix, power):
     lines = ["| model | bound | expected | " + " | ".join(
         f"flight {f.id}: gamma_max (complex relax.)" for f in flights) + " |",
         "|---|---|---|" + "---|" * len(flights)]
-    from lpv_design.validation.cases import MATRIX
+    from lpv_design.problems.validation_cases import MATRIX
 
     for row in MATRIX:
         cells = []
@@ -248,7 +248,7 @@ def markdown(matrix, power):
 
 
 def main(argv=None):
-    """``python -m lpv_ros.validation_flights --controller K.yaml --out DIR``: both tables."""
+    """``python -m sim_nodes.validation_flights --controller K.yaml --out DIR``: both tables."""
     import argparse
     import json
     import time
