@@ -1,0 +1,82 @@
+"""Sweep executor: serial and a 2-worker Dask LocalCluster give the same results; a killed
+worker's task runs again elsewhere; a raising task is retried, then named."""
+
+import os
+import sys
+from pathlib import Path
+
+import cloudpickle
+import numpy as np
+import pytest
+from distributed import LocalCluster
+
+from lpv_design.errors import LPVError
+from lpv_design.sweep import run_tasks
+
+# the workers are separate processes that cannot import this test module: ship its
+# functions by value
+cloudpickle.register_pickle_by_value(sys.modules[__name__])
+
+
+def _spectrum(seed):
+    """A real computation with a seeded input: the eigenvalues of a random symmetric matrix."""
+    a = np.random.default_rng(seed).standard_normal((40, 40))
+    return np.linalg.eigvalsh(a + a.T)
+
+
+def _die_once(arg):
+    """Kill the worker process the first time (marker file), succeed on the retry."""
+    marker, value = arg
+    if value == 2 and not Path(marker).exists():
+        Path(marker).write_text(str(os.getpid()))
+        os._exit(1)                      # the worker dies mid-sweep, without cleanup
+    return value * value, os.getpid()
+
+
+def _fails(x):
+    raise ValueError(f"bad item {x}")
+
+
+@pytest.fixture(scope="module")
+def cluster():
+    """A running 2-worker cluster, reached by address like a remote one (``scheduler=``)."""
+    c = LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=":0")
+    try:
+        yield c.scheduler_address
+    finally:
+        c.close()
+
+
+def test_serial_equals_a_two_worker_cluster(cluster, capsys):
+    seeds = list(range(6))
+    serial = run_tasks(_spectrum, seeds)
+    parallel = run_tasks(_spectrum, seeds, scheduler=cluster, progress=True)
+    assert len(parallel) == len(seeds)
+    for s, p, seed in zip(serial, parallel, seeds):
+        np.testing.assert_array_equal(s, p)
+        np.testing.assert_array_equal(s, _spectrum(seed))       # order kept
+    out, err = capsys.readouterr()
+    assert out == "" and "sweep" in err                          # progress on stderr only
+
+
+def test_a_killed_worker_task_runs_again_elsewhere(tmp_path):
+    # its own cluster (workers=2): the kill must not disturb the shared one
+    marker = tmp_path / "killed"
+    out = run_tasks(_die_once, [(str(marker), v) for v in range(5)], workers=2)
+    assert [r[0] for r in out] == [0, 1, 4, 9, 16]
+    killed_pid = int(marker.read_text())
+    assert out[2][1] != killed_pid                               # rerun in another process
+
+
+def test_raising_task_is_named_after_retries(cluster):
+    with pytest.raises(LPVError, match=r"sweep task 3 failed after 2 attempt\(s\): ValueError: bad item 3"):
+        run_tasks(_fails, [3], retries=1)
+    with pytest.raises(LPVError, match=r"sweep task 4 failed after 2 attempt\(s\): ValueError: bad item 4"):
+        run_tasks(_fails, [4], scheduler=cluster, retries=1)
+
+
+def test_bad_arguments():
+    with pytest.raises(LPVError, match="workers must be an integer >= 1, got workers=0"):
+        run_tasks(_spectrum, [1], workers=0)
+    with pytest.raises(LPVError, match="retries must be an integer >= 0, got retries=-1"):
+        run_tasks(_spectrum, [1], retries=-1)
