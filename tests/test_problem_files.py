@@ -280,3 +280,35 @@ def test_human_output_is_a_table(tmp_path, capsys):
     assert out[head].split()[:4] == ["mach", "altitude_m", "stable", "q_ss"]
     row = out[head + 1].split()
     assert row[:2] == ["0.4", "1524"] and len(row[3]) <= 6      # 4 significant digits
+
+
+def test_hl20_problem_one_parameter_and_altitude_table():
+    """The shipped HL-20 problem: a Mach-only schedule, the nominal short-period design model,
+    and the true airspeed from Mach and the glide's altitude table."""
+    from lpv_design.handling import true_airspeed_m_s
+    from lpv_design.problems.problem_file import airspeed_function
+
+    src = sources_from_problem("hl20-nominal")
+    assert src.model.states == ("q", "alpha") and not src.model.uncertainty_blocks
+    assert [b.name for b in src.plant().scheduling_blocks] == ["mach"]
+    pts = analysis_points(src.problem, src.model)
+    assert [p["mach"] for p in pts] == [0.3, 0.35, 0.4, 0.45, 0.5, 0.55, 0.6]
+    vt = airspeed_function(src.problem)
+    assert vt({"mach": 0.45}) == pytest.approx(true_airspeed_m_s(0.45, 2000.0 + 25000.0 * 0.15))
+
+
+@pytest.mark.parametrize("options,needle", [("{fit_order: 9}", "fit_order"),
+                                            ("{states: [q, beta]}", "states"),
+                                            ("{uncertainty: 1}", "uncertainty"),
+                                            ("{colour: red}", "model.options")])
+def test_hl20_generator_options_are_checked(tmp_path, options, needle):
+    from lpv_design.problems.problem_file import load_model
+
+    text = (ROOT / "params" / "problems" / "hl20-nominal.yaml").read_text()
+    text = text.replace("options: {fit_order: 3, uncertainty: false, states: [q, alpha]}",
+                        f"options: {options}")
+    text = text.replace("weights: ../hl20_weights.yaml",
+                        f"weights: {ROOT / 'params' / 'hl20_weights.yaml'}")
+    (tmp_path / "p.yaml").write_text(text)
+    with pytest.raises(ModelFileError, match=needle):
+        load_model(read_problem(tmp_path / "p.yaml"))

@@ -55,8 +55,39 @@ def _f16_paper(**options):
     return paper_lpv_model()
 
 
+def _hl20(fit_order=3, uncertainty=True, states=None):
+    """HL-20 LFT-LPV model scheduled on Mach (docs/hl20.md).
+
+    ``fit_order``: polynomial order of the Mach fit; ``uncertainty``: keep the physical
+    uncertainty blocks (False: nominal, Δ = 0); ``states``: state names to keep (the others
+    are truncated: their coupling into the kept states is dropped, e.g. the slow phugoid
+    and range states for a short-period design model).
+    """
+    from lpv_design.lft import LFTSystem
+    from lpv_design.problems.hl20_longitudinal import fit_lpv
+
+    if isinstance(fit_order, bool) or not isinstance(fit_order, int) or not 1 <= fit_order <= 6:
+        raise ModelFileError(f"model.options.fit_order: expected an integer 1..6, got "
+                             f"{fit_order!r}")
+    if not isinstance(uncertainty, bool):
+        raise ModelFileError(f"model.options.uncertainty: expected true or false, got "
+                             f"{uncertainty!r}")
+    m = fit_lpv(fit_order).lft
+    if not uncertainty:
+        m = m.close({b.name: 0.0 for b in m.uncertainty_blocks})
+    if states is not None:
+        bad = [x for x in (states or []) if x not in m.states]
+        if not isinstance(states, list) or not states or bad:
+            raise ModelFileError(f"model.options.states: expected a non-empty list of the "
+                                 f"model's states {list(m.states)}, got {states!r}")
+        k = [m.states.index(x) for x in states]
+        m = LFTSystem(m.A[np.ix_(k, k)], m.B[k], m.C[:, k], m.D, m.blocks, m.inputs, m.outputs,
+                      list(states), m.dt)
+    return m
+
+
 #: built-in model generators: name -> callable(**options) -> LFTSystem
-GENERATORS = {"f16-paper": _f16_paper}
+GENERATORS = {"f16-paper": _f16_paper, "hl20": _hl20}
 
 
 @dataclass(frozen=True)
@@ -213,6 +244,23 @@ def _relative_file(path, where, v):
     return str(f)
 
 
+def _altitude_table(path, table, names):
+    """``{NAME: [x...], altitude_m: [h...]}``: altitude [m] piecewise linear in parameter NAME."""
+    where = "handling.airspeed.altitude"
+    keys = [k for k in table if k != "altitude_m"]
+    if "altitude_m" not in table or len(keys) != 1 or keys[0] not in names:
+        raise ModelFileError(f"{path}: {where}: expected {{PARAMETER: [...], altitude_m: [...]}} "
+                             f"with PARAMETER one of {names}, got {table!r}")
+    xs, hs = table[keys[0]], table["altitude_m"]
+    if not isinstance(xs, list) or not isinstance(hs, list) or len(xs) != len(hs) or len(xs) < 2:
+        raise ModelFileError(f"{path}: {where}: need two lists of the same length >= 2")
+    xs = [_number(path, f"{where}.{keys[0]}", v) for v in xs]
+    hs = [_number(path, f"{where}.altitude_m", v) for v in hs]
+    if any(b <= a for a, b in zip(xs, xs[1:])):
+        raise ModelFileError(f"{path}: {where}.{keys[0]}: values must increase, got {xs}")
+    return {"parameter": keys[0], "x": tuple(xs), "altitude_m": tuple(hs)}
+
+
 def read_problem(path):
     """Read and validate an ``lpv-problem/1`` file.
 
@@ -301,6 +349,8 @@ def read_problem(path):
                 if v not in names:
                     raise ModelFileError(f"{path}: handling.airspeed.{k}: {v!r} is not a "
                                          f"scheduling parameter ({names})")
+            elif isinstance(v, dict) and k == "altitude":
+                air[k] = _altitude_table(path, v, names)
             else:
                 _number(path, f"handling.airspeed.{k}", v, positive=(k != "altitude"))
     return Problem(name=_text(path, "name", d["name"]), path=path, model_file=model_file,
@@ -329,7 +379,10 @@ def load_model(problem):
         f = read_lft(problem.model_file)
         model, source, trim = f.lft, problem.model_file, f.trim
     else:
-        model = GENERATORS[problem.generator](**problem.generator_options)
+        try:
+            model = GENERATORS[problem.generator](**problem.generator_options)
+        except TypeError as exc:
+            raise ModelFileError(f"{problem.path}: model.options: {exc}") from None
         source, trim = f"generator {problem.generator}", None
     check_model(problem, model)
     return model, source, trim
@@ -410,6 +463,8 @@ def airspeed_function(problem):
 
     def value(key, point):
         v = air[key]
+        if isinstance(v, dict):      # altitude table in one parameter (already metres)
+            return float(np.interp(float(point[v["parameter"]]), v["x"], v["altitude_m"]))
         if not isinstance(v, str):
             return float(v)
         x = float(point[v])
