@@ -2,7 +2,8 @@
 
 Publishes ``/clock`` (rosgraph_msgs/Clock, sim time ``t_k = k dt``), one
 std_msgs/Float64 per scheduling parameter (SI; the built-in models:
-``/flight/mach``, ``/flight/altitude`` [m]; ``model: lpv_file``: each scheduling
+``/flight/mach``, ``/flight/altitude`` [m], the nonlinear ``f16`` and ``hl20`` also
+``/flight/dynamic_pressure`` [Pa]; ``model: lpv_file``: each scheduling
 block ``NAME`` of ``model_file`` on its ``scheduling_topics`` item, else the
 file's ``meta.scheduling.NAME.topic``, else ``/flight/NAME``),
 ``/flight/pitch_rate`` [rad/s, sensor output] and ``/flight/state``

@@ -70,8 +70,6 @@ import numpy as np
 from lpv_design.errors import TrimError
 
 MODELS = ("f16", "f16_paper_lpv", "hl20", "lpv_file")
-#: models flown by :class:`sim_nodes.lpv_plant.LPVPlant`
-LPV_MODELS = ("f16_paper_lpv", "lpv_file")
 LPV_TRIMS = ("zero", "f16")
 STATE_LAYOUT = ("t", "mach", "altitude_m", "vt_mps", "alpha_rad", "theta_rad", "q_rad_s",
                 "elevator_rad", "elevator_cmd_rad", "q_meas_rad_s", "throttle")
@@ -369,16 +367,17 @@ class PlantSim:
         return self.lpv.measured(self.actuator.position - self.lpv.trim())
 
     def _flight(self):
-        """(mach, altitude_m, vt, alpha, theta, q) now."""
+        """(mach, altitude_m, vt, alpha, theta, q) now and the scheduling values (SI)."""
         if self.config.model == "hl20":
             y = dict(zip(self._hl20_outputs(), self.hl20.true_outputs()))
             q, alpha, v, gamma, _ = (float(v_) for v_ in self.hl20.x)
-            return y["mach"], y["h"], v, alpha, alpha + gamma, q
+            return (y["mach"], y["h"], v, alpha, alpha + gamma, q), self._air_scheduling(
+                y["mach"], y["h"], y["q_dyn"])
         if self.config.model == "f16":
             s = self._s
             vt, h = s[0] * self._FT, s[4] * self._FT
-            mach, _ = self.model.air_data(vt, h)
-            return mach, h, vt, s[1], s[2], s[3]
+            mach, qbar = self.model.air_data(vt, h)
+            return (mach, h, vt, s[1], s[2], s[3]), self._air_scheduling(mach, h, qbar)
         lpv = self.lpv
         u = self.actuator.position - lpv.trim()
         mach = lpv.scheduling.get("mach", math.nan)
@@ -389,19 +388,24 @@ class PlantSim:
             from lpv_design.models.atmosphere import speed_of_sound_book_fps
 
             vt = mach * speed_of_sound_book_fps(alt / FT) * FT
-        return mach, alt, vt, lpv.alpha(u), lpv.theta, lpv.measured(u)
+        return (mach, alt, vt, lpv.alpha(u), lpv.theta, lpv.measured(u)), dict(lpv.scheduling)
+
+    @staticmethod
+    def _air_scheduling(mach, altitude_m, dynamic_pressure_pa):
+        """Scheduling values a nonlinear model publishes (SI): Mach, altitude [m] and
+        dynamic pressure [Pa]."""
+        return {"mach": float(mach), "altitude": float(altitude_m),
+                "dynamic_pressure": float(dynamic_pressure_pa)}
 
     def output(self) -> PlantOutput:
         """The measurement at the current sample."""
-        mach, h, vt, al, th, q = self._flight()
+        (mach, h, vt, al, th, q), sched = self._flight()
         position = (self.hl20.surface_deflections()[0] if self.config.model == "hl20"
                     else self.actuator.position)
         cmd = position if self.last_cmd is None else self.last_cmd
         t_ns = self.k * self.config.dt_ns
         throttle = self.throttle if self.config.model == "f16" else math.nan
         state = (t_ns / 1e9, mach, h, vt, al, th, q, position, cmd, self._q_meas, throttle)
-        sched = (dict(self.lpv.scheduling) if self.config.model in LPV_MODELS
-                 else {"mach": float(mach), "altitude": float(h)})
         return PlantOutput(self.k, t_ns, float(mach), float(h), float(self._q_meas), state,
                            sched)
 

@@ -145,3 +145,19 @@ def test_hl20_plant_noise_is_seeded():
         p = PlantSim(PlantConfig(model="hl20", mach=0.45, noise_std=1e-3, seed=seed))
         runs.append([p.step(p.trim_elevator).pitch_rate for _ in range(20)])
     assert runs[0] == runs[1] and runs[0] != runs[2]
+
+
+@pytest.mark.parametrize("model, mach, alt", [("f16", 0.6, 4572.0), ("hl20", 0.45, 0.0)])
+def test_nonlinear_models_publish_mach_altitude_and_dynamic_pressure(model, mach, alt):
+    """Scheduling values of the built-in nonlinear plants (one topic each): Mach, altitude
+    [m] and dynamic pressure [Pa], which must be 0.5 rho V^2 of the ISA (the models' own
+    atmospheres are approximations: 1 %)."""
+    from sim_nodes.models.atmosphere import isa
+
+    out = PlantSim(PlantConfig(model=model, mach=mach, altitude_m=alt)).output()
+    s = out.scheduling
+    assert set(s) == {"mach", "altitude", "dynamic_pressure"}
+    assert s["mach"] == out.mach and s["altitude"] == out.altitude_m
+    vt = out.state[3]
+    assert s["dynamic_pressure"] == pytest.approx(0.5 * isa(s["altitude"]).density * vt ** 2,
+                                                  rel=0.01)
