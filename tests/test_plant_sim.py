@@ -152,7 +152,7 @@ def test_nonlinear_models_publish_mach_altitude_and_dynamic_pressure(model, mach
     """Scheduling values of the built-in nonlinear plants (one topic each): Mach, altitude
     [m] and dynamic pressure [Pa], which must be 0.5 rho V^2 of the ISA (the models' own
     atmospheres are approximations: 1 %)."""
-    from sim_nodes.models.atmosphere import isa
+    from lpv_design.models.atmosphere import isa
 
     out = PlantSim(PlantConfig(model=model, mach=mach, altitude_m=alt)).output()
     s = out.scheduling
