@@ -49,6 +49,7 @@ from typing import Any
 import numpy as np
 
 from lpv_design.errors import DataError
+from lpv_design.models.atmosphere import mach_to_tas
 
 __all__ = ["StepMetrics", "Check", "Assessment", "step_metrics", "level_limits", "assess",
            "true_airspeed_fps", "handling_qualities"]
@@ -139,8 +140,6 @@ class Assessment:
 
 def true_airspeed_m_s(mach: float, altitude_m: float) -> float:
     """True airspeed in m/s from Mach and geometric altitude (ISA 1976 speed of sound)."""
-    from lpv_design.models.atmosphere import mach_to_tas
-
     if not (np.isfinite(mach) and mach > 0):
         raise DataError(f"mach must be finite and > 0, got mach={mach!r}")
     return float(mach_to_tas(mach, altitude_m))

@@ -57,7 +57,8 @@ import numpy as np
 from lpv_design.bank import ControllerBank, is_bank_file, read_bank
 from lpv_design.errors import ModelFileError, WellPosednessError
 from lpv_design.io import LFTFile
-from lpv_ros.runtime import ControllerRuntime, block_point, frozen_matrices, load_controller
+from lpv_ros.runtime import (ControllerRuntime, block_point, controller_summary, frozen_matrices,
+                             load_controller)
 
 __all__ = ["BankRuntime", "make_runtime", "continue_from", "continuation"]
 
@@ -417,8 +418,6 @@ def continue_from(new, old, sched, pitch_rate_cmd, pitch_rate):
 
 def runtime_summary(rt):
     """Plain dict describing a runtime (single controller or bank) for diagnostics/JSON."""
-    from lpv_ros.runtime import controller_summary
-
     if isinstance(rt, BankRuntime):
         return {"bank": rt.path, "patches": list(rt.names), "active_patch": rt.active_patch,
                 "patch_switches": rt.switches, "envelope": rt.envelope,

@@ -130,7 +130,7 @@ class DiscreteLFT:
         B = np.hstack([ctrl.Bb, ctrl.Bu])
         nb = ctrl.Bb.shape[1]
         if ctrl.dt is None:
-            from lpv_ros.runtime import frozen_matrices
+            from lpv_ros.runtime import frozen_matrices  # here: lpv_ros.runtime imports this module
 
             self.E, self.Lam = fitted_weights(
                 [frozen_matrices(ctrl, th)[0] for th in product(*(FIT_GRID for _ in
@@ -274,7 +274,7 @@ def check_fast_path(dlft, grid=CHECK_GRID):
     -------
     AccuracyCheck
     """
-    from lpv_ros.runtime import frozen_matrices
+    from lpv_ros.runtime import frozen_matrices  # here: lpv_ros.runtime imports this module
 
     ctrl, dt, n = dlft.ctrl, dlft.dt, dlft.n
     w = math.pi / dt * np.logspace(math.log10(CHECK_BAND[0]), math.log10(CHECK_BAND[1]),

@@ -32,7 +32,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+from lpv_design.bank import is_bank_file, read_bank
 from lpv_design.errors import ModelFileError
+from lpv_design.io import read_lft
 from lpv_design.units import rate_units
 
 
@@ -131,9 +133,6 @@ def bank_rate_bounds(bank):
 
 def file_rate_bounds(path):
     """Rate bounds recorded in an ``lpv-lft/1`` controller or ``lpv-bank/1`` bank file."""
-    from lpv_design.bank import is_bank_file, read_bank
-    from lpv_design.io import read_lft
-
     if is_bank_file(path):
         return bank_rate_bounds(read_bank(path))
     lf = read_lft(path)

@@ -8,6 +8,7 @@ from rcl_interfaces.msg import (FloatingPointRange, IntegerRange, ParameterDescr
                                 SetParametersResult)
 from rclpy.duration import Duration
 from rclpy.qos import HistoryPolicy, LivelinessPolicy, QoSProfile, ReliabilityPolicy
+from lpv_design.errors import LPVError
 
 RELIABILITIES = ("reliable", "best_effort")
 
@@ -230,8 +231,6 @@ def run_node(node_class, args=None):
     import rclpy
     from rclpy.exceptions import InvalidParameterValueException
     from rclpy.executors import ExternalShutdownException
-
-    from lpv_design.errors import LPVError
 
     blas_threads(1)
     rclpy.init(args=args)

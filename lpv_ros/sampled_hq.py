@@ -22,7 +22,7 @@ from __future__ import annotations
 import numpy as np
 
 from lpv_design.discretize import zoh
-from lpv_design.errors import LPVError
+from lpv_design.errors import DataError, LPVError
 from lpv_design.handling import handling_qualities
 from lpv_design.lft import from_statespace, series
 
@@ -139,8 +139,6 @@ def compare_discretisations(model, actuator, fast, exact, conditions, **kwargs):
         (fast / exact - 1); ``error`` instead when a loop is unstable or the
         response cannot be rated.
     """
-    from lpv_design.errors import DataError
-
     rows = []
     for mach, alt in conditions:
         row = {"mach": float(mach), "altitude_m": float(alt)}

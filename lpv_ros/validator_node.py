@@ -40,7 +40,11 @@ from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_msgs.msg import Float64, String
 
-from lpv_design.errors import LPVError
+from lpv_design.errors import DataError, LPVError
+from lpv_design.io import read_lft
+from lpv_design.validation.data import uniform_signals, write_bag
+from lpv_design.validation.excitation import from_json
+from lpv_design.validation.live import LiveConfig, LiveValidator, SampleWindow
 from lpv_ros.ros_common import DATA_QOS, check_choices, declare, kv, run_node
 
 STRUCTURES = ("auto", "full", "structured")
@@ -111,9 +115,6 @@ class ValidatorNode(Node):
                               choices=RECORD)
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
-        from lpv_design.io import read_lft
-        from lpv_design.validation.live import SampleWindow
-
         if not P["model_file"]:
             raise LPVError("validator_node: parameter model_file is required")
         self.model_file = read_lft(P["model_file"])
@@ -142,8 +143,6 @@ class ValidatorNode(Node):
 
     # ------------------------------------------------------------ config
     def _validator(self):
-        from lpv_design.validation.live import LiveConfig, LiveValidator
-
         P = self.p
         cfg = LiveConfig(window_s=P["window_s"], dt=P["dt"], period_s=P["period_s"],
                          n_transient=P["transient_periods"], mach_tol=P["mach_tol"] or None,
@@ -156,9 +155,6 @@ class ValidatorNode(Node):
                              P["model_output"] or None)
 
     def _on_excitation(self, msg):
-        from lpv_design.errors import DataError
-        from lpv_design.validation.excitation import from_json
-
         try:
             self.excitation = from_json(msg.data, self.p["excitation_topic"])
         except DataError as exc:
@@ -213,7 +209,6 @@ class ValidatorNode(Node):
             return
         if P["record"] == "on_error" and verdict.level != "ERROR":
             return
-        from lpv_design.validation.data import uniform_signals, write_bag
 
         t, u, y, m, h = verdict.window
         n = self.counters["recorded"]

@@ -23,6 +23,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from lpv_design.handling import handling_qualities, level_limits
+from lpv_design.validation.data import write_flight_bag
+from lpv_ros.ros_common import DATA_QOS, blas_threads, restore_blas_threads
+from lpv_ros.validator_node import ValidatorNode
+from sim_nodes.offline import ensure_trim_schedule
+from sim_nodes.profiles import make_profile
 
 TOPICS = {"q": "/flight/pitch_rate", "q_cmd": "/pilot/pitch_rate_cmd",
           "elevator": "/control/elevator_cmd", "mach": "/flight/mach",
@@ -84,8 +90,6 @@ class LoopHarness:
         from rclpy.context import Context
         from rclpy.executors import MultiThreadedExecutor, SingleThreadedExecutor
         from rclpy.parameter import Parameter
-
-        from lpv_ros.ros_common import blas_threads
 
         self._blas_prev = blas_threads(1)
         self.ctx = Context()
@@ -151,7 +155,6 @@ class LoopHarness:
                 except Exception:   # noqa: BLE001 - best effort teardown
                     pass
         rclpy.try_shutdown(context=self.ctx)
-        from lpv_ros.ros_common import restore_blas_threads
         restore_blas_threads(getattr(self, "_blas_prev", {}))
 
     # ------------------------------------------------------------ recorder
@@ -160,8 +163,6 @@ class LoopHarness:
         from rclpy.callback_groups import MutuallyExclusiveCallbackGroup as Group
         from rclpy.node import Node
         from std_msgs.msg import Float64, Float64MultiArray
-
-        from lpv_ros.ros_common import DATA_QOS
 
         self.recorder = Node("loop_recorder", context=self.ctx)
         for key, topic in TOPICS.items():
@@ -282,9 +283,6 @@ def run_closed_loop(controller_file, out_dir, *, model="f16", mach=0.6, altitude
         ``{"mach", "altitude_m", "t1", "dq2_dq1", "dt", "level", "samples",
         "controller", "plant", ...}`` (also written to closed_loop.json).
     """
-    from lpv_design.handling import handling_qualities
-    from sim_nodes.offline import ensure_trim_schedule
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     n = int(round(duration_s * rate_hz))
@@ -316,8 +314,6 @@ def plot_closed_loop(arr, t, hq, path, info):
     import matplotlib
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
-
-    from lpv_design.handling import level_limits
 
     m = hq.metrics
     lim = level_limits(hq.vt_fps)
@@ -376,11 +372,6 @@ def record_validation_flight(controller_file, out_dir, validation_model, *, mode
         "wall_time_s"}``
     """
     from rclpy.parameter import Parameter
-
-    from lpv_design.validation.data import write_flight_bag
-    from sim_nodes.offline import ensure_trim_schedule
-    from lpv_ros.validator_node import ValidatorNode
-    from sim_nodes.profiles import make_profile
 
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)

@@ -35,7 +35,15 @@ from pathlib import Path
 
 import numpy as np
 
+from lpv_design.errors import DataError, LPVError
+from lpv_design.handling import handling_qualities
 from lpv_design.units import FT
+from lpv_design.validation.data import write_bag
+from lpv_ros.rate_monitor import file_rate_bounds
+from sim_nodes.autopilot_node import AutopilotNode, INT_PARAMETERS, PARAMETERS, build_autopilot
+from sim_nodes.demo_flight import LoopHarness, lockstep_params
+from sim_nodes.offline import ensure_trim_schedule
+from sim_nodes.plant_sim import STATE_LAYOUT
 
 #: flight plans: autopilot_node parameter overrides and the flight duration
 PLANS = {
@@ -55,8 +63,6 @@ BAG_TOPICS = {"mach": "/flight/mach", "altitude": "/flight/altitude",
 
 def autopilot_parameters(plan="full", overrides=None):
     """``autopilot_node`` parameters of a plan: node defaults, plan, then ``overrides``."""
-    from sim_nodes.autopilot_node import INT_PARAMETERS, PARAMETERS
-
     if plan not in PLANS:
         raise ValueError(f"plan must be one of {sorted(PLANS)}, got {plan!r}")
     p = {k: v[0] for k, v in {**PARAMETERS, **INT_PARAMETERS}.items()}
@@ -73,8 +79,6 @@ def flight_rate_bounds(controller_file):
     """``{name: bound}`` the flight's rates are judged against: the controller file's
     ``meta.rate_bounds`` (:func:`lpv_ros.rate_monitor.file_rate_bounds`, the bounds
     ``scheduler_node`` checks). None recorded: ``ValueError`` naming the field."""
-    from lpv_ros.rate_monitor import file_rate_bounds
-
     bounds = file_rate_bounds(controller_file)
     if not bounds:
         raise ValueError(f"{controller_file}: field 'meta.rate_bounds': no finite bound "
@@ -120,9 +124,6 @@ def rate_steps(t, q, q_cmd, mach, altitude_m, edges, window_s, t_engage=0.0):
         ``dq2_dq1``, ``dt``, ``failures`` and ``steady_state_error``
         ``(q_cmd - q_ss) / Δq_cmd`` at the end of the record (module docstring).
     """
-    from lpv_design.errors import DataError
-    from lpv_design.handling import handling_qualities
-
     out = []
     for te_rel, nominal in edges:
         te = t_engage + te_rel
@@ -175,11 +176,6 @@ def run_envelope_flight(controller_file, out_dir, *, plan="full", duration_s=Non
     """
     from rclpy.parameter import Parameter
 
-    from lpv_design.validation.data import write_bag
-    from sim_nodes.demo_flight import LoopHarness, lockstep_params
-    from sim_nodes.offline import ensure_trim_schedule
-    from sim_nodes.autopilot_node import AutopilotNode, build_autopilot
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     bag = out / "flight_bag"
@@ -212,8 +208,6 @@ def run_envelope_flight(controller_file, out_dir, *, plan="full", duration_s=Non
         sched_diag = _final_diagnostics(h, "scheduler", n)
         ap_diag = _final_diagnostics(h, "autopilot", n)
     wall = time.perf_counter() - t_wall
-
-    from sim_nodes.plant_sim import STATE_LAYOUT
 
     state = arr["state"]
     t = state[:, STATE_LAYOUT.index("t")]
@@ -369,7 +363,6 @@ def main(argv=None):
             ap.error(f"--set expects NAME=VALUE, got {item!r}")
         k, v = item.split("=", 1)
         overrides[k.strip()] = int(v) if k.strip() == "doublet_count" else float(v)
-    from lpv_design.errors import LPVError
 
     try:
         res = run_envelope_flight(args.controller, args.out, plan=args.plan,

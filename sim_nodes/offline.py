@@ -14,9 +14,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lpv_design.bank import is_bank_file, read_bank, write_bank
+from lpv_design.io import read_lft, write_lft
+from lpv_design.validation.data import write_flight_bag
 from lpv_ros.runtime import ControllerRuntime
 from sim_nodes.autopilot import state_inputs
-from sim_nodes.plant_sim import PlantConfig, PlantSim
+from sim_nodes.plant_sim import PlantConfig, PlantSim, f16_trim_schedule
 
 
 @dataclass(frozen=True)
@@ -96,8 +99,6 @@ def record_flight(path, runtime: ControllerRuntime, plant_config: PlantConfig, p
     -------
     ClosedLoopRecord
     """
-    from lpv_design.validation.data import write_flight_bag
-
     rec = simulate_closed_loop(runtime, plant_config, profile, n)
     exc = profile.excitation() if hasattr(profile, "excitation") else None
     write_flight_bag(path, rec.t, rec.mach, rec.altitude_m, rec.q, rec.elevator_cmd,
@@ -120,10 +121,6 @@ def ensure_trim_schedule(controller_file, out_dir, xcg=0.30):
         ``"file"`` or a description of the added schedule.
     """
     from pathlib import Path
-
-    from lpv_design.bank import is_bank_file, read_bank, write_bank
-    from lpv_design.io import read_lft, write_lft
-    from sim_nodes.plant_sim import f16_trim_schedule
 
     if is_bank_file(controller_file):
         bank = read_bank(controller_file)

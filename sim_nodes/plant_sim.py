@@ -69,6 +69,10 @@ import numpy as np
 
 from lpv_design.errors import TrimError
 
+# Each plant model's modules are imported where that model is set up, not here: the actuator
+# and trim modules pull in python-control (2.6-3.7 s to import on the shared 2-core machine),
+# which plant_node's other models and pilot-only runs never need.
+
 MODELS = ("f16", "f16_paper_lpv", "hl20", "lpv_file")
 LPV_TRIMS = ("zero", "f16")
 STATE_LAYOUT = ("t", "mach", "altitude_m", "vt_mps", "alpha_rad", "theta_rad", "q_rad_s",

@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from lpv_design.errors import DataError
+from lpv_design.validation.excitation import Excitation, common_period
 
 KINDS = ("step", "doublet", "ramp", "multisine", "csv")
 
@@ -102,8 +103,6 @@ class Profile:
         (:func:`lpv_design.validation.excitation.common_period`); ``signal``
         names the topic the profile is published on.
         """
-        from lpv_design.validation.excitation import Excitation, common_period
-
         if self.kind != "multisine":
             return None
         T = common_period(self.frequencies_hz)

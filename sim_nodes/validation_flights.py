@@ -16,6 +16,14 @@ from __future__ import annotations
 import shutil
 from dataclasses import dataclass
 from pathlib import Path
+from lpv_design.cli import build_parser
+from lpv_design.io import plain_data, write_lft
+from lpv_design.problems.validation_cases import MATRIX, matrix_model, with_input_change
+from lpv_design.validation.data import load
+from lpv_ros.runtime import ControllerRuntime
+from sim_nodes.offline import ensure_trim_schedule, record_flight
+from sim_nodes.plant_sim import PlantConfig
+from sim_nodes.profiles import make_profile
 
 #: multisine lines of the demo's flight: 0.2 .. 5 Hz, period 5 s
 FREQS = tuple(round(0.2 * k, 10) for k in range(1, 26))
@@ -56,11 +64,6 @@ def record(flight, controller_file, out_dir, dt=0.01):
     Path
         The rosbag2 directory.
     """
-    from sim_nodes.offline import ensure_trim_schedule, record_flight
-    from lpv_ros.runtime import ControllerRuntime
-    from sim_nodes.plant_sim import PlantConfig
-    from sim_nodes.profiles import make_profile
-
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     bag = out / f"{flight.id}_bag"
@@ -77,8 +80,6 @@ def record(flight, controller_file, out_dir, dt=0.01):
 
 def flight_condition(bag):
     """Mean (Mach, altitude [m]) of a recorded flight."""
-    from lpv_design.validation.data import load
-
     fl = load(bag)
     return float(fl["mach"].mean()), float(fl["altitude"].mean())
 
@@ -90,9 +91,6 @@ def write_model(row, condition, path, bound=None, effectiveness=1.0):
     row's) and the operating point (``condition``, :data:`TOLERANCE`).
     ``effectiveness`` multiplies the row's control power (detection study).
     """
-    from lpv_design.io import write_lft
-    from lpv_design.problems.validation_cases import matrix_model, with_input_change
-
     model = matrix_model(row, *condition)
     if effectiveness != 1.0:
         model = with_input_change(model, effectiveness)
@@ -112,9 +110,6 @@ def validate(model_file, bag, *extra):
     LPVError
         As the command does (it would exit with status 2).
     """
-    from lpv_design.cli import build_parser
-    from lpv_design.io import plain_data
-
     args = build_parser().parse_args(["validate", "--model", str(model_file), "--bag", str(bag),
                                       "--json", *map(str, extra)])
     return plain_data(args._run(args))
@@ -134,8 +129,6 @@ def run_matrix(bags, out_dir, rows=None):
         ``row, label, bound, expect, flight, gamma_max, invalidated,
         gamma_complex, worst_frequency, method``.
     """
-    from lpv_design.problems.validation_cases import MATRIX
-
     out = []
     for flight, bag in bags.items():
         cond = flight_condition(bag)
@@ -163,8 +156,6 @@ def detection_threshold(bag, condition, out_dir, bound, side, lo=1e-3, hi=3.0, r
     less) between ``lo`` and ``hi``; the models state ``bound`` on
     ``elevator_eff``. ``None`` when even ``hi`` passes.
     """
-    from lpv_design.problems.validation_cases import MATRIX
-
     path = Path(out_dir) / "power_model.yaml"
 
     def invalid(e):
@@ -194,8 +185,6 @@ def power_table(controller_file, out_dir, bounds=(0.0, 0.1)):
         ``under``: smallest detected relative error of too much / too little
         control power; ``true_gamma``: the true model's level).
     """
-    from lpv_design.problems.validation_cases import MATRIX
-
     out = []
     for noise in POWER_NOISE:
         for length in POWER_LENGTHS:
@@ -223,7 +212,6 @@ def markdown(matrix, power):
     lines = ["| model | bound | expected | " + " | ".join(
         f"flight {f.id}: gamma_max (complex relax.)" for f in flights) + " |",
         "|---|---|---|" + "---|" * len(flights)]
-    from lpv_design.problems.validation_cases import MATRIX
 
     for row in MATRIX:
         cells = []

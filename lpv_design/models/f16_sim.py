@@ -15,8 +15,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from lpv_design.models.actuators import FirstOrderActuator
+from lpv_design.models.f16 import F16Model, RTOD, STATE_NAMES
+from lpv_design.models.f16_trim import trim_level
 from lpv_design.units import FT
-from lpv_design.models.f16 import RTOD, STATE_NAMES
 
 
 @dataclass(frozen=True)
@@ -102,8 +103,6 @@ class F16Plant:
     STATE_LAYOUT = STATE_NAMES + ("elevator", "mach", "pitch_rate_meas")
 
     def __init__(self, model=None, *, dt=0.01, actuator=None, sensor=None):
-        from lpv_design.models.f16 import F16Model
-
         if not dt > 0:
             raise ValueError(f"dt={dt!r} s must be positive")
         self.model = model if model is not None else F16Model(0.30)
@@ -119,9 +118,6 @@ class F16Plant:
     @classmethod
     def trimmed(cls, mach, altitude_m, *, xcg=0.30, dt=0.01, actuator=None, sensor=None):
         """Plant reset to level-flight trim at (``mach``, ``altitude_m`` [m]); returns (plant, TrimPoint)."""
-        from lpv_design.models.f16 import F16Model
-        from lpv_design.models.f16_trim import trim_level
-
         model = F16Model(xcg)
         tp = trim_level(model, mach=mach, altitude_m=altitude_m)
         plant = cls(model, dt=dt, actuator=actuator, sensor=sensor)

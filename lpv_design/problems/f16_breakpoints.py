@@ -28,6 +28,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.optimize import brentq
 
+from lpv_design.models.f16 import load_data
+from lpv_design.models.f16_trim import F16Model, linearize, short_period, trim_level
 from lpv_design.units import FT
 #: half width of the altitude step across a crossing, ft (the continuous part of the
 #: eigenvalues moves ~1e-5 1/s per ft, the jump ~0.1-1 1/s)
@@ -97,15 +99,11 @@ def continuity_bound(eig_below, eig_above):
 
 
 def _trim_deg(model, mach, altitude_ft):
-    from lpv_design.models.f16_trim import trim_level
-
     tp = trim_level(model, mach=float(mach), altitude_m=float(altitude_ft) * FT)
     return {"alpha": np.degrees(tp.alpha_rad), "elevator": np.degrees(tp.elevator_rad)}
 
 
 def _eigs(model, mach, altitude_ft):
-    from lpv_design.models.f16_trim import linearize, short_period, trim_level
-
     tp = trim_level(model, mach=float(mach), altitude_m=float(altitude_ft) * FT)
     return np.asarray(short_period(linearize(model, tp)).eigenvalues())
 
@@ -129,9 +127,6 @@ def breakpoint_crossings(machs=np.linspace(0.4, 0.8, 9), altitude_range_ft=(5000
     -------
     list of Crossing
     """
-    from lpv_design.models.f16 import load_data
-    from lpv_design.models.f16_trim import F16Model
-
     grids = load_data().raw["grids"]
     breakpoints = {"alpha": np.asarray(grids["alpha_deg"], float),
                    "elevator": np.asarray(grids["el_deg"], float)}

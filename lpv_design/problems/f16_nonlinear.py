@@ -35,8 +35,9 @@ import numpy as np
 from lpv_design.errors import LPVError
 from lpv_design.lft import LFTSystem
 from lpv_design.modeling.polynomial import evaluate_polynomial, lft_from_polynomial, naive_order
+from lpv_design.models.f16_trim import short_period_at
 from lpv_design.problems import f16_pitch as P
-
+from lpv_design.problems.f16_breakpoints import breakpoint_crossings, crossings_markdown
 from lpv_design.units import FT
 GRID_MACH = (0.35, 0.45, 0.55, 0.65, 0.75, 0.85)
 GRID_ALT_FT = (1000.0, 5000.0, 15000.0, 25000.0)
@@ -74,8 +75,6 @@ class GridPoint:
 
 def linearise_point(mach, altitude_ft, xcg=0.30):
     """Trim + linearise the nonlinear F-16 at one point; returns :class:`GridPoint`."""
-    from lpv_design.models.f16_trim import short_period_at
-
     tp, sp = short_period_at(float(mach), float(altitude_ft) * FT, xcg=xcg)
     return GridPoint(float(mach), float(altitude_ft), float(altitude_ft) * FT, tp.alpha_rad,
                      tp.throttle, tp.elevator_rad, sp.as_dict(), sp.eigenvalues())
@@ -309,8 +308,6 @@ def build_model(args):
     -------
     (LFTSystem, extra, meta)
     """
-    from lpv_design.problems.f16_breakpoints import breakpoint_crossings
-
     xcg = float(getattr(args, "xcg", 0.30))
     degrees = getattr(args, "degrees", None)
     forms = None if degrees is None else tensor_forms(*degrees)
@@ -428,8 +425,6 @@ def coefficient_table_markdown(model):
 
 
 def _breakpoint_section(xcg):
-    from lpv_design.problems.f16_breakpoints import breakpoint_crossings, crossings_markdown
-
     return ["## Where the direct eigenvalues jump (trim crosses a table breakpoint)", "",
             "Constant-Mach lines M 0.40, 0.45, ..., 0.80 scanned over 5000-25000 ft; eigenvalues "
             "2 ft below/above each crossing. The last column is a lower bound on the worst "

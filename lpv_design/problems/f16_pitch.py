@@ -16,8 +16,8 @@ from __future__ import annotations
 import numpy as np
 
 from lpv_design.lft import Block, LFTSystem, Signal
-from lpv_design.modeling.polynomial import lft_from_polynomial, normalise_polynomial
-
+from lpv_design.modeling.polynomial import (lft_from_polynomial, naive_order as _naive,
+                                            normalise_polynomial)
 from lpv_design.units import FT
 MACH_CENTER, MACH_HALF_RANGE = 0.6, 0.2
 ALT_CENTER_FT, ALT_HALF_RANGE_FT = 15000.0, 10000.0
@@ -147,6 +147,4 @@ def naive_order():
 
     Each normalised monomial ``C_e theta^e`` costs ``|e| rank(C_e)``.
     """
-    from lpv_design.modeling.polynomial import naive_order as _naive
-
     return _naive(normalised_coefficients(PAPER_POLYNOMIALS))

@@ -25,6 +25,9 @@ import numpy as np
 from scipy.optimize import linear_sum_assignment, root
 
 from lpv_design.errors import TrimError
+from lpv_design.lft import Block, LFTSystem, Signal
+from lpv_design.modeling.fit import fit_polynomial_lpv
+from lpv_design.modeling.polynomial import naive_order
 from lpv_design.models import hl20 as H
 from lpv_design.models.atmosphere import isa
 
@@ -252,8 +255,6 @@ def linearize_lft(x0, u0, config: H.HL20Config | None = None):
 
 def uncertainty_blocks():
     """The eight ``real_scalar`` blocks (sizes = channel counts of :data:`~lpv_design.models.hl20.CHANNELS`)."""
-    from lpv_design.lft import Block
-
     return tuple(Block.uncertainty(name, "real_scalar", size=size)
                  for name, size in H.channel_counts().items())
 
@@ -265,8 +266,6 @@ def lft_lti(point: TrimPoint, config: H.HL20Config | None = None):
     -------
     lpv_design.lft.LFTSystem
     """
-    from lpv_design.lft import LFTSystem, Signal
-
     A, B, C, D = linearize_lft(point.x, point.u, config)
     return LFTSystem(A, B, C, D, blocks=uncertainty_blocks(),
                      inputs=[Signal(n, un) for n, un in zip(H.INPUTS, H.INPUT_UNITS)],
@@ -316,8 +315,6 @@ def match_eigenvalues(ref, other):
 # ---------------------------------------------------------------------------
 def mach_block(mach_grid: Sequence[float] = MACH_GRID):
     """Scheduling block for Mach, normalised over the span of ``mach_grid``."""
-    from lpv_design.lft import Block
-
     lo, hi = float(min(mach_grid)), float(max(mach_grid))
     return Block.scheduling("mach", center=round(0.5 * (lo + hi), 12), half_range=round(0.5 * (hi - lo), 12),
                             units="1")
@@ -385,9 +382,6 @@ def fit_lpv(order: int, mach_grid: Sequence[float] = MACH_GRID,
     -------
     HL20LPVModel
     """
-    from lpv_design.modeling.fit import fit_polynomial_lpv
-    from lpv_design.modeling.polynomial import naive_order
-
     if int(order) != order or order < 1:
         raise ValueError(f"order={order!r}: must be an integer >= 1")
     if len(mach_grid) < order + 1:

@@ -23,7 +23,13 @@ import numpy as np
 
 from lpv_design.discretize import zoh
 from lpv_design.lft import Block, LFTSystem, Signal
+from lpv_design.models.f16 import F16Model, STATE_NAMES
+from lpv_design.models.f16_sim import F16Plant
+from lpv_design.models.f16_trim import linearize, trim_level
 from lpv_design.problems import f16_pitch
+from lpv_design.validation import frequency as F
+from lpv_design.validation.data import uniform_signals, write_bag
+from lpv_design.validation.frequency import multisine
 
 #: design point of the test cases
 MACH0 = 0.6
@@ -135,7 +141,6 @@ def synthetic_record(delta=None, *, dt=0.01, period=1000, n_periods=6, bins=None
         ``t [s], u [rad], y [rad/s], y_clean, dt, period, noise_std``.
     """
     bins = np.arange(1, 61) if bins is None else np.asarray(bins)
-    from lpv_design.validation.frequency import multisine
 
     u = multisine(period, dt, bins, amplitude, seed=seed, n_periods=n_periods)
     A, B, C, D = true_plant(delta, model=model)
@@ -216,8 +221,6 @@ CASES = (
 
 def run_case(case, noise_std=2e-4, seed=1, alpha=1e-3):
     """Run one case; returns (FrequencyValidation, FrequencyData)."""
-    from lpv_design.validation import frequency as F
-
     model = f16_uncertain_model()
     fm = F.frozen_model(model, {"mach": MACH0, "altitude": ALT0_M})
     rec = synthetic_record(case["delta"], noise_std=noise_std, alter=case["alter"], seed=seed)
@@ -274,8 +277,6 @@ def write_run_bag(path, delta=None, *, seed=1, storage="mcap", alter=None, n_per
     elevator command is trim + multisine; pitch rate from
     :func:`synthetic_record`. Returns the record dict.
     """
-    from lpv_design.validation.data import uniform_signals, write_bag
-
     rec = synthetic_record(delta, seed=seed, alter=alter, n_periods=n_periods, **kwargs)
     rng = np.random.default_rng(seed + 7)
     n = rec["t"].size
@@ -304,10 +305,7 @@ def nonlinear_record(effectiveness=1.2, *, mach=0.6, altitude_m=ALT0_M, dt=0.01,
         ``t, u`` (command deviation, rad), ``y`` (q, rad/s), ``mach``, ``altitude``,
         ``elevator_trim``, ``trim`` (TrimPoint), ``dt``, ``period``.
     """
-    from lpv_design.models.f16_sim import F16Plant
-
     bins = np.arange(1, 61) if bins is None else np.asarray(bins)
-    from lpv_design.validation.frequency import multisine
 
     m = multisine(period, dt, bins, amplitude, seed=seed, n_periods=n_periods)
     plant, tp = F16Plant.trimmed(mach, altitude_m, dt=dt)
@@ -329,9 +327,6 @@ def nonlinear_record(effectiveness=1.2, *, mach=0.6, altitude_m=ALT0_M, dt=0.01,
 @functools.lru_cache(maxsize=16)
 def _f16_linearisation(mach, altitude_m):
     """(A, B_elevator) of the nonlinear F-16 trimmed in level flight (cached per condition)."""
-    from lpv_design.models.f16 import F16Model
-    from lpv_design.models.f16_trim import linearize, trim_level
-
     model = F16Model(0.30)
     lin = linearize(model, trim_level(model, mach=mach, altitude_m=altitude_m))
     A = np.asarray(lin.A)
@@ -423,8 +418,6 @@ def linearised_f16_model(mach=0.6, altitude_m=ALT0_M, dt=0.01, airframe=None,
         Scales the airframe's short-period eigenvalues
         (:func:`scale_short_period`; wrong-model cases).
     """
-    from lpv_design.models.f16 import STATE_NAMES
-
     if airframe is None:
         A, B = _f16_linearisation(float(mach), float(altitude_m))
         iq = STATE_NAMES.index("q")
@@ -493,8 +486,6 @@ NL_CASES = (
 
 def run_nl_case(case, records=None, alpha=1e-3):
     """Run one nonlinear-plant case (``records``: cache dict eff -> FrequencyData)."""
-    from lpv_design.validation import frequency as F
-
     records = {} if records is None else records
     if case["eff"] not in records:
         rec = nonlinear_record(case["eff"])

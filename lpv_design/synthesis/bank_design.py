@@ -22,7 +22,17 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from lpv_design.bank import read_bank, write_bank
 from lpv_design.errors import LPVError, SynthesisError
+from lpv_design.io import write_lft
+from lpv_design.synthesis.bank_tuning import (assigned_points, candidate_key, hq_score, rate_hq,
+                                              rating_grid, scaled_weights, select_try)
+from lpv_design.synthesis.closed_loop_hq import hq_grid
+from lpv_design.synthesis.controller_reduction import reduce_controller
+from lpv_design.synthesis.dkd import default_omegas, dkd, mu_on_grid
+from lpv_design.synthesis.dkd_io import box_envelope, controller_trim, match_envelope
+from lpv_design.synthesis.pitch_rate_plant import design_plant
+from lpv_design.units import FT
 
 __all__ = ["patch_boxes", "parse_patches", "PatchDesign", "design_patch", "tune_patch",
            "design_bank", "bank_grid_analysis"]
@@ -196,12 +206,6 @@ def design_patch(name, model, weights, box, iterations=3, order=7, n_grid=3, ome
         D-K-D failure, or a frozen closed loop with the reduced controller unstable
         for every candidate (names the patch and the order).
     """
-    from lpv_design.synthesis.pitch_rate_plant import design_plant
-    from lpv_design.synthesis.bank_tuning import candidate_key, hq_score
-    from lpv_design.synthesis.controller_reduction import reduce_controller
-    from lpv_design.synthesis.dkd import default_omegas, dkd, mu_on_grid
-    from lpv_design.synthesis.dkd_io import box_envelope
-
     w = default_omegas() if omegas is None else np.asarray(omegas, float)
     orders = (order,) if orders is None else tuple(int(o) for o in orders)
     t0 = time.perf_counter()
@@ -268,7 +272,6 @@ def design_patch(name, model, weights, box, iterations=3, order=7, n_grid=3, ome
 def _try_record(gain, d):
     """Compact record of one ladder try (JSON)."""
     hq = d.hq or []
-    from lpv_design.synthesis.bank_tuning import hq_score
 
     n1, npts, miss = hq_score(hq)
     return {"gain": float(gain), "mu_full": d.mu_full, "mu_reduced": d.mu_reduced,
@@ -319,8 +322,6 @@ def tune_patch(name, model, weights, box, points, gains=(1.0, 1.5, 2.0, 3.0), it
         No gain gives μ < 1 (names the patch and lists μ or the error per gain).
     """
     import dataclasses
-
-    from lpv_design.synthesis.bank_tuning import rate_hq, scaled_weights, select_try
 
     say = progress or (lambda m: None)
     tries, designs = [], []
@@ -380,13 +381,6 @@ def design_bank(model, weights, out_dir, n_mach=2, n_alt=2, overlap=0.1, iterati
     (list of PatchDesign, Path of bank.yaml)
     """
     from pathlib import Path
-
-    from lpv_design.bank import read_bank, write_bank
-    from lpv_design.io import write_lft
-    from lpv_design.synthesis.bank_tuning import (assigned_points, hq_score, rating_grid,
-                                                  scaled_weights)
-    from lpv_design.units import FT
-    from lpv_design.synthesis.dkd_io import controller_trim
 
     say = progress or (lambda m: None)
     out = Path(out_dir)
@@ -491,12 +485,6 @@ def bank_grid_analysis(bank, model, weights, machs, alts_ft, t_end=10.0, dt=0.00
         ``mu``: per patch ``{"points": [...phys], "peaks": [...], "peak", "peak_at"}``
         (empty without ``mu``).
     """
-    from lpv_design.synthesis.pitch_rate_plant import design_plant
-    from lpv_design.synthesis.closed_loop_hq import hq_grid
-    from lpv_design.units import FT
-    from lpv_design.synthesis.dkd import default_omegas, mu_on_grid
-    from lpv_design.synthesis.dkd_io import match_envelope
-
     points = []
     assign = {}
     for h_ft in alts_ft:

@@ -26,7 +26,10 @@ import math
 
 import numpy as np
 
+from lpv_design.bank import ControllerBank, Patch
 from lpv_design.errors import LPVError, SynthesisError
+from lpv_design.synthesis.closed_loop_hq import GRID_ALT_FT, GRID_MACH, hq_grid
+from lpv_design.units import FT
 
 __all__ = ["UNRATED_MISS", "rating_grid", "parse_gains", "scaled_weights", "assigned_points", "rate_hq",
            "hq_score", "candidate_key", "select_try"]
@@ -47,8 +50,6 @@ def rating_grid(n=5):
     -------
     (tuple of float, tuple of float)
     """
-    from lpv_design.synthesis.closed_loop_hq import GRID_ALT_FT, GRID_MACH
-
     if isinstance(n, bool) or int(n) != n or n < 5 or (int(n) - 1) % 4:
         raise LPVError(f"--hq-grid must be 5, 9, 13, ... ((n - 1) divisible by 4), got {n!r}")
     n = int(n)
@@ -132,9 +133,6 @@ def assigned_points(boxes, machs, alts_ft):
         Patch name -> list of ``(mach, altitude_ft)`` in the order of
         :func:`closed_loop_hq.hq_grid` (altitude outer). Patches used nowhere map to ``[]``.
     """
-    from lpv_design.bank import ControllerBank, Patch
-    from lpv_design.units import FT
-
     patches = tuple(Patch(name=n, path="<design>", lft=None,
                           box={k: (float(v[0]), float(v[1])) for k, v in b.items()})
                     for n, b in boxes.items())
@@ -171,8 +169,6 @@ def rate_hq(model, actuator, controller, points, t_end=10.0, dt=0.002):
         ``dq2_dq1``, ``dt`` and ``misses``: failed Level 1 checks as
         ``{"criterion", "value", "limit", "amount", "normalised"}``, or ``error``.
     """
-    from lpv_design.synthesis.closed_loop_hq import hq_grid
-
     out = []
     for M, h_ft in points:
         (p,) = hq_grid(model, actuator, controller, machs=(M,), alts_ft=(h_ft,), t_end=t_end,

@@ -26,6 +26,8 @@ import numpy as np
 import scipy.linalg as sla
 
 from lpv_design.errors import LPVError
+from lpv_design.errors import DataError
+from lpv_design.handling import assess, step_metrics, true_airspeed_m_s
 
 __all__ = ["frozen_closed_loop", "frozen_loop", "step_response", "GRID_MACH", "GRID_ALT_FT",
            "hq_grid", "hq_points", "condition_key", "FT"]
@@ -203,9 +205,6 @@ def hq_points(model, actuator, controller, points, airspeed, control="elevator",
     -------
     list of HQPoint
     """
-    from lpv_design.errors import DataError
-    from lpv_design.handling import assess, step_metrics
-
     units = {b.name: b.units for b in model.scheduling_blocks}
     out = []
     for pt in points:
@@ -236,8 +235,6 @@ def hq_grid(model, actuator, controller, machs=GRID_MACH, alts_ft=GRID_ALT_FT, t
     -------
     list of HQPoint
     """
-    from lpv_design.handling import true_airspeed_m_s
-
     pts = [{"mach": float(M), "altitude": float(h_ft) * FT} for h_ft in alts_ft for M in machs]
     return hq_points(model, actuator, controller, pts,
                      lambda p: true_airspeed_m_s(p["mach"], p["altitude"]), t_end=t_end, dt=dt)

@@ -34,6 +34,7 @@ import numpy as np
 from scipy.optimize import least_squares
 
 from lpv_design.errors import DataError, SynthesisError
+from lpv_design.synthesis.mu import as_blocks
 
 __all__ = ["DFit", "fit_magnitude", "fit_scaling", "fit_mu_scalings", "block_scalings"]
 
@@ -422,8 +423,6 @@ def block_scalings(blocks: Sequence[Any], fits: dict, *, n_extra_out: int = 0, n
         ``D_L`` (square, rows of M) and ``D_R^-1`` (square, columns of M).
     """
     import control
-
-    from lpv_design.synthesis.mu import as_blocks
 
     bl = as_blocks(blocks)
     for i in fits:

@@ -34,10 +34,14 @@ from typing import Any, Callable, Mapping
 import numpy as np
 
 from lpv_design.errors import LPVError, SynthesisError
-from lpv_design.lft import LFTSystem, append, from_statespace, series
+from lpv_design.lft import LFTSystem, append, from_matrix, from_statespace, series
 from lpv_design.progress import progress_bar
+from lpv_design.synthesis.dfit import fit_scaling
+from lpv_design.synthesis.lpv_hinf import lpv_hinf
+from lpv_design.synthesis.mu import MuResult, frequency_response, mu_bounds, mu_sweep
 from lpv_design.synthesis.plant import (GeneralizedPlant, closed_loop, controller_lft,
                                         open_uncertainty)
+from lpv_design.synthesis.rate_design import rate_bounded_design
 
 __all__ = ["DKDIteration", "DKDResult", "GridMu", "dkd", "scale_plant", "mu_on_grid",
            "theta_grid", "default_omegas", "performance_block"]
@@ -61,7 +65,6 @@ def _fit_lft(fit, inverse, name, inp, out):
 
 
 def _identity_lft(names_in, names_out):
-    from lpv_design.lft import from_matrix
     return from_matrix(np.eye(len(names_in)), inputs=list(names_in), outputs=list(names_out))
 
 
@@ -241,8 +244,6 @@ def mu_on_grid(plant: GeneralizedPlant, controller: LFTSystem, omegas=None, n_gr
     -------
     GridMu
     """
-    from lpv_design.synthesis.mu import MuResult, frequency_response, mu_bounds, mu_sweep
-
     t0 = time.perf_counter()
     w = default_omegas() if omegas is None else np.asarray(omegas, float).reshape(-1)
     cl = closed_loop_open(plant, controller)
@@ -483,8 +484,6 @@ def fit_dscales(gmu: GridMu, plant: GeneralizedPlant, order=None, max_order=2, t
     -------
     (dict block name -> DFit, ndarray d (nw, n_unc), ndarray beta (nw,))
     """
-    from lpv_design.synthesis.dfit import fit_scaling
-
     D, B = common_dscales(gmu, plant)
     w = gmu.envelope.omega
     out = {}
@@ -630,8 +629,6 @@ def dkd(plant: GeneralizedPlant, iterations=4, omegas=None, n_grid=3, fit_order=
 def _synthesise(plant, fits, refits, delta, synth_kwargs, it):
     """LPV synthesis on the plant scaled by ``fits``; on a numerical failure, retry with the
     lower-order fits in ``refits`` (each failure is returned in ``retries``)."""
-    from lpv_design.synthesis.lpv_hinf import lpv_hinf
-
     retries = []
     for cand in [fits] + list(refits):
         scaled = scale_plant(plant, cand)
@@ -662,8 +659,6 @@ class RateKStep:
 
 def _synthesise_rate(plant, fits, refits, delta, rates, options, it, say):
     """Rate-bounded synthesis on the plant scaled by ``fits`` (lower-order fits on failure)."""
-    from lpv_design.synthesis.rate_design import rate_bounded_design
-
     retries = []
     for cand in [fits] + list(refits):
         scaled = scale_plant(plant, cand)

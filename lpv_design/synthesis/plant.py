@@ -20,7 +20,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from lpv_design.errors import ModelFileError, SynthesisError
+from lpv_design.io import read_lft, write_lft
 from lpv_design.lft import Block, LFTSystem, Signal, star
+from lpv_design.synthesis.lpv_hinf import PlantData
 
 __all__ = ["GeneralizedPlant", "read_plant", "write_plant", "closed_loop", "open_uncertainty",
            "plant_from_matrices", "scale_uncertainty_channels", "controller_lft"]
@@ -93,8 +95,6 @@ class GeneralizedPlant:
         Uncertainty block channels are prepended to d / e (unscaled performance
         channels). Returns a :class:`~lpv_design.synthesis.lpv_hinf.PlantData`.
         """
-        from lpv_design.synthesis.lpv_hinf import PlantData
-
         sys = open_uncertainty(self.ordered())
         sched = sys.blocks
         n_unc_in = sys.ninputs - len(self.exogenous_inputs) - len(self.control_inputs)
@@ -179,8 +179,6 @@ def scale_uncertainty_channels(plant: GeneralizedPlant, scalings):
 
 def write_plant(path, plant: GeneralizedPlant, name="generalized_plant", meta=None):
     """Write ``plant`` as ``kind: generalized_plant`` with its partition."""
-    from lpv_design.io import write_lft
-
     return write_lft(path, plant.lft, kind="generalized_plant", name=name, meta=meta,
                      partition=plant.partition)
 
@@ -193,8 +191,6 @@ def read_plant(path) -> GeneralizedPlant:
     ModelFileError
         Wrong kind, missing partition, or any format error (names the file/field).
     """
-    from lpv_design.io import read_lft
-
     f = read_lft(path)
     if f.kind != "generalized_plant":
         raise ModelFileError(f"{path}: kind: expected 'generalized_plant', got {f.kind!r}")

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from lpv_design.errors import DataError
+from lpv_design.validation import excitation as X
 
 #: Default topic names per role (docs/nodes.md, "Topics").
 DEFAULT_TOPICS = {
@@ -395,8 +396,6 @@ def read_excitation(path):
     from rosbags.rosbag2 import Reader
     from rosbags.rosbag2.errors import ReaderError
 
-    from lpv_design.validation import excitation as X
-
     path = Path(path)
     if not (path / "metadata.yaml").exists():
         return None
@@ -441,8 +440,6 @@ def write_bag(path, signals, topics=None, storage="mcap", t_origin_ns=0, excitat
         that time (what the pilot publishes when it starts).
     """
     from rosbags.rosbag2 import StoragePlugin, Writer
-
-    from lpv_design.validation import excitation as X
 
     plugins = {"mcap": StoragePlugin.MCAP, "sqlite3": StoragePlugin.SQLITE3}
     if storage not in plugins:

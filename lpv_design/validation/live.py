@@ -35,8 +35,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from lpv_design.errors import LPVError
+from lpv_design.errors import DataError, LPVError
 from lpv_design.validation import frequency as F
+from lpv_design.validation.hypothesis import hypothesis
 from lpv_design.validation.offline import DETECT_REL, STEADY_TOL, detect_period
 
 LEVELS = ("OK", "WARN", "ERROR", "STALE")
@@ -193,8 +194,6 @@ class LiveValidator:
     """
 
     def __init__(self, model_file, config, weights_file=None, output=None):
-        from lpv_design.validation.hypothesis import hypothesis
-
         lft = model_file.lft
         self.model = lft if (lft.noutputs == 1 or output is None) else lft.select(outputs=[output])
         if self.model.noutputs != 1 or self.model.ninputs != 1:
@@ -247,8 +246,6 @@ class LiveValidator:
         excitation : Excitation, optional
             The pilot's excitation message: its period and lines are used.
         """
-        from lpv_design.errors import DataError
-
         ok, reason = self.readiness(w)
         if not ok:
             return Verdict("STALE", reason)

@@ -13,8 +13,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from lpv_design.errors import DataError
-from lpv_design.validation import data as D
-from lpv_design.validation import frequency as F
+from lpv_design.validation import data as D, frequency as F
+from lpv_design.validation.data import read_excitation
 
 #: default steadiness tolerances per scheduling role (physical units)
 STEADY_TOL = {"mach": 0.01, "altitude": 30.0}
@@ -121,8 +121,6 @@ def detect_period(u, dt=1.0, min_period=20, threshold=0.9, rel_tol=0.01):
 
 def _excitation_window(path, fl, u, period_s, notes):
     """Period [samples], excited bins (or None) and the sample range of the excitation."""
-    from lpv_design.validation.data import read_excitation
-
     n = fl.n
     if period_s is not None:
         N = int(round(period_s / fl.dt))

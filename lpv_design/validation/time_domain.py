@@ -54,6 +54,7 @@ import scipy.linalg
 
 from lpv_design.discretize import zoh
 from lpv_design.errors import DataError
+from lpv_design.sdp import SOLVED, solve_clarabel
 from lpv_design.validation.frequency import ValidationSolverError, pencil_level
 
 
@@ -437,8 +438,6 @@ def certificate_at_sdp(prob, g, points):
     """Same LMI as :func:`certificate_at` solved with CVXPY + CLARABEL (small horizons only)."""
     # here, not at the top: cvxpy costs 0.7 s to import and only this cross-check uses it
     import cvxpy as cp
-
-    from lpv_design.sdp import SOLVED, solve_clarabel
 
     Xi, H, W, E, _ = _forms(prob, points)
     P = [Xi[k] - g * H[k] for k in range(len(Xi))] + [W - g * E]
