@@ -18,63 +18,16 @@ message on stderr and exit status 2, never a traceback.
 
 from __future__ import annotations
 
-import argparse
-import importlib
 import json
-import pkgutil
 import sys
 
-import numpy as np
-
-from lpv_design import commands
+from lpv_design.commands.parser import EXIT_USAGE, build_parser
+from lpv_design.commands.problem_options import GoalNotMet
 from lpv_design.errors import LPVError
+from lpv_design.io import plain_data
 
-EXIT_USAGE = 2
 #: a design finished (files written, result printed) but missed ``--require-mu-below``
 EXIT_GOAL = 3
-
-
-class _Parser(argparse.ArgumentParser):
-    """Argument parser whose errors are one line and exit status 2."""
-
-    def error(self, message):
-        sys.stderr.write(f"{self.prog}: error: {message}\n")
-        raise SystemExit(EXIT_USAGE)
-
-
-def _command_modules():
-    """The sub-command modules (those with a ``NAME``; shared option modules have none)."""
-    names = sorted(m.name for m in pkgutil.iter_modules(commands.__path__))
-    mods = [importlib.import_module(f"{commands.__name__}.{n}") for n in names]
-    return [m for m in mods if hasattr(m, "NAME")]
-
-
-def build_parser():
-    """Return the full ``lpv-design`` argument parser (used by the docs too)."""
-    parser = _Parser(prog="lpv-design",
-                     description="LFT/LPV gain-scheduled flight-control design toolchain")
-    sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    sub.required = True
-    for module in _command_modules():
-        p = sub.add_parser(module.NAME, help=(module.__doc__ or "").strip().splitlines()[0],
-                           description=(module.__doc__ or "").strip())
-        module.configure(p)
-        p.set_defaults(_run=module.run)
-    return parser
-
-
-def _jsonable(value):
-    if isinstance(value, dict):
-        return {str(k): _jsonable(v) for k, v in value.items()}
-    if isinstance(value, (list, tuple)):
-        return [_jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return _jsonable(value.tolist())
-    if isinstance(value, (np.floating, np.integer, np.bool_)):
-        return value.item()
-    if isinstance(value, complex):
-        return {"re": value.real, "im": value.imag}
-    return value
 
 
 def _fmt(value):
@@ -121,8 +74,6 @@ def _one_line(exc):
 
 def main(argv=None):
     """Run the CLI; returns the process exit status."""
-    from lpv_design.commands.problem_options import GoalNotMet
-
     parser = build_parser()
     args = parser.parse_args(argv)
     status = 0
@@ -138,7 +89,7 @@ def main(argv=None):
     except (OSError, KeyboardInterrupt) as exc:
         sys.stderr.write(f"lpv-design {args.command}: error: {exc}\n")
         return EXIT_USAGE
-    result = _jsonable(result or {})
+    result = plain_data(result or {})
     if getattr(args, "json", False):
         sys.stdout.write(json.dumps(result) + "\n")
     else:

@@ -9,7 +9,8 @@ from lpv_design.bank import check_coverage, read_bank, write_bank
 from lpv_design.errors import LPVError
 from lpv_design.io import write_lft
 from lpv_design.problems.f16_pitch import FT, paper_lpv_model
-from lpv_design.synthesis.bank_design import bank_grid_analysis, parse_patches, patch_boxes
+from lpv_design.synthesis.bank_design import (bank_grid_analysis, design_bank, parse_patches,
+                                               patch_boxes)
 from lpv_design.synthesis.closed_loop_hq import hq_grid
 from lpv_design.synthesis.dkd_io import _reparametrise, box_envelope, match_envelope
 
@@ -167,3 +168,22 @@ def test_bank_2x2_paper_reaches_mu_below_one(tmp_path):
                              (0.4, 0.6, 0.8), (5000.0, 15000.0, 25000.0))
     assert all(p.stable for p, _ in res["points"])
     assert max(m["peak"] for m in res["mu"].values()) < 0.6
+
+
+@pytest.mark.slow
+def test_bank_on_two_workers_equals_serial(tmp_path):
+    """The patches of a bank designed on a 2-worker Dask LocalCluster are the serial ones."""
+    from lpv_design.synthesis.dkd import default_omegas
+    from lpv_design.synthesis.pitch_rate_plant import load_weights
+
+    model = paper_lpv_model()
+    w = load_weights("params/f16_weights_dkd.yaml")
+    kw = dict(n_mach=2, n_alt=1, iterations=1, order=5, n_grid=1, omegas=default_omegas(16))
+    serial, _ = design_bank(model, w, tmp_path / "serial", **kw)
+    par, path = design_bank(model, w, tmp_path / "par", workers=2, **kw)
+    assert [d.name for d in par] == [d.name for d in serial] and path.exists()
+    for a, b in zip(serial, par):
+        for m, n in zip((a.controller.A, a.controller.B, a.controller.C, a.controller.D),
+                        (b.controller.A, b.controller.B, b.controller.C, b.controller.D)):
+            np.testing.assert_allclose(n, m, rtol=0, atol=1e-9)
+        assert b.mu_reduced == pytest.approx(a.mu_reduced, rel=1e-9)

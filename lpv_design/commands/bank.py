@@ -64,6 +64,13 @@ def configure(parser):
                              "5000..25000 ft; 5 (default) = the analyze grid, 9, 13, ... refine "
                              "it (contain its points)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
+    ex = parser.add_mutually_exclusive_group()
+    ex.add_argument("--workers", type=int, default=None, metavar="N",
+                    help="design the patches on N local worker processes (Dask LocalCluster; "
+                         "same controllers as serial; docs/sweeps.md)")
+    ex.add_argument("--scheduler", metavar="ADDRESS",
+                    help="design the patches on the Dask cluster at ADDRESS, e.g. "
+                         "tcp://10.0.0.5:8786 (docs/sweeps.md)")
     add_goal_option(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -78,6 +85,8 @@ def run(args):
     check_dkd_arguments(args)
     if args.order < 1:
         raise LPVError(f"--order={args.order} must be >= 1")
+    if args.workers is not None and args.workers < 1:
+        raise LPVError(f"--workers={args.workers} must be >= 1")
     from lpv_design.synthesis.bank_tuning import parse_gains
 
     gains = parse_gains(args.wp_gains)
@@ -110,7 +119,8 @@ def run(args):
         iterations=args.iterations, order=args.order, n_grid=args.grid,
         omegas=default_omegas(args.omega_points), method=args.method, trim=trim, source=source,
         progress=lambda m: say("bank", m), created_by="lpv-design " + " ".join(sys.argv[1:]),
-        hq_tune=args.hq_tune, gains=gains, orders=orders, hq_grid=args.hq_grid)
+        hq_tune=args.hq_tune, gains=gains, orders=orders, hq_grid=args.hq_grid,
+        workers=args.workers, scheduler=args.scheduler)
     say("bank", f"bank written to {path}")
     out = {"patches": [d.as_dict() for d in designs],
            "mu_peak": max(d.mu_reduced for d in designs),

@@ -58,7 +58,7 @@ def configure(parser):
 
 def _cli(argv):
     """Run one ``lpv-design`` sub-command in-process and return its result dict."""
-    from lpv_design.cli import build_parser
+    from lpv_design.commands.parser import build_parser
 
     args = build_parser().parse_args([str(a) for a in argv])
     return args._run(args)
@@ -207,9 +207,9 @@ def _run_hl20(args, out, stages):
 
 
 def _plain(obj):
-    from lpv_design.cli import _jsonable
+    from lpv_design.io import plain_data
 
-    return _jsonable(obj)
+    return plain_data(obj)
 
 
 def _fig(out, name, caption):

@@ -32,6 +32,7 @@ from lpv_design.synthesis.controller_reduction import reduce_controller
 from lpv_design.synthesis.dkd import default_omegas, dkd, mu_on_grid
 from lpv_design.synthesis.dkd_io import box_envelope, controller_trim, match_envelope
 from lpv_design.synthesis.pitch_rate_plant import design_plant
+from lpv_design.sweep import run_tasks
 from lpv_design.units import FT
 
 __all__ = ["patch_boxes", "parse_patches", "PatchDesign", "design_patch", "tune_patch",
@@ -363,8 +364,12 @@ def tune_patch(name, model, weights, box, points, gains=(1.0, 1.5, 2.0, 3.0), it
 def design_bank(model, weights, out_dir, n_mach=2, n_alt=2, overlap=0.1, iterations=3, order=7,
                 n_grid=3, omegas=None, method="best", trim=None, source=None, progress=None,
                 created_by="", hq_tune=False, gains=(1.0, 1.5, 2.0, 3.0), orders=None,
-                t_end=10.0, dt=0.002, hq_grid=5):
-    """Design every patch (one after the other) and write the bank.
+                t_end=10.0, dt=0.002, hq_grid=5, workers=None, scheduler=None):
+    """Design every patch and write the bank.
+
+    The patches are independent: they run one after the other, or on ``workers`` local
+    processes, or on the Dask cluster at ``scheduler`` (:func:`lpv_design.sweep.run_tasks`);
+    the controllers are the same either way.
 
     Writes ``out_dir/<patch>.yaml`` (reduced controller, trim schedule from
     ``trim`` via :func:`lpv_design.synthesis.dkd_io.controller_trim`),
@@ -387,22 +392,23 @@ def design_bank(model, weights, out_dir, n_mach=2, n_alt=2, overlap=0.1, iterati
     boxes = patch_boxes(model, n_mach, n_alt, overlap)
     grid_m, grid_h = rating_grid(hq_grid) if hq_tune else (None, None)
     assigned = assigned_points(boxes, grid_m, grid_h) if hq_tune else None
-    designs, entries = [], []
+    tasks = [dict(name=name, model=model, weights=weights, box=box, hq_tune=hq_tune,
+                  points=assigned[name] if hq_tune else None, gains=gains,
+                  iterations=iterations, order=order, orders=orders, n_grid=n_grid,
+                  omegas=omegas, method=method, t_end=t_end, dt=dt) for name, box in boxes.items()]
+    serial = not scheduler and (workers or 1) == 1
     for k, (name, box) in enumerate(boxes.items()):
         say(f"patch {k + 1}/{len(boxes)} {name}: mach {box['mach'][0]:.4g}..{box['mach'][1]:.4g}, "
             f"altitude {box['altitude'][0]:.1f}..{box['altitude'][1]:.1f} m"
-            + (f"; rated at {len(assigned[name])} grid points" if hq_tune else ""))
-        sub = (lambda m, name=name: say(f"{name}: {m}"))
-        if hq_tune:
-            d = tune_patch(name, model, weights, box, assigned[name], gains=gains,
-                           iterations=iterations, order=order, orders=orders, n_grid=n_grid,
-                           omegas=omegas, method=method, t_end=t_end, dt=dt, progress=sub)
-        else:
-            d = design_patch(name, model, weights, box, iterations=iterations, order=order,
-                             n_grid=n_grid, omegas=omegas, method=method, progress=sub)
-        say(f"{name}: μ history {[round(m, 4) for m in d.mu_history]}, reduced "
-            f"({d.order_full} -> {d.order} states) μ {d.mu_reduced:.4g}, Wp x {d.wp_gain:g}, "
-            f"{d.times_s['total']:.0f} s")
+            + (f"; rated at {len(assigned[name])} grid points" if hq_tune else "")
+            + ("" if serial else " (queued)"))
+        if serial:
+            tasks[k]["progress"] = (lambda m, name=name: say(f"{name}: {m}"))
+    results = run_tasks(design_bank_patch, tasks, workers=workers, scheduler=scheduler,
+                        progress=not serial, label="bank patches")
+    designs, entries = [], []
+    for d in results:
+        name = d.name
         wd = scaled_weights(weights, d.wp_gain)
         meta = {"created_by": created_by, **(source or {}), "method": "D-K-D (docs/method.md section 3) "
                 "per bank patch, then balanced " + d.reduction["method"],
@@ -459,6 +465,19 @@ def design_bank(model, weights, out_dir, n_mach=2, n_alt=2, overlap=0.1, iterati
                                          f"with patch {name!r} but the written bank selects "
                                          f"{bank.patches[i].name!r}")
     return designs, path
+
+
+def design_bank_patch(task):
+    """One patch of :func:`design_bank` from its task dict (a module-level function, so that
+    a worker process or a Dask worker can run it); returns its PatchDesign."""
+    t = dict(task)
+    name, model, weights, box = t.pop("name"), t.pop("model"), t.pop("weights"), t.pop("box")
+    points, hq_tune = t.pop("points"), t.pop("hq_tune")
+    if hq_tune:
+        return tune_patch(name, model, weights, box, points, **t)
+    for key in ("gains", "orders", "t_end", "dt"):
+        t.pop(key)
+    return design_patch(name, model, weights, box, **t)
 
 
 def bank_grid_analysis(bank, model, weights, machs, alts_ft, t_end=10.0, dt=0.002, mu=True,
