@@ -80,15 +80,20 @@ def add_goal_option(parser):
                              "the robust-performance μ peak is not below X (e.g. 1)")
 
 
+def _explicit(args):
+    """The source options given on the command line (None where not given)."""
+    return {"model_file": getattr(args, "model", None),
+            "weights_file": getattr(args, "weights", None),
+            "fraction": getattr(args, "envelope_fraction", None),
+            "box": getattr(args, "envelope_box", None),
+            "rate_bounds": getattr(args, "rate_bounds", None)}
+
+
 def design_sources(args):
     """:class:`DesignSources` for a design command from ``--problem`` and its replacements."""
     from lpv_design.problems.design_sources import sources_from_problem
 
-    src = sources_from_problem(args.problem, model_file=getattr(args, "model", None),
-                               weights_file=getattr(args, "weights", None),
-                               fraction=getattr(args, "envelope_fraction", None),
-                               box=getattr(args, "envelope_box", None),
-                               rate_bounds=getattr(args, "rate_bounds", None))
+    src = sources_from_problem(args.problem, **_explicit(args))
     report_sources(args, src)
     return src
 
@@ -127,12 +132,7 @@ def recorded_sources(args, meta, controller_path):
     from lpv_design.problems.design_sources import sources_from_record
 
     src = sources_from_record(meta, controller_path, problem=getattr(args, "problem", None),
-                              model_file=getattr(args, "model", None),
-                              weights_file=getattr(args, "weights", None),
-                              fraction=getattr(args, "envelope_fraction", None),
-                              box=getattr(args, "envelope_box", None),
-                              rate_bounds=getattr(args, "rate_bounds", None),
-                              override=getattr(args, "override", False))
+                              override=getattr(args, "override", False), **_explicit(args))
     report_sources(args, src)
     return src
 
