@@ -118,10 +118,11 @@ def test_renamed_aircraft_analyze_equals_f16(renamed_problem, tmp_path, capsys):
     write_lft(tmp_path / "k.yaml", pi_controller(), kind="controller", name="pi")
     write_lft(tmp_path / "k_renamed.yaml", renamed(pi_controller()), kind="controller",
               name="pi_renamed")
-    rc, ref, err = _analyze(["--controller", str(tmp_path / "k.yaml")], capsys)
+    rc, ref, err = _analyze(["--controller", str(tmp_path / "k.yaml"), "--t-end", "4"], capsys)
     assert rc == 0 and "records no design problem; using f16-paper" in err
     rc, got, _ = _analyze(["--controller", str(tmp_path / "k_renamed.yaml"), "--problem",
-                           str(renamed_problem), "--figures", str(tmp_path / "figs")], capsys)
+                           str(renamed_problem), "--figures", str(tmp_path / "figs"),
+                           "--t-end", "4"], capsys)
     assert rc == 0, got
     assert (tmp_path / "figs" / "step_grid.png").stat().st_size > 10000
     assert len(got["hq"]) == 25 and got["sources"]["problem"] == "renamed"
