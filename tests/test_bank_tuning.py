@@ -270,6 +270,7 @@ def test_tuned_2x2_paper_bank(tmp_path, capsys):
     assert an["level_counts"]["1"] >= 11
 
 
+@pytest.mark.slow  # 36 s: a full patch design with the HQ-then-mu reduction choice
 def test_design_patch_picks_the_reduction_by_hq_then_mu():
     """A rating that favours one reduction wins over μ; the recorded μ are the candidates' μ."""
     from lpv_design.synthesis.pitch_rate_plant import design_plant, load_weights

@@ -99,6 +99,7 @@ def test_auto_matches_slycot_on_random_structures():
     assert worst < 1e-6, worst
 
 
+@pytest.mark.slow  # 29 s; the default suite compares with ab13md in test_auto_matches_slycot_*
 def test_lmi_matches_ab13md_on_10_random_cases():
     """Independent LMI D-G bound (started from D = I) versus ab13md on 10 random structures
     (3 complex-only, 7 mixed; 10 cases to keep the default suite within the CI budget).
