@@ -33,7 +33,8 @@ SI_PER_UNIT = {
     "1": (1.0, "1"), "": (1.0, "1"), "-": (1.0, "1"),
     "m": (1.0, "m"), "m/s": (1.0, "m/s"), "Pa": (1.0, "Pa"), "rad": (1.0, "rad"),
     "rad/s": (1.0, "rad/s"),
-    "ft": (FT, "m"), "kft": (1000.0 * FT, "m"), "ft/s": (FT, "m/s"), "psf": (PSF, "Pa"),
+    "ft": (FT, "m"), "kft": (1000.0 * FT, "m"), "km": (1000.0, "m"), "ft/s": (FT, "m/s"),
+    "psf": (PSF, "Pa"),
 }
 
 __all__ = ["FT", "DEG", "G0", "PSF", "SI_PER_UNIT", "UnitsError", "si_unit",

@@ -35,6 +35,7 @@ import numpy as np
 import yaml
 
 from lpv_design.errors import ModelFileError
+from lpv_design.units import SI_PER_UNIT
 
 __all__ = ["FORMAT", "Problem", "SchedulingParameter", "read_problem", "find_problem",
            "problem_names", "problems_dir", "file_digest", "GENERATORS", "load_model",
@@ -43,8 +44,6 @@ __all__ = ["FORMAT", "Problem", "SchedulingParameter", "read_problem", "find_pro
 FORMAT = "lpv-problem/1"
 _TOP = {"format", "name", "description", "model", "signals", "scheduling", "weights",
         "rate_bounds", "analysis", "handling"}
-#: metres per unit, for scheduling blocks and ROS conversions of lengths
-LENGTH_UNITS = {"m": 1.0, "ft": 0.3048, "kft": 304.8, "km": 1000.0}
 
 
 def _f16_paper(**options):
@@ -470,10 +469,11 @@ def airspeed_function(problem):
         x = float(point[v])
         if key == "altitude":
             units = problem.parameter(v).units
-            if units not in LENGTH_UNITS:
+            lengths = sorted(u for u, (_, si) in SI_PER_UNIT.items() if si == "m")
+            if units not in lengths:
                 raise ModelFileError(f"{problem.path}: scheduling.{v}.units: {units!r} is not a "
-                                     f"length unit ({sorted(LENGTH_UNITS)})")
-            x *= LENGTH_UNITS[units]
+                                     f"length unit ({lengths})")
+            x *= SI_PER_UNIT[units][0]
         return x
 
     if "true_airspeed_m_s" in air:
