@@ -10,10 +10,12 @@ import sys
 from pathlib import Path
 
 from lpv_design.cli import build_parser
+from lpv_design.commands.result_schema import schema_markdown
 
 
 def cli_reference() -> str:
-    """Markdown reference of every ``lpv-design`` sub-command (help text verbatim)."""
+    """Markdown reference of every ``lpv-design`` sub-command (help text verbatim) and the keys
+    of their JSON results (:mod:`lpv_design.commands.result_schema`)."""
     parser = build_parser()
     sub = next(a for a in parser._actions if a.dest == "command")
     out = ["# `lpv-design` command reference", "",
@@ -25,6 +27,7 @@ def cli_reference() -> str:
         p = sub.choices[name]
         text = p.format_help()
         out += [f"## `lpv-design {name}`", "", "```text", text.rstrip(), "```", ""]
+    out.append(schema_markdown())
     return "\n".join(out)
 
 

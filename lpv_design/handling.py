@@ -65,6 +65,10 @@ LIMITS = {
 }
 
 
+#: result key of each checked quantity (the ``hq[]`` vocabulary, docs/cli.md "JSON results")
+CRITERION_KEY = {"t1": "t1_s", "dq2_dq1": "dq2_dq1", "dt": "delta_t_s"}
+
+
 @dataclass(frozen=True)
 class StepMetrics:
     """Pitch-rate step-response metrics (see the module docstring for definitions).
@@ -108,6 +112,22 @@ class Check:
         state = "ok" if self.passed else f"FAILS by {abs(self.margin):.4g}"
         return f"{self.name} = {self.value:.4g} (Level {self.level} needs {op} {self.limit:.4g}): {state}"
 
+    @property
+    def margin_key(self) -> str:
+        """Result key of this check's margin: ``t1_s``, ``dq2_dq1``, ``delta_t_max_s``,
+        ``delta_t_min_s``."""
+        if self.name == "dt":
+            return f"delta_t_{self.kind}_s"
+        return CRITERION_KEY[self.name]
+
+    def as_miss(self) -> dict:
+        """``{"criterion", "bound", "value", "limit", "amount", "normalised"}`` (result vocabulary:
+        ``criterion`` is the hq key of the quantity, ``bound`` ``max`` or ``min``)."""
+        amount = abs(self.margin)
+        return {"criterion": CRITERION_KEY[self.name], "bound": self.kind,
+                "value": float(self.value), "limit": float(self.limit), "amount": float(amount),
+                "normalised": float(amount / abs(self.limit))}
+
 
 @dataclass(frozen=True)
 class Assessment:
@@ -130,6 +150,14 @@ class Assessment:
     def failures(self) -> list[str]:
         """Descriptions of the Level 1 checks that fail (which criterion and by how much)."""
         return [c.describe() for c in self.checks if c.level == 1 and not c.passed]
+
+    def level1_misses(self) -> list[dict]:
+        """The failed Level 1 checks as :meth:`Check.as_miss` dicts."""
+        return [c.as_miss() for c in self.checks if c.level == 1 and not c.passed]
+
+    def level1_margin(self) -> dict:
+        """``{margin key: margin}`` of the Level 1 checks (>= 0 passes; units of the criterion)."""
+        return {c.margin_key: float(c.margin) for c in self.checks if c.level == 1}
 
     def as_dict(self) -> dict:
         """JSON-serialisable summary."""

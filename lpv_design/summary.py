@@ -6,7 +6,8 @@ from lpv_design.lft import LFTSystem
 
 
 def lft_summary(lft: LFTSystem, kind: str) -> dict:
-    """``{"kind", "states", "inputs", "outputs", "blocks", "order", "time"}`` of ``lft``."""
+    """``{"kind", "states", "inputs", "outputs", "blocks", "order", "sample_time_s"}`` of ``lft``
+    (``sample_time_s`` None: continuous time)."""
     blocks = []
     for b in lft.blocks:
         entry = {"name": b.name, "kind": b.kind,
@@ -21,5 +22,5 @@ def lft_summary(lft: LFTSystem, kind: str) -> dict:
         "outputs": [{"name": s.name, "units": s.units} for s in lft.outputs],
         "blocks": blocks,
         "order": lft.order,
-        "time": "continuous" if lft.dt is None else f"discrete dt={lft.dt}",
+        "sample_time_s": None if lft.dt is None else float(lft.dt),
     }

@@ -127,7 +127,7 @@ def run_matrix(bags, out_dir, rows=None):
     -------
     list of dict
         ``row, label, bound, expect, flight, gamma_max, invalidated,
-        gamma_complex, worst_frequency, method``.
+        gamma_complex, worst_frequency_rad_s, method``.
     """
     out = []
     for flight, bag in bags.items():
@@ -139,7 +139,7 @@ def run_matrix(bags, out_dir, rows=None):
                         "flight": flight.id, "gamma_max": res["gamma_max"],
                         "invalidated": res["invalidated"],
                         "gamma_complex": res.get("gamma_complex_relaxation_max"),
-                        "worst_frequency": res["worst_frequency"], "method": res["method"]})
+                        "worst_frequency_rad_s": res["worst_frequency_rad_s"], "method": res["method"]})
     return out
 
 

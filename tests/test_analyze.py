@@ -94,8 +94,10 @@ def test_hq_grid_levels_and_unstable_point_flagged():
         d = p.as_dict()
         if p.assessment is not None:
             assert d["level"] in (1, 2, 3)
-            assert d["t1"] == pytest.approx(p.assessment.metrics.t1)
-            assert (d["level"] == 1) == (not d["level1_failures"])
+            assert d["t1_s"] == pytest.approx(p.assessment.metrics.t1)
+            assert d["delta_t_s"] == pytest.approx(p.assessment.metrics.dt)
+            assert (d["level"] == 1) == (p.miss() is None)
+            assert (d["level"] == 1) == (min(d["level1_margin"].values()) >= 0)
     # a destabilising gain is reported as unstable, not rated
     bad = hq_grid(paper_lpv_model(), ACT, pi_controller(kp=-5.0, ki=-5.0), machs=(0.6,),
                   alts_ft=(15000.0,))
@@ -113,10 +115,11 @@ def test_cli_analyze(tmp_path, capsys):
     assert rc in (0, None)
     out = json.loads(capsys.readouterr().out)
     assert len(out["hq"]) == 25
-    assert set(out["hq"][0]) >= {"mach", "altitude_m", "t1", "dq2_dq1", "dt", "level"}
+    assert set(out["hq"][0]) >= {"mach", "altitude_m", "t1_s", "dq2_dq1", "delta_t_s", "level"}
     assert isinstance(out["stable_everywhere"], bool)
     assert out["mu_peak"] is None or out["mu_peak"] > 0
     if out["stable_everywhere"]:
         assert np.isfinite(out["mu_peak"])
     assert out["level1_everywhere"] == (len(out["misses"]) == 0)
+    assert out["files"]["figures"] == [str(tmp_path / "step_grid.png")]
     assert (tmp_path / "step_grid.png").stat().st_size > 1000

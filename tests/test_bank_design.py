@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from lpv_design.bank import check_coverage, read_bank, write_bank
+from lpv_design.commands.result_schema import check_result
 from lpv_design.errors import LPVError
 from lpv_design.io import write_lft
 from lpv_design.problems.f16_pitch import FT, paper_lpv_model
@@ -111,6 +112,8 @@ def test_cli_analyze_bank(pi_bank, capsys):
     assert out["mu_peak_at"]["patch"] in out["mu_per_patch"]
     assert sum(out["level_counts"].values()) == 25
     assert out["level1_everywhere"] == (not out["misses"])
+    assert not check_result("analyze", out, ["mach", "altitude_m"])
+    assert {m["patch"] for m in out["misses"]} <= set(out["mu_per_patch"])
     assert main(["analyze", "--controller", str(path), "--envelope-fraction", "0.5",
                  "--json"]) == 2
     assert "do not apply to a bank file" in capsys.readouterr().err
@@ -130,7 +133,9 @@ def test_cli_bank_tiny(tmp_path, capsys):
     assert "patch 1/2 m0_h0" in captured.err
     assert [p["name"] for p in out["patches"]] == ["m0_h0", "m0_h1"]
     assert out["mu_peak"] == max(p["mu_reduced"] for p in out["patches"])
-    b = read_bank(out["bank_file"])
+    assert not check_result("bank", out, ["mach", "altitude_m"])
+    b = read_bank(out["files"]["bank"])
+    assert out["files"]["controllers"] == [str(out_dir / f"{n}.yaml") for n in ("m0_h0", "m0_h1")]
     assert [p.name for p in b.patches] == ["m0_h0", "m0_h1"]
     assert b.envelope["mach"] == pytest.approx((0.4, 0.8))
     assert b.envelope["altitude"] == pytest.approx((5000 * FT, 25000 * FT))
@@ -139,6 +144,7 @@ def test_cli_bank_tiny(tmp_path, capsys):
         assert len(rec["mu_history"]) == 1 and np.isfinite(rec["mu_reduced"])
         assert rec["gamma"] >= rec["mu_history"][0] * (1 - 1e-6)   # frozen μ <= LPV γ
         assert p.box["mach"] == pytest.approx(tuple(rec["box"]["mach"]))
+        assert p.box["altitude"] == pytest.approx(tuple(rec["box"]["altitude_m"]))
         assert (out_dir / f"{p.name}.full.yaml").exists()
         assert p.meta["patch"] == p.name and p.meta["mu_peak"] == rec["mu_reduced"]
     # the reduced μ recorded is the μ of the written controller (independent re-evaluation)

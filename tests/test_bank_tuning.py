@@ -66,9 +66,9 @@ def test_candidate_key_hq_before_mu():
 
 
 def test_hq_score_and_unrated_points():
-    recs = [{"level": 1, "misses": []},
-            {"level": 2, "misses": [{"normalised": 0.25}, {"normalised": 0.1}]},
-            {"level": None, "misses": [], "error": "unstable"}]
+    recs = [{"level": 1, "failed": []},
+            {"level": 2, "failed": [{"normalised": 0.25}, {"normalised": 0.1}]},
+            {"level": None, "failed": [], "error": "unstable"}]
     n1, n, miss = hq_score(recs)
     assert (n1, n) == (1, 3) and miss == pytest.approx(0.35 + UNRATED_MISS)
 
@@ -172,18 +172,21 @@ def test_rate_hq_matches_hq_grid():
         hq_grid(model, w.actuator, K, machs=(0.8,), alts_ft=(5000.0,), t_end=4.0, dt=0.005)
     for rec, p in zip(recs, ref):
         d = p.as_dict()
-        assert rec["level"] == d["level"] and rec["dt"] == d["dt"] and rec["t1"] == d["t1"]
-        assert len(rec["misses"]) == len(d["level1_failures"])
-        for m in rec["misses"]:
+        assert rec["level"] == d["level"] and rec["delta_t_s"] == d["delta_t_s"]
+        assert rec["t1_s"] == d["t1_s"] and rec["altitude_m"] == d["altitude_m"]
+        miss = p.miss()
+        assert rec["failed"] == ([] if miss is None else miss["failed"])
+        assert (d["level"] == 1) == (not rec["failed"])
+        for m in rec["failed"]:
             assert m["normalised"] == pytest.approx(m["amount"] / m["limit"])
             assert m["amount"] > 0
 
 
 # ------------------------------------------------------------------ the ladder loop
 def _fake_design(gain, mu, levels):
-    hq = [{"mach": 0.4, "altitude_ft": 5000.0 * (k + 1), "level": lv,
-           "misses": [] if lv == 1 else [{"criterion": "dt_max", "value": 1.0, "limit": 0.8,
-                                           "amount": 0.2, "normalised": 0.25}]}
+    hq = [{"mach": 0.4, "altitude_m": 1524.0 * (k + 1), "level": lv,
+           "failed": [] if lv == 1 else [{"criterion": "delta_t_s", "bound": "max", "value": 1.0,
+                                          "limit": 0.8, "amount": 0.2, "normalised": 0.25}]}
           for k, lv in enumerate(levels)]
     return PatchDesign(name="p", box={}, controller=None, full_controller=None,
                        mu_history=[mu], mu_full=mu, mu_reduced=mu, gamma=mu, order=7,
@@ -213,7 +216,7 @@ def test_tune_patch_ladder(monkeypatch):
     assert d.wp_gain == 2.0 and d.tune_reason == "all Level 1" and d.mu_reduced == 0.8
     assert [t["gain"] for t in d.tries] == [1.0, 1.5, 2.0]
     assert [t["n_level1"] for t in d.tries] == [1, 2, 3]
-    assert d.tries[0]["misses"][0]["criteria"][0]["criterion"] == "dt_max"
+    assert d.tries[0]["misses"][0]["failed"][0]["criterion"] == "delta_t_s"
     # no all-Level 1 with μ < 1: most Level 1 kept; a failed try is recorded, not fatal
     calls.clear()
     plan.update({2.0: (1.1, [1, 1, 1]), 3.0: (1.4, [1, 1, 1]), "fail": True})
@@ -258,9 +261,9 @@ def test_tuned_2x2_paper_bank(tmp_path, capsys):
     for p in out["patches"]:
         assert p["mu_reduced"] < 1.0 and p["wp_gain"] in (1.0, 1.5, 2.0, 3.0)
         assert p["tries"][-1]["gain"] >= p["wp_gain"]
-    bank = read_bank(out["bank_file"])
+    bank = read_bank(out["files"]["bank"])
     assert all(p.meta["wp_gain"] == q["wp_gain"] for p, q in zip(bank.patches, out["patches"]))
-    assert main(["analyze", "--controller", out["bank_file"], "--weights", WEIGHTS, "--no-mu",
+    assert main(["analyze", "--controller", out["files"]["bank"], "--weights", WEIGHTS, "--no-mu",
                  "--json"]) in (0, None)
     an = json.loads(capsys.readouterr().out)
     assert an["stable_everywhere"]

@@ -9,6 +9,8 @@ import tempfile
 
 import pytest
 
+from lpv_design.commands.result_schema import check_result
+
 pytestmark = pytest.mark.ros
 
 
@@ -35,9 +37,10 @@ def test_demo_products_and_numbers(demo):
     assert flight["samples"] == 600 and flight["plant"] == "f16"
     assert flight["level"] == 1, flight["failures"]
     val = json.loads((out / "validation.json").read_text())
-    assert {"invalidated", "gamma_max", "frequencies", "gamma", "method",
-            "solve_time_s"} <= set(val)
-    assert len(val["frequencies"]) == len(val["gamma"]) > 10
+    assert not check_result("validate", val, ["mach", "altitude_m"])
+    assert len(val["frequencies_rad_s"]) == len(val["gamma"]) > 10
+    assert not check_result("demo", res)
+    assert res["files"]["report"] == str(out / "report.html")
 
 
 def test_readme_validation_command_on_the_demo_bag(demo, tmp_path):
@@ -55,7 +58,7 @@ def test_readme_validation_command_on_the_demo_bag(demo, tmp_path):
                           cwd=out, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     res = json.loads(proc.stdout)
-    print(f"demo bag: gamma_max {res['gamma_max']:.4f} at {res['worst_frequency']:.3g} rad/s")
+    print(f"demo bag: gamma_max {res['gamma_max']:.4f} at {res['worst_frequency_rad_s']:.3g} rad/s")
     assert res["invalidated"] is False
     assert res["excitation"]["source"] == "bag" and res["n_frequencies"] == 25
     assert res["delta_bound"] == {"input_unc": {"num": [0.5, 2.0], "den": [1.0, 20.0]}}

@@ -91,7 +91,8 @@ def test_cli_degrees_option_and_bound_in_json(tmp_path, capsys):
     assert rc == 0
     d = json.loads(capsys.readouterr().out)
     assert d["eig_error_lower_bound_continuous"] > 0.5
-    assert d["eig_error_lower_bound_at"][2:] == ["alpha", 10.0]
+    at = d["eig_error_lower_bound_at"]
+    assert (at["variable"], at["breakpoint_deg"]) == ("alpha", 10.0) and "altitude_m" in at
     assert main(["model", "f16-nonlinear", "--degrees", "6,1", "--out",
                  str(tmp_path / "x.yaml")]) == 2
     assert "Mach degree <= 5" in capsys.readouterr().err

@@ -126,10 +126,15 @@ def test_renamed_aircraft_analyze_equals_f16(renamed_problem, tmp_path, capsys):
     assert rc == 0, got
     assert (tmp_path / "figs" / "step_grid.png").stat().st_size > 10000
     assert len(got["hq"]) == 25 and got["sources"]["problem"] == "renamed"
+    # the result vocabulary follows the problem's blocks: M (dimensionless), h in ft
+    from lpv_design.commands.result_schema import check_result
+
+    assert not check_result("analyze", got, ["M", "h_ft"])
+    assert check_result("analyze", got, ["mach", "altitude_m"])      # the F-16 keys do not fit
     for a, b in zip(ref["hq"], got["hq"]):
         assert b["M"] == a["mach"] and b["h_ft"] == pytest.approx(a["altitude_m"] / FT, abs=1e-9)
         assert b["steady_error"] == pytest.approx(1.0 - b["q_ss"], abs=1e-15)
-        for key in ("t1", "dq2_dq1", "dt", "q_ss", "vt_fps"):
+        for key in ("t1_s", "dq2_dq1", "delta_t_s", "q_ss", "vt_m_s"):
             assert b[key] == pytest.approx(a[key], rel=1e-9), key
         assert b["level"] == a["level"]
 

@@ -147,7 +147,7 @@ def _design_bank(d, iterations, grid, omegas):
                     f"{proc.stderr[-3000:]}")
     out = json.loads(proc.stdout)
     out["wall_s"] = time.perf_counter() - t0
-    return Path(out["bank_file"]), out
+    return Path(out["files"]["bank"]), out
 
 
 @pytest.fixture(scope="session")

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from lpv_design import cli
+from lpv_design.commands.result_schema import check_result
 from lpv_design.io import write_lft
 from lpv_design.problems import validation_cases as cases
 from lpv_design.validation import excitation
@@ -35,11 +36,11 @@ def test_validate_true_and_wrong(files, capsys):
                                  str(files / "run1"), "--delta-bound", "0.3", "--json",
                                  "--structure", "full", "--plot", str(files / "g.png")])
     assert code == 0
-    assert set(["invalidated", "gamma_max", "frequencies", "gamma", "method",
-                "solve_time_s"]) <= set(res)
+    assert not check_result("validate", res, ["mach", "altitude_m"])
     assert res["invalidated"] is False and res["gamma_max"] < 1
-    assert len(res["frequencies"]) == 60 == len(res["gamma"])
+    assert len(res["frequencies_rad_s"]) == 60 == len(res["gamma"])
     assert abs(res["schedule"]["mach"] - 0.6) < 1e-3 and res["period_s"] == pytest.approx(10.0)
+    assert res["files"]["figures"] == [str(files / "g.png")]
     assert (files / "g.png").stat().st_size > 1000
     code, res, _ = _run(capsys, ["validate", "--model", str(files / "plant.yaml"), "--bag",
                                  str(files / "wrong"), "--delta-bound", "0.3", "--json",
@@ -53,6 +54,8 @@ def test_weights_then_validate_with_weights(files, capsys):
                                  str(files / "run1"), "--bag", str(files / "run2"),
                                  "--order", "1", "--out", str(out), "--json"])
     assert code == 0 and res["n_runs"] == 2 and res["order"] == 1
+    assert not check_result("weights", res, ["mach", "altitude_m"])
+    assert res["files"] == {"weights": str(out), "figures": []}
     assert 0.15 < max(res["w_delta_min"]) < 0.25
     for run in ("run1", "run2"):
         code, v, _ = _run(capsys, ["validate", "--model", str(files / "plant.yaml"), "--bag",
@@ -112,6 +115,8 @@ def test_hypothesis_comes_from_the_files(files, capsys, tmp_path):
     assert res["structure"] == "structured" and res["method"] == "real-scalar-exact"
     assert res["invalidated"] is False and res["gamma_complex_relaxation_max"] <= res["gamma_max"]
     assert res["flight_condition"]["mach"]["point"] == 0.6
+    assert res["flight_condition"]["altitude_m"]["point"] == cases.ALT0_M
+    assert not check_result("validate", res, ["mach", "altitude_m"])
     # the model-free estimate instead of the spec: the same verdict, one bound for all models
     code, res2, _ = _run(capsys, ["validate", "--model", str(path), "--bag",
                                   str(tmp_path / "bag"), "--noise-source", "data", "--json"])

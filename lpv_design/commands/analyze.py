@@ -21,6 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lpv_design.commands.result_schema import condition, mu_evaluation
 from lpv_design.errors import LPVError
 from lpv_design.synthesis.dkd import default_omegas, mu_on_grid
 
@@ -105,24 +106,38 @@ def run(args):
     mu_peak = None
     mu_where = None
     plant = src.plant()
+    blk = {b.name: b for b in plant.scheduling_blocks}
+    mu_eval = None
     if not args.no_mu:
         names = [b.name for b in plant.scheduling_blocks]
-        blk = {b.name: b for b in plant.scheduling_blocks}
         grid = [[float(blk[n].normalize(pt[n])) for n in names] for pt in points]
         say("analyze", "μ on the same frozen points")
-        g = mu_on_grid(plant, K, default_omegas(args.omega_points), points=np.array(grid))
+        omegas = default_omegas(args.omega_points)
+        g = mu_on_grid(plant, K, omegas, points=np.array(grid))
         mu_peak = g.peak_upper
-        mu_where = {n: float(blk[n].physical(v)) for n, v in zip(names, g.points[g.worst])}
+        mu_where = condition({n: blk[n].physical(v) for n, v in zip(names, g.points[g.worst])},
+                             blk)
+        mu_eval = mu_evaluation(len(points), f"the {len(points)} analysis points of "
+                                f"{prob.name} (the hq grid)", omegas, src.weights.source)
     certified = _rate_certificate(plant, src.rate_bounds, K, args.certify_grid)
     figures = _step_grid_figure(args.figures, pts)
     return {"hq": hq, "envelope_fraction": src.envelope_fraction,
             "certified_rate_bounded": certified,
-            "envelope_box": (None if src.envelope_box is None
-                             else {k: list(v) for k, v in src.envelope_box.items()}),
-            "mu_peak": mu_peak, "mu_peak_at": mu_where, "stable_everywhere": stable,
-            "level1_everywhere": not misses, "level_counts": _level_counts(hq), "misses": misses,
-            "controller": args.controller, "controller_order": K.nstates, "figures": figures,
-            "sources": src.record(), "total_time_s": time.perf_counter() - t0}
+            "envelope_box": _box(src.envelope_box, blk),
+            "mu_peak": mu_peak, "mu_peak_at": mu_where, "mu_evaluation": mu_eval,
+            "stable_everywhere": stable, "level1_everywhere": not misses,
+            "level_counts": _level_counts(hq), "misses": misses,
+            "controller_file": args.controller, "controller_order": K.nstates,
+            "files": {"figures": figures}, "sources": src.record(),
+            "total_time_s": time.perf_counter() - t0}
+
+
+def _box(box, blocks):
+    """``{condition key: [low, high]}`` of an envelope box (None stays None)."""
+    if box is None:
+        return None
+    keys = condition({n: 0.0 for n in box}, blocks)
+    return {k: [float(v) for v in box[n]] for n, k in zip(box, keys)}
 
 
 def _level_counts(hq):
@@ -148,10 +163,13 @@ def _rate_certificate(plant, rate_bounds, K, design_grid):
 
 
 def _misses(points, hq):
-    """The grid points that are not Level 1, with the failing criteria (or the error)."""
-    return [{**p.condition(), **({"patch": d["patch"]} if "patch" in d else {}),
-             "level": d.get("level"), "why": d.get("level1_failures") or d.get("error")}
-            for p, d in zip(points, hq) if d.get("level") != 1]
+    """The grid points that are not Level 1 (:meth:`HQPoint.miss`, with the bank patch)."""
+    out = []
+    for p, d in zip(points, hq):
+        m = p.miss()
+        if m is not None:
+            out.append({**m, "patch": d["patch"]} if "patch" in d else m)
+    return out
 
 
 def _step_grid_figure(directory, points, patches=None):
@@ -202,21 +220,26 @@ def _run_bank(args, t0):
     hq = [dict(p.as_dict(), patch=bank.patches[i].name) for p, i in res["points"]]
     misses = _misses(pts, hq)
     stable = all(p.stable for p in pts)
-    mu_peak = mu_where = None
+    mu_peak = mu_where = mu_eval = None
     per_patch = {}
+    units = {p.name: p.units for p in src.problem.scheduling}
     if res["mu"]:
         for name, m in res["mu"].items():
-            per_patch[name] = {"mu_peak": m["peak"], "mu_peak_at": m["peak_at"],
+            per_patch[name] = {"mu_peak": m["peak"], "mu_peak_at": condition(m["peak_at"], units),
                                "points": len(m["points"]), "stable": m["stable"]}
         worst = max(res["mu"], key=lambda n: res["mu"][n]["peak"])
-        mu_peak, mu_where = res["mu"][worst]["peak"], dict(res["mu"][worst]["peak_at"],
-                                                            patch=worst)
+        mu_peak = res["mu"][worst]["peak"]
+        mu_where = dict(condition(res["mu"][worst]["peak_at"], units), patch=worst)
+        mu_eval = mu_evaluation(len(pts), f"the {len(pts)} analysis points of "
+                                f"{src.problem.name}, each with the patch serving it",
+                                default_omegas(args.omega_points), src.weights.source)
     counts = _level_counts(hq)
-    return {"hq": hq, "bank": args.controller, "patches": [p.name for p in bank.patches],
+    return {"hq": hq, "patches": [p.name for p in bank.patches],
             "mu_peak": mu_peak, "mu_peak_at": mu_where, "mu_per_patch": per_patch,
-            "stable_everywhere": stable, "level1_everywhere": not misses,
-            "level_counts": counts, "misses": misses, "controller": args.controller,
+            "mu_evaluation": mu_eval, "stable_everywhere": stable,
+            "level1_everywhere": not misses, "level_counts": counts, "misses": misses,
+            "controller_file": args.controller,
             "controller_order": max(p.lft.nstates for p in bank.patches),
-            "figures": _step_grid_figure(args.figures, pts, [d["patch"] for d in hq]),
+            "files": {"figures": _step_grid_figure(args.figures, pts, [d["patch"] for d in hq])},
             "sources": src.record(),
             "total_time_s": time.perf_counter() - t0}

@@ -117,9 +117,15 @@ def run(args):
         figures.append(str(p))
     out = {k: summary[k] for k in ("mu_history", "mu_lower_history", "gamma_history", "order",
                                    "times_s")}
-    out.update(best_iteration=res.best, stop_reason=res.stop_reason, mu_grid=res.grid_note,
-               iterations=summary["iterations"], out=args.out, figures=figures,
-               trim_kept=ktrim is not None, sources=source, total_time_s=time.perf_counter() - t0)
+    from lpv_design.commands.result_schema import mu_evaluation
+
+    out.update(best_iteration=res.best, stop_reason=res.stop_reason,
+               mu_evaluation=mu_evaluation(len(best.mu.points), res.grid_note,
+                                           default_omegas(args.omega_points),
+                                           source.get("weights")),
+               iterations=summary["iterations"], trim_kept=ktrim is not None, sources=source,
+               total_time_s=time.perf_counter() - t0,
+               files={"controller": str(args.out), "figures": figures})
     if rates is not None:
         out.update(rate_bounds=rates.as_dict(), design_grid=args.design_grid,
                    basis_degree=args.basis_degree, certified=certified)

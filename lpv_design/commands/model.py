@@ -74,4 +74,4 @@ def run(args):
     meta.update({k: v for k, v in extra.items() if np.isscalar(v)})
     write_lft(args.out, lft, kind="model", name=args.name.replace("-", "_"), trim=trim,
               meta=meta)
-    return {**lft_summary(lft, "model"), **extra, "file": str(args.out)}
+    return {**lft_summary(lft, "model"), **extra, "files": {"model": str(args.out)}}

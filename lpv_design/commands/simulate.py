@@ -57,6 +57,7 @@ def run(args):
     return {
         "aircraft": "f16", "xcg": args.xcg, "mach0": tp.mach, "altitude0_m": tp.altitude_m,
         "steps": len(res.t) - 1, "dt_s": 1.0 / args.rate_hz, "duration_s": float(res.t[-1]),
+        "step_time_s": args.step_time,
         "elevator_trim_rad": de0, "elevator_step_rad": step,
         "q_peak_rad_s": float(q[k_peak]), "t_q_peak_s": float(res.t[k_peak]),
         "q_final_rad_s": float(q[-1]), "alpha_final_rad": float(alpha[-1]),

@@ -74,6 +74,12 @@ def check_rate_bound_arguments(args):
             raise SynthesisError(f"--{name.replace('_', '-')} must be >= {lo}, got {v}")
 
 
+def _files(args):
+    """``files`` of the result: the controller and, with --save-plant, the plant."""
+    return {"controller": str(args.out),
+            **({"plant": str(args.save_plant)} if args.save_plant else {})}
+
+
 def _say(msg):
     print(f"synth: {msg}", file=sys.stderr, flush=True)
 
@@ -112,7 +118,7 @@ def run(args):
                     "max_frozen_gain": rep.max_frozen_gain,
                     "analysis_gamma": rep.analysis_gamma,
                     "analysis_certified": rep.analysis_certified,
-                    "max_controller_pole": rep.max_controller_pole,
+                    "max_controller_pole_rad_s": rep.max_controller_pole,
                     "sim_max_growth": rep.sim_max_growth,
                     "sim_v_monotone": rep.sim_v_monotone,
                     "theta_range": theta_range, "passed": rep.passed}
@@ -141,7 +147,7 @@ def run(args):
            "solve_time_s": res.times["total"], "total_time_s": total, "status": status,
            "normalization": res.normalization, "delta": res.delta,
            "fastest_controller_pole_rad_s": fastest, "cond_xcl": res.cond_xcl,
-           "verified": verified, "out": args.out, "sources": source}
+           "verified": verified, "files": _files(args), "sources": source}
     if status == "verification_failed":
         raise SynthesisError(f"verification failed (controller written to {args.out}): "
                              f"all_stable={verified['all_stable']}, max_frozen_gain="
@@ -197,7 +203,7 @@ def _run_rate_bounded(args, plant, source, name, t0):
            "frozen_gamma_max": design.frozen_gamma_max, "certified": certified,
            "sdp_size": res.size, "solve_time_s": res.times["total_s"],
            "total_time_s": time.perf_counter() - t0, "status": status,
-           "fastest_controller_pole_rad_s": fastest, "out": args.out, "sources": source}
+           "fastest_controller_pole_rad_s": fastest, "files": _files(args), "sources": source}
     if status == "verification_failed":
         raise SynthesisError(f"simulated time-varying gain {cert['sim_gain_max']:.4g} exceeds the "
                              f"certified gamma {cert['gamma']:.4g} (controller written to "

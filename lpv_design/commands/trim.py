@@ -2,7 +2,7 @@
 
 `lpv-design trim f16 --mach 0.6 --altitude-m 4572 [--xcg 0.30] --json` prints
 {"alpha_rad", "throttle", "elevator_rad", "residual_norm"} plus the
-condition (Mach, altitude_m, vt_mps, xcg, theta_rad, pow). Exactly one of
+condition (mach, altitude_m, vt_m_s, xcg, theta_rad, pow). Exactly one of
 --mach and --vt-mps. No trim -> error naming the condition and residual.
 """
 
@@ -38,4 +38,4 @@ def run(args):
     tp = trim_level(model, mach=args.mach, vt_mps=args.vt_mps, altitude_m=args.altitude_m)
     return {"alpha_rad": tp.alpha_rad, "throttle": tp.throttle, "elevator_rad": tp.elevator_rad,
             "residual_norm": tp.residual_norm, "mach": tp.mach, "altitude_m": tp.altitude_m,
-            "vt_mps": tp.vt_mps, "theta_rad": tp.theta_rad, "pow": tp.pow, "xcg": tp.xcg}
+            "vt_m_s": tp.vt_mps, "theta_rad": tp.theta_rad, "pow": tp.pow, "xcg": tp.xcg}

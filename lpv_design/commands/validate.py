@@ -41,6 +41,17 @@ def parse_topics(items):
     return topics
 
 
+#: SI units of the flight-data roles that describe a flight condition (docs/nodes.md topics)
+ROLE_UNITS = {"mach": "1", "altitude": "m"}
+
+
+def role_conditions(values):
+    """``{role: v}`` of flight-condition roles -> ``{condition key: v}`` (``altitude_m``)."""
+    from lpv_design.synthesis.closed_loop_hq import condition_key
+
+    return {condition_key(k, ROLE_UNITS.get(k, "")): v for k, v in values.items()}
+
+
 def add_data_arguments(parser):
     """Arguments shared by ``validate`` and ``weights``."""
     parser.add_argument("--model", required=True, help="lpv-lft/1 plant model with uncertainty blocks")
@@ -147,6 +158,8 @@ def run(args):
         structure = hyp.structure            # a weights file states the structure it bounds
     res = F.validate(fm, fd, wdelta=wdelta, wnoise=wnoise, structure=structure, tol=args.tol)
     out = res.summary()
+    out["frequencies_rad_s"] = out.pop("frequencies")
+    out["inconclusive_frequencies_rad_s"] = out.pop("inconclusive_frequencies")
     out["notes"] = list(rn.notes) + [f"uncertainty bound: {hyp.delta_source}",
                                      f"noise bound: {noise_text}"] + \
         [n for n in res.notes if n not in rn.notes]
@@ -154,16 +167,17 @@ def run(args):
     out["noise_bound"] = [float(x) for x in np.asarray(wnoise)[:, 0]]
     out["noise_description"] = noise_text
     out["excitation"] = rn.excitation
-    out["flight_condition"] = rn.condition
-    out["schedule"] = rn.schedule
-    out["schedule_spread"] = rn.spread
+    out["flight_condition"] = role_conditions(rn.condition)
+    out["schedule"] = role_conditions(rn.schedule)
+    out["schedule_spread"] = role_conditions(rn.spread)
     out["period_s"] = fd.period * fd.dt
     out["n_frequencies"] = int(fd.omega.size)
     worst = int(np.argmax(res.gamma))
-    out["worst_frequency"] = float(fd.omega[worst])
+    out["worst_frequency_rad_s"] = float(fd.omega[worst])
+    out["files"] = {"figures": []}
     if args.plot:
         from lpv_design.validation.plot import plot_gamma
 
         plot_gamma(res, args.plot, title=f"{mf.name}: {'invalidated' if res.invalidated else 'not invalidated'}")
-        out["plot"] = args.plot
+        out["files"]["figures"].append(str(args.plot))
     return out

@@ -79,14 +79,17 @@ def run(args):
                      outputs=[fm.outputs[0]] if fm.outputs else ["y"],
                      meta={"created_by": "lpv-design weights", "runs": list(args.bag),
                            "model": args.model, "schedule": ref}, fit_stats=stats)
-    out = {"out": args.out, "order": w.order, "gain": w.gain, "zeros": [-z for z in w.zeros],
-           "poles": [-p for p in w.poles], "fit": stats, "n_runs": len(fds),
-           "frequencies": mw.omega, "w_delta_min": mw.w_delta,
-           "noise_sigma_per_sample": float(np.max(mw.w_noise_sigma)), "schedules": machs,
-           "notes": notes}
+    from lpv_design.commands.validate import role_conditions
+
+    out = {"order": w.order, "gain": w.gain, "zeros_rad_s": [-z for z in w.zeros],
+           "poles_rad_s": [-p for p in w.poles], "fit": stats, "n_runs": len(fds),
+           "frequencies_rad_s": mw.omega, "w_delta_min": mw.w_delta,
+           "noise_sigma_per_sample": float(np.max(mw.w_noise_sigma)),
+           "schedules": [role_conditions(s) for s in machs], "notes": notes,
+           "files": {"weights": str(args.out), "figures": []}}
     if args.plot:
         from lpv_design.validation.plot import plot_weights
 
         plot_weights(mw, w, args.plot)
-        out["plot"] = args.plot
+        out["files"]["figures"].append(str(args.plot))
     return out

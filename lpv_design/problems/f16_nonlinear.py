@@ -254,6 +254,11 @@ def _degree_lower_bound(fits):
     return int(max(e[0] for e in mons) + max(e[1] for e in mons))
 
 
+def _where(point):
+    """``{"mach", "altitude_m"}`` of a grid point (result vocabulary: SI, unit in the key)."""
+    return {"mach": float(point.mach), "altitude_m": float(point.altitude_ft) * FT}
+
+
 def report(model):
     """Summary numbers (JSON-serialisable)."""
     g_env = np.array([e for p, e in zip(model.grid, model.grid_errors) if in_envelope(p)])
@@ -266,12 +271,11 @@ def report(model):
         "fit_max_abs": {k: f.max_abs for k, f in model.fits.items()},
         "fit_spread": {k: f.spread for k, f in model.fits.items()},
         "eig_max_rel_error_grid": float(model.grid_errors.max()),
-        "eig_max_rel_error_grid_at": [model.grid[worst].mach, model.grid[worst].altitude_ft],
+        "eig_max_rel_error_grid_at": _where(model.grid[worst]),
         "eig_max_rel_error_grid_in_envelope": float(g_env.max()) if g_env.size else None,
         "eig_max_rel_error_offgrid": (float(model.offgrid_errors.max())
                                       if len(model.offgrid) else None),
-        "eig_max_rel_error_offgrid_at": ([model.offgrid[worst_off].mach,
-                                          model.offgrid[worst_off].altitude_ft]
+        "eig_max_rel_error_offgrid_at": (_where(model.offgrid[worst_off])
                                          if worst_off is not None else None),
         "eig_median_rel_error_offgrid": (float(np.median(model.offgrid_errors))
                                          if len(model.offgrid) else None),
@@ -315,8 +319,9 @@ def build_model(args):
     extra = report(model)
     worst = max(breakpoint_crossings(xcg=xcg), key=lambda c: c.bound, default=None)
     extra["eig_error_lower_bound_continuous"] = worst.bound if worst else 0.0
-    extra["eig_error_lower_bound_at"] = ([worst.mach, worst.altitude_ft, worst.variable,
-                                          worst.breakpoint_deg] if worst else None)
+    extra["eig_error_lower_bound_at"] = ({**_where(worst), "variable": worst.variable,
+                                          "breakpoint_deg": worst.breakpoint_deg}
+                                         if worst else None)
     meta = {"source": "Stevens & Lewis F-16 (lpv_design/models/data/f16_stevens_lewis.json): level trim + "
                       "central-difference linearisation on the paper grid, "
                       + ("paper polynomial forms" if degrees is None else
@@ -409,11 +414,12 @@ def coefficient_table_markdown(model):
               f"* grid points {rep['grid_points']}, off-grid check points {rep['offgrid_points']} "
               "(7 x 7 over M 0.4-0.8, h 5000-25000 ft)",
               f"* max eigenvalue error: grid {100 * rep['eig_max_rel_error_grid']:.1f} % at "
-              f"M {rep['eig_max_rel_error_grid_at'][0]}, {rep['eig_max_rel_error_grid_at'][1]:.0f} ft;"
+              f"M {rep['eig_max_rel_error_grid_at']['mach']}, "
+              f"{rep['eig_max_rel_error_grid_at']['altitude_m'] / FT:.0f} ft;"
               f" grid inside the design envelope {100 * rep['eig_max_rel_error_grid_in_envelope']:.1f} %;"
               f" off-grid {100 * rep['eig_max_rel_error_offgrid']:.1f} % at "
-              f"M {rep['eig_max_rel_error_offgrid_at'][0]:.3f}, "
-              f"{rep['eig_max_rel_error_offgrid_at'][1]:.0f} ft; off-grid median "
+              f"M {rep['eig_max_rel_error_offgrid_at']['mach']:.3f}, "
+              f"{rep['eig_max_rel_error_offgrid_at']['altitude_m'] / FT:.0f} ft; off-grid median "
               f"{100 * rep['eig_median_rel_error_offgrid']:.1f} %; off-grid within 2 %: "
               f"{100 * rep['offgrid_fraction_within_2pct']:.0f} %",
               f"* LFT order {model.lft.order} "

@@ -98,7 +98,7 @@ class TrimPoint:
 
     def as_dict(self):
         """JSON-friendly summary (SI, angles also in deg)."""
-        return {"mach": self.mach, "altitude_m": self.altitude, "V_m_s": float(self.x[2]),
+        return {"mach": self.mach, "altitude_m": self.altitude, "vt_m_s": float(self.x[2]),
                 "alpha_deg": float(np.rad2deg(self.x[1])), "gamma_deg": float(np.rad2deg(self.x[3])),
                 "delta_ele_deg": float(np.rad2deg(self.u[0])),
                 "body_flaps_deg": [float(self.surfaces_deg[1]), float(self.surfaces_deg[2])],

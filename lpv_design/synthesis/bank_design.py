@@ -27,7 +27,7 @@ from lpv_design.errors import LPVError, SynthesisError
 from lpv_design.io import write_lft
 from lpv_design.synthesis.bank_tuning import (assigned_points, candidate_key, hq_score, rate_hq,
                                               rating_grid, scaled_weights, select_try)
-from lpv_design.synthesis.closed_loop_hq import hq_grid
+from lpv_design.synthesis.closed_loop_hq import condition_key, hq_grid
 from lpv_design.synthesis.controller_reduction import reduce_controller
 from lpv_design.synthesis.dkd import default_omegas, dkd, mu_on_grid
 from lpv_design.synthesis.dkd_io import box_envelope, controller_trim, match_envelope
@@ -94,6 +94,10 @@ def patch_boxes(model, n_mach, n_alt, overlap=0.1):
     return out
 
 
+#: units of a bank's scheduling blocks (banks split Mach x altitude in m)
+BOX_UNITS = {"mach": "1", "altitude": "m"}
+
+
 @dataclass(frozen=True, eq=False)
 class PatchDesign:
     """One designed patch.
@@ -152,7 +156,8 @@ class PatchDesign:
     tune_reason: str | None = None
 
     def as_dict(self):
-        d = {"name": self.name, "box": {k: list(v) for k, v in self.box.items()},
+        d = {"name": self.name,
+             "box": {condition_key(k, BOX_UNITS[k]): list(v) for k, v in self.box.items()},
              "mu_history": list(self.mu_history), "mu_full": self.mu_full,
              "mu_reduced": self.mu_reduced, "gamma": self.gamma, "order": self.order,
              "order_full": self.order_full, "stop_reason": self.dkd_summary["stop_reason"],
@@ -280,10 +285,8 @@ def _try_record(gain, d):
             "order_full": d.order_full, "reduction": d.reduction["method"],
             "n_level1": n1, "n_points": npts, "miss": miss,
             "levels": [r.get("level") for r in hq],
-            "misses": [{"mach": r["mach"], "altitude_ft": r["altitude_ft"], "level": r["level"],
-                        **({"error": r["error"]} if "error" in r else {}),
-                        "criteria": [{k: m[k] for k in ("criterion", "value", "limit", "amount",
-                                                        "normalised")} for m in r["misses"]]}
+            "misses": [{"mach": r["mach"], "altitude_m": r["altitude_m"], "level": r["level"],
+                        "failed": r["failed"], "error": r.get("error")}
                        for r in hq if r.get("level") != 1],
             "candidates": [{k: v for k, v in c.items() if k != "hq"}
                            for c in d.reduction.get("candidates", [])],
@@ -344,8 +347,8 @@ def tune_patch(name, model, weights, box, points, gains=(1.0, 1.5, 2.0, 3.0), it
         rec = _try_record(g, d)
         tries.append(rec)
         designs.append(d)
-        worst = "; ".join(f"M {m['mach']:g}/{m['altitude_ft']:.0f} ft " + ", ".join(
-            f"{c['criterion']} by {c['amount']:.3g}" for c in m["criteria"]) for m in rec["misses"])
+        worst = "; ".join(f"M {m['mach']:g}/{m['altitude_m']:.0f} m " + ", ".join(
+            f"{c['criterion']} by {c['amount']:.3g}" for c in m["failed"]) for m in rec["misses"])
         say(f"Wp x {g:g}: μ {d.mu_full:.4g} -> {d.mu_reduced:.4g} ({d.order} states, "
             f"{d.reduction['method']}), Level 1 at {rec['n_level1']}/{rec['n_points']} assigned "
             f"points, miss {rec['miss']:.3g}{' (' + worst + ')' if worst else ''}, "

@@ -165,25 +165,23 @@ def rate_hq(model, actuator, controller, points, t_end=10.0, dt=0.002):
     Returns
     -------
     list of dict
-        Per point ``mach``, ``altitude_ft``, ``level`` (None if unrated), ``t1``,
-        ``dq2_dq1``, ``dt`` and ``misses``: failed Level 1 checks as
-        ``{"criterion", "value", "limit", "amount", "normalised"}``, or ``error``.
+        Per point ``mach``, ``altitude_m``, ``level`` (None if unrated), ``t1_s``,
+        ``dq2_dq1``, ``delta_t_s`` and ``failed``: the failed Level 1 checks as
+        :meth:`lpv_design.handling.Check.as_miss` dicts (``criterion``, ``bound``,
+        ``value``, ``limit``, ``amount``, ``normalised``), or ``error``.
     """
     out = []
     for M, h_ft in points:
         (p,) = hq_grid(model, actuator, controller, machs=(M,), alts_ft=(h_ft,), t_end=t_end,
                        dt=dt)
-        rec = {"mach": float(M), "altitude_ft": float(h_ft)}
+        rec = {"mach": float(M), "altitude_m": float(h_ft) * FT}
         if p.assessment is None:
-            rec.update(level=None, error=p.error, misses=[])
+            rec.update(level=None, error=p.error, failed=[])
         else:
             m = p.assessment.metrics
-            rec.update(level=int(p.assessment.level), t1=float(m.t1), dq2_dq1=float(m.dq2_dq1),
-                       dt=float(m.dt),
-                       misses=[{"criterion": f"{c.name}_{c.kind}", "value": c.value,
-                                "limit": c.limit, "amount": abs(c.margin),
-                                "normalised": abs(c.margin) / abs(c.limit)}
-                               for c in p.assessment.checks if c.level == 1 and not c.passed])
+            rec.update(level=int(p.assessment.level), t1_s=float(m.t1),
+                       dq2_dq1=float(m.dq2_dq1), delta_t_s=float(m.dt),
+                       failed=p.assessment.level1_misses())
         out.append(rec)
     return out
 
@@ -196,7 +194,7 @@ def hq_score(records):
         if r.get("level") is None:
             miss += UNRATED_MISS
         else:
-            miss += sum(m["normalised"] for m in r["misses"])
+            miss += sum(m["normalised"] for m in r["failed"])
     return n1, len(records), float(miss)
 
 

@@ -172,19 +172,26 @@ class HQPoint:
         return {condition_key(n, self.units.get(n, "")): float(v) for n, v in self.point.items()}
 
     def as_dict(self):
+        """The ``hq[]`` entry of ``lpv-design analyze`` (docs/cli.md "JSON results")."""
         d = {**self.condition(), "stable": self.stable}
         if self.assessment is not None:
             m = self.assessment.metrics
-            d.update(q_ss=m.q_ss, steady_error=1.0 - m.q_ss, t1=m.t1, dq2_dq1=m.dq2_dq1, dt=m.dt,
-                     level=self.assessment.level,
-                     vt_fps=self.assessment.vt_fps,
-                     margins={f"{c.name}_{c.kind}_L{c.level}": c.margin
-                              for c in self.assessment.checks if c.level == 1},
-                     level1_failures=[c.describe() for c in self.assessment.checks
-                                      if c.level == 1 and not c.passed])
+            d.update(q_ss=m.q_ss, steady_error=1.0 - m.q_ss, t1_s=m.t1, dq2_dq1=m.dq2_dq1,
+                     delta_t_s=m.dt, level=self.assessment.level,
+                     vt_m_s=self.assessment.vt_fps * FT,
+                     level1_margin=self.assessment.level1_margin())
         else:
-            d.update(t1=None, dq2_dq1=None, dt=None, level=None, error=self.error)
+            d.update(t1_s=None, dq2_dq1=None, delta_t_s=None, level=None, error=self.error)
         return d
+
+    def miss(self):
+        """The ``misses[]`` entry of a point that is not Level 1 (None when it is)."""
+        if self.assessment is not None and self.assessment.level == 1:
+            return None
+        return {**self.condition(), "level": None if self.assessment is None else
+                self.assessment.level,
+                "failed": [] if self.assessment is None else self.assessment.level1_misses(),
+                "error": self.error if self.assessment is None else None}
 
 
 def hq_points(model, actuator, controller, points, airspeed, control="elevator", measured="q",

@@ -352,7 +352,8 @@ class DKDIteration:
                 "mu_upper": self.mu_upper, "mu_lower": self.mu_lower,
                 "mu_upper_centre": self.mu_upper_centre,
                 # JSON has no infinity: a peak at omega = inf (feed-through) is reported as null
-                "mu_peak_omega": None if np.isinf(self.mu_peak_omega) else self.mu_peak_omega,
+                "mu_peak_omega_rad_s": (None if np.isinf(self.mu_peak_omega)
+                                        else self.mu_peak_omega),
                 "mu_peak_at_infinity": bool(np.isinf(self.mu_peak_omega)),
                 "worst_theta": self.worst_theta, "controller_order": self.controller_order,
                 "fit_orders": dict(self.fit_orders), "fit_errors_db": dict(self.fit_errors_db),
