@@ -111,7 +111,7 @@ def test_cli_analyze(tmp_path, capsys):
     kf = tmp_path / "pi.yaml"
     write_lft(kf, pi_controller(), kind="controller", name="pi")
     rc = main(["analyze", "--controller", str(kf), "--omega-points", "20", "--dt", "0.005",
-               "--figures", str(tmp_path), "--json"])
+               "--check-grid", "3", "--figures", str(tmp_path), "--json"])
     assert rc in (0, None)
     out = json.loads(capsys.readouterr().out)
     assert len(out["hq"]) == 25
@@ -121,5 +121,16 @@ def test_cli_analyze(tmp_path, capsys):
     if out["stable_everywhere"]:
         assert np.isfinite(out["mu_peak"])
     assert out["level1_everywhere"] == (len(out["misses"]) == 0)
+    # the off-grid check: 3 x 3 over the same box (corners shared with the grid), own counts
+    chk = out["check_grid"]
+    assert chk["points_per_axis"] == 3 and len(chk["hq"]) == 9
+    grid_pts = {(h["mach"], h["altitude_m"]): h["level"] for h in out["hq"]}
+    for h in chk["hq"]:
+        key = (h["mach"], h["altitude_m"])
+        if key in grid_pts:
+            assert h["level"] == grid_pts[key]
+    assert {h["mach"] for h in chk["hq"]} == {0.4, 0.6, 0.8}
+    assert sum(chk["level_counts"][k] for k in ("1", "2", "3", "none")) == 9
+    assert len(chk["misses"]) == 9 - chk["level_counts"]["1"]
     assert out["files"]["figures"] == [str(tmp_path / "step_grid.png")]
     assert (tmp_path / "step_grid.png").stat().st_size > 1000

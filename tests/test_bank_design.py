@@ -117,6 +117,9 @@ def test_cli_analyze_bank(pi_bank, capsys):
     assert main(["analyze", "--controller", str(path), "--envelope-fraction", "0.5",
                  "--json"]) == 2
     assert "do not apply to a bank file" in capsys.readouterr().err
+    assert main(["analyze", "--controller", str(path), "--check-grid", "9", "--json"]) == 2
+    assert "--check-grid 9: the off-grid check is for one scheduled controller" in \
+        capsys.readouterr().err
 
 
 def test_cli_bank_tiny(tmp_path, capsys):

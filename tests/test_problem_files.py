@@ -107,7 +107,7 @@ def test_bad_problem_file_names_the_field(renamed_problem, edit, needle):
 
 
 def _analyze(args, capsys):
-    rc = main(["analyze", *args, "--no-mu", "--json"])
+    rc = main(["analyze", *args, "--no-mu", "--check-grid", "0", "--json"])
     cap = capsys.readouterr()
     return rc, (json.loads(cap.out) if rc in (0, EXIT_GOAL) else None), cap.err
 
@@ -280,7 +280,7 @@ def test_recorded_weights_changed_needs_override(tmp_path, capsys):
 def test_human_output_is_a_table(tmp_path, capsys):
     write_lft(tmp_path / "k.yaml", pi_controller(), kind="controller", name="pi")
     assert main(["analyze", "--controller", str(tmp_path / "k.yaml"), "--no-mu", "--t-end",
-                 "3"]) == 0
+                 "3", "--check-grid", "0"]) == 0
     out = capsys.readouterr().out.splitlines()
     head = next(i for i, line in enumerate(out) if line.strip().startswith("mach"))
     assert out[head].split()[:4] == ["mach", "altitude_m", "stable", "q_ss"]

@@ -116,7 +116,7 @@ def test_synth_dkd_reduce(files, capsys):
 
 def test_analyze(files, capsys):
     out = _json(capsys, ["analyze", "--controller", files / "pi.yaml", "--omega-points", "8",
-                         "--dt", "0.01", "--t-end", "3"])
+                         "--dt", "0.01", "--t-end", "3", "--check-grid", "2"])
     assert check_result("analyze", out, F16) == []
     assert out["controller_file"] == str(files / "pi.yaml") and out["files"] == {"figures": []}
     assert set(out["mu_peak_at"]) == set(F16)

@@ -30,6 +30,9 @@ NAME = "analyze"
 
 #: largest step-response sample time: >= 12 samples inside the Level 1 t1 limit (0.12 s)
 MAX_DT_S = 0.01
+#: points per axis of the default off-grid handling-quality check (9: the 5-point F-16 axes
+#: and their midpoints)
+CHECK_GRID = 9
 #: simulated time range: long enough for the Δq2/Δq1 and Δt peaks, short enough to fit memory
 T_END_RANGE_S = (2.0, 600.0)
 
@@ -52,6 +55,10 @@ def configure(parser):
     parser.add_argument("--dt", type=float, default=0.002,
                         help=f"sample time, s (0 < dt <= {MAX_DT_S:g}; default 0.002)")
     parser.add_argument("--omega-points", type=int, default=73, help="frequencies for μ (>= 8)")
+    parser.add_argument("--check-grid", type=int, default=None, metavar="N",
+                        help="also rate the handling qualities on an N x N grid over the same "
+                             f"envelope (off-grid check; default {CHECK_GRID}, 0: skip; not for "
+                             "a bank file)")
     parser.add_argument("--no-mu", action="store_true", help="skip the μ evaluation")
     parser.add_argument("--rate-bounds", metavar="NAME=NU,...",
                         help="also certify the closed loop (design plant, uncertainty as "
@@ -74,12 +81,15 @@ def check_options(args):
         raise LPVError(f"--t-end={args.t_end!r}: need {lo:g} <= --t-end <= {hi:g} s")
     at_least("--omega-points", args.omega_points, 8)
     at_least("--certify-grid", args.certify_grid, 2)
+    if args.check_grid not in (None, 0):
+        at_least("--check-grid", args.check_grid, 2)
 
 
 def run(args):
     from lpv_design.bank import is_bank_file
     from lpv_design.commands.problem_options import recorded_sources
-    from lpv_design.problems.problem_file import airspeed_function, analysis_points
+    from lpv_design.problems.problem_file import (airspeed_function, analysis_points,
+                                                  check_points)
     from lpv_design.synthesis.closed_loop_hq import hq_points
     from lpv_design.synthesis.dkd_io import read_controller, say
 
@@ -103,6 +113,18 @@ def run(args):
     hq = [p.as_dict() for p in pts]
     stable = all(p.stable for p in pts)
     misses = _misses(pts, hq)
+    check = None
+    n_check = CHECK_GRID if args.check_grid is None else args.check_grid
+    if n_check:
+        cpts = hq_points(model, src.weights.actuator, K, check_points(points, n_check),
+                         airspeed_function(prob), control=prob.control, measured=prob.measured,
+                         t_end=args.t_end, dt=args.dt)
+        chq = [p.as_dict() for p in cpts]
+        check = {"points_per_axis": n_check, "hq": chq,
+                 "level_counts": _level_counts(chq), "misses": _misses(cpts, chq),
+                 "stable_everywhere": all(p.stable for p in cpts)}
+        say("analyze", f"off-grid check: {check['level_counts']['1']}/{len(chq)} points "
+            f"Level 1 on the {n_check}-per-axis check grid")
     mu_peak = None
     mu_where = None
     plant = src.plant()
@@ -126,7 +148,7 @@ def run(args):
             "envelope_box": _box(src.envelope_box, blk),
             "mu_peak": mu_peak, "mu_peak_at": mu_where, "mu_evaluation": mu_eval,
             "stable_everywhere": stable, "level1_everywhere": not misses,
-            "level_counts": _level_counts(hq), "misses": misses,
+            "level_counts": _level_counts(hq), "misses": misses, "check_grid": check,
             "controller_file": args.controller, "controller_order": K.nstates,
             "files": {"figures": figures}, "sources": src.record(),
             "total_time_s": time.perf_counter() - t0}
@@ -204,6 +226,10 @@ def _run_bank(args, t0):
     if args.envelope_fraction is not None or args.envelope_box is not None:
         raise LPVError("--envelope-fraction/--envelope-box do not apply to a bank file (its "
                        "patch controllers define their boxes)")
+    if args.check_grid:
+        raise LPVError(f"--check-grid {args.check_grid}: the off-grid check is for one "
+                       f"scheduled controller, not a bank file (its patches serve the grid "
+                       f"points only)")
     bank = read_bank(args.controller)
     src = recorded_sources(args, bank.meta, args.controller)
     grid = src.problem.grid or {}

@@ -297,7 +297,17 @@ level1_everywhere  bool  -  no misses
 level_counts  dict  -  points per level
 level_counts.<name>  int  -  "1", "2", "3", "none"
 misses  list  -  the points that are not Level 1
-""" + re.sub(r"(?m)^(?=\S)", "misses[].", MISS_FIELDS) + _MU_EVAL.replace(
+""" + re.sub(r"(?m)^(?=\S)", "misses[].", MISS_FIELDS) + """
+check_grid?  dict|null  -  off-grid check, N x N points over the same envelope (null: --check-grid 0)
+check_grid.points_per_axis?  int  -  N
+check_grid.stable_everywhere?  bool  -  all its frozen loops stable
+check_grid.level_counts?  dict  -  points per level
+check_grid.level_counts.<name>?  int  -  "1", "2", "3", "none"
+check_grid.hq?  list  -  every check point (the hq[] shape)
+check_grid.hq[].<name>?  any  -  the hq[] keys
+check_grid.misses?  list  -  check points that are not Level 1 (the misses[] shape)
+check_grid.misses[].<name>?  any  -  the misses[] keys
+""" + _MU_EVAL.replace(
         "mu_evaluation  dict", "mu_evaluation?  dict") + """
 total_time_s  float  s  wall time
 files  dict  -  files written

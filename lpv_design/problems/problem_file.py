@@ -440,6 +440,35 @@ def analysis_points(problem, model, fraction=1.0):
     return [{n: float(v[k]) for n, v in zip(names, flat)} for k in range(flat[0].size)]
 
 
+def check_points(points, n):
+    """An ``n``-per-axis grid over the box the analysis ``points`` span (same order).
+
+    The off-grid check of ``lpv-design analyze``: with the 5-point analysis axes of the
+    F-16 and ``n = 9`` it adds the midpoints between them (81 points, 56 not analysed).
+
+    Parameters
+    ----------
+    points : list of dict
+        ``{block: value}`` analysis points (:func:`analysis_points`).
+    n : int
+        Points per axis (>= 2).
+
+    Returns
+    -------
+    list of dict
+    """
+    if isinstance(n, bool) or int(n) != n or n < 2:
+        raise ModelFileError(f"check grid needs >= 2 points per axis, got {n!r}")
+    names = list(points[0])
+    # 12 significant digits: a check value that is an analysis value compares equal to it
+    axes = [[float(f"{v:.12g}") for v in np.linspace(min(p[k] for p in points),
+                                                     max(p[k] for p in points), int(n))]
+            for k in names]
+    mesh = np.meshgrid(*axes, indexing="ij")
+    flat = [m.ravel(order="F") for m in mesh]     # first parameter fastest, as analysis_points
+    return [{k: float(v[i]) for k, v in zip(names, flat)} for i in range(flat[0].size)]
+
+
 def airspeed_function(problem):
     """``f(point) -> true airspeed [m/s]`` for the handling-quality limits.
 
