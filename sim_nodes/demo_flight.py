@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
 import threading
 import time
 from dataclasses import dataclass, field
@@ -27,18 +26,13 @@ from lpv_design.handling import handling_qualities, level_limits
 from lpv_design.validation.data import write_flight_bag
 from lpv_ros.ros_common import DATA_QOS, blas_threads, restore_blas_threads
 from lpv_ros.validator_node import ValidatorNode
+from sim_nodes.domains import default_domain_id
 from sim_nodes.offline import ensure_trim_schedule
 from sim_nodes.profiles import make_profile
 
 TOPICS = {"q": "/flight/pitch_rate", "q_cmd": "/pilot/pitch_rate_cmd",
           "elevator": "/control/elevator_cmd", "mach": "/flight/mach",
           "altitude": "/flight/altitude"}
-
-
-def default_domain_id(offset=0):
-    """A ROS domain id derived from the pid (1..100: Fast DDS default ports stay below 32768),
-    so parallel runs do not collide; ``offset`` separates harnesses of one process."""
-    return 1 + (os.getpid() + offset) % 100
 
 
 @dataclass

@@ -33,7 +33,7 @@ from lpv_ros.runtime import ControllerRuntime
 from sim_nodes.autopilot_node import INT_PARAMETERS, PARAMETERS, build_autopilot
 from sim_nodes.plant_sim import PlantConfig
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.realtime]
 
 ROOT = Path(__file__).resolve().parents[1]
 RATE_BOUNDS = {"mach": {"per_s": 0.1, "units": "1/s"},

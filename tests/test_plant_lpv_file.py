@@ -160,6 +160,7 @@ def test_uncertainty_blocks_are_nominal_unless_given(tmp_path):
 
 
 @pytest.mark.ros
+@pytest.mark.realtime
 def test_plant_node_refuses_a_bad_model_file_with_one_error_line(model_files, tmp_path):
     env = {"ROS_DOMAIN_ID": str(default_domain_id(46)), "HOME": str(tmp_path),
            "PATH": "/usr/bin:/bin", "PYTHONPATH": str(ROOT)}
@@ -179,6 +180,7 @@ def test_plant_node_refuses_a_bad_model_file_with_one_error_line(model_files, tm
 
 
 @pytest.mark.ros
+@pytest.mark.realtime
 def test_renamed_model_and_controller_close_the_loop_over_dds(model_files, tmp_path):
     """Renamed (M, h [ft]) model file + renamed controller vs built-in plant + original
     controller, lockstep over DDS: equal; the loop is stable and tracks a pitch-rate step."""

@@ -37,7 +37,7 @@ from sim_nodes.profiles import make_profile
 from test_bank_runtime import ALT, HIGH, LOW, write_patch_bank
 from test_ros_failsafe import SCHED, Feeder, _wait_diag
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.realtime]
 
 ROOT = Path(__file__).resolve().parents[1]
 STEP = math.radians(5.0)

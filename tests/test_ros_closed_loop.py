@@ -25,7 +25,7 @@ from lpv_ros.runtime import ControllerRuntime
 from sim_nodes.plant_sim import PlantConfig
 from sim_nodes.profiles import make_profile
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.realtime]
 
 H15K = 15000 * 0.3048
 STEP = math.radians(5.0)

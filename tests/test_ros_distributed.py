@@ -27,7 +27,7 @@ from sim_nodes import hosts
 from sim_nodes.distributed import DistributedLoop, LoopConfig, link_cut_stats, loop_stats
 
 REASON = hosts.unavailable()
-pytestmark = [pytest.mark.ros, pytest.mark.netns,
+pytestmark = [pytest.mark.ros, pytest.mark.realtime, pytest.mark.netns,
               pytest.mark.skipif(REASON is not None, reason=f"no network namespaces: {REASON}")]
 MS = 1_000_000
 

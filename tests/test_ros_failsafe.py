@@ -19,7 +19,7 @@ from lpv_design.lft import LFTSystem
 from sim_nodes.demo_flight import LoopHarness, default_domain_id
 from lpv_ros.runtime import TrimSchedule
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.realtime]
 
 RATE = 100.0
 SCHED = {"rate_hz": RATE, "trigger": "timer", "stale_timeout_s": 0.5, "autostart": True,

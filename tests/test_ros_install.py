@@ -141,6 +141,7 @@ def readme_ros2_run_lines():
 
 
 @pytest.mark.ros
+@pytest.mark.realtime
 def test_readme_ros2_run_lines_under_env_i(tmp_path):
     """Each wrapper, started as ros2 run does from an ``env -i`` shell that sourced only
     ``setup.bash``, runs its node: the four close the loop and all report on /diagnostics."""

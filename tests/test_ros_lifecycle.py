@@ -31,7 +31,7 @@ from _ros_fixtures import trim_table, write_pi_controller
 from lpv_ros import ros_layout
 from sim_nodes.demo_flight import LoopHarness, default_domain_id
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.realtime]
 NUMERIC = {ParameterType.PARAMETER_DOUBLE, ParameterType.PARAMETER_INTEGER,
            ParameterType.PARAMETER_DOUBLE_ARRAY, ParameterType.PARAMETER_INTEGER_ARRAY}
 

@@ -21,7 +21,7 @@ from sim_nodes.demo_flight import LoopHarness, default_domain_id, run_lockstep
 from sim_nodes.offline import ensure_trim_schedule
 from lpv_ros.scheduling_topics import parse_topic_items, resolve_topics
 
-pytestmark = pytest.mark.ros
+pytestmark = [pytest.mark.ros, pytest.mark.realtime]
 
 STEP = math.radians(5.0)
 ERROR, OK = 2, 0

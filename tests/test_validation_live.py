@@ -107,6 +107,7 @@ def test_sample_window_pairs_by_arrival_order():
 
 
 @pytest.mark.ros
+@pytest.mark.realtime
 def test_validator_node_ok_for_true_model_error_for_wrong(setup):
     from rclpy.parameter import Parameter
 
