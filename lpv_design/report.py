@@ -113,6 +113,50 @@ def write_report(path, title, sections, footer=""):
     return path
 
 
+def key_value_table(data, caption=""):
+    """A dict as a two-column table (nested dicts flattened to ``a.b``); None: a table saying so."""
+    rows = []
+
+    def walk(prefix, value):
+        if isinstance(value, dict):
+            for k, v in value.items():
+                walk(f"{prefix}.{k}" if prefix else str(k), v)
+        else:
+            rows.append([prefix, "—" if value is None else value])
+
+    walk("", data if data is not None else {"(none)": None})
+    return Table(["item", "value"], rows, caption=caption)
+
+
+def mu_basis(ev):
+    """What a μ number is the maximum over, from a result's ``mu_evaluation`` (one sentence)."""
+    if not ev:
+        return "μ not evaluated"
+    w = ev.get("weights") or "the weighted plant file"
+    return (f"max over {ev['points']} frozen points ({ev['grid']}), {ev['omega_points']} "
+            f"frequencies {ev['omega_min_rad_s']:.3g}–{ev['omega_max_rad_s']:.3g} rad/s, "
+            f"weights {w}")
+
+
+def miss_reason(miss):
+    """Why a grid point is not Level 1, from a ``misses[]`` entry (docs/cli.md "JSON results")."""
+    if miss is None:
+        return ""
+    if miss.get("error"):
+        return f"not rated: {miss['error']}"
+    ops = {"max": ">", "min": "<"}
+    return "; ".join(f"{c['criterion']} {c['value']:.3g} {ops[c['bound']]} {c['limit']:.3g}"
+                     for c in miss.get("failed", [])) or f"Level {miss.get('level')}"
+
+
+def misses_by_condition(result):
+    """``{condition values: miss}`` of an analyze result, to put each reason beside its point."""
+    hq = result.get("hq") or [{}]
+    keys = [k for k in hq[0] if k in (result.get("misses") or [{}])[0]
+            and k not in ("level", "patch", "failed", "error")]
+    return keys, {tuple(m[k] for k in keys): m for m in result.get("misses", [])}
+
+
 def level_class(level):
     """CSS row class for a handling-quality Level (1, 2, 3 or None)."""
     return {1: "level1", 2: "level2"}.get(level, "level3")

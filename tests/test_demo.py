@@ -1,27 +1,40 @@
-"""End-to-end in the default suite: `lpv-design demo --quick` from design to validated flight."""
+"""End-to-end in the default suite: `lpv-design demo --quick` from design to validated flight.
+
+Both README lines run here verbatim (tests/test_readme_commands.py lists them): `lpv-design
+demo --quick` in a fresh directory (products in its build/demo/), then the README's
+`lpv-design validate --model build/demo/validation_model.yaml --bag build/demo/flight_bag`.
+"""
 
 import json
-import re
-import shutil
+import shlex
 import subprocess
 import sys
-import tempfile
 
 import pytest
 
 from lpv_design.commands.result_schema import check_result
+from test_report import CHROMIUM, decoded_images
 
 pytestmark = pytest.mark.ros
 
 
+def _readme_line(prefix):
+    """The README's ``lpv-design`` line starting with ``prefix`` (optional groups spelled out)."""
+    from test_readme_commands import expand, readme_commands
+
+    (line,) = [alt for ln in readme_commands() for alt in expand(ln) if alt == prefix or
+               (alt.startswith(prefix) and "validate" in prefix)]
+    return shlex.split(line)[1:]
+
+
 @pytest.fixture(scope="module")
 def demo(tmp_path_factory):
-    out = tmp_path_factory.mktemp("demo")
-    proc = subprocess.run([sys.executable, "-m", "lpv_design.cli", "demo", "--quick",
-                           "--out-dir", str(out), "--json"], capture_output=True, text=True,
-                          timeout=900)
+    cwd = tmp_path_factory.mktemp("demo")
+    proc = subprocess.run([sys.executable, "-m", "lpv_design.cli",
+                           *_readme_line("lpv-design demo --quick"), "--json"], cwd=cwd,
+                          capture_output=True, text=True, timeout=900)
     assert proc.returncode == 0, proc.stderr[-3000:]
-    return out, json.loads(proc.stdout)
+    return cwd / "build" / "demo", json.loads(proc.stdout)
 
 
 def test_demo_products_and_numbers(demo):
@@ -40,12 +53,12 @@ def test_demo_products_and_numbers(demo):
     assert not check_result("validate", val, ["mach", "altitude_m"])
     assert len(val["frequencies_rad_s"]) == len(val["gamma"]) > 10
     assert not check_result("demo", res)
-    assert res["files"]["report"] == str(out / "report.html")
+    assert res["files"]["report"] == "build/demo/report.html"
 
 
 def test_readme_validation_command_on_the_demo_bag(demo, tmp_path):
-    """README: `lpv-design validate --model validation_model.yaml --bag flight_bag --json` on the
-    demo's own recording, no other flag: the hypothesis (design weight W_u on the input
+    """README: `lpv-design validate --model build/demo/validation_model.yaml --bag
+    build/demo/flight_bag --json` on the demo's own recording, no other flag: the hypothesis (design weight W_u on the input
     uncertainty, operating point) is in the model file, the excitation in the bag. The
     design model passes; models with another control power or an extra delay do not."""
     from lpv_design.io import read_lft, write_lft
@@ -53,9 +66,9 @@ def test_readme_validation_command_on_the_demo_bag(demo, tmp_path):
     from sim_nodes.validation_flights import validate
 
     out, _ = demo
-    proc = subprocess.run([sys.executable, "-m", "lpv_design.cli", "validate", "--model",
-                           "validation_model.yaml", "--bag", "flight_bag", "--json"],
-                          cwd=out, capture_output=True, text=True, timeout=300)
+    proc = subprocess.run([sys.executable, "-m", "lpv_design.cli",
+                           *_readme_line("lpv-design validate")], cwd=out.parent.parent,
+                          capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stderr[-2000:]
     res = json.loads(proc.stdout)
     print(f"demo bag: gamma_max {res['gamma_max']:.4f} at {res['worst_frequency_rad_s']:.3g} rad/s")
@@ -86,22 +99,36 @@ def test_demo_full_envelope_bank(demo):
     assert patches == {"m0_h0", "m1_h0"}   # the flights exercise both patches
 
 
-CHROMIUM = shutil.which("chromium")
-
-
 @pytest.mark.skipif(CHROMIUM is None, reason="Debian chromium not installed (.ci/run installs it)")
 def test_demo_report_renders_with_all_images(demo):
     out, _ = demo
     html = (out / "report.html").read_text()
     n_img = html.count("<img ")
     assert n_img >= 8   # mu per iteration, HQ grid, closed loop, validation gamma, bank grid + 3 flights
-    profile = tempfile.mkdtemp()
-    proc = subprocess.run([CHROMIUM, "--headless", "--no-sandbox", "--disable-gpu",
-                           "--disable-quic", "--no-first-run", "--disable-background-networking",
-                           "--disable-component-update", "--disable-sync",
-                           f"--user-data-dir={profile}", "--virtual-time-budget=5000",
-                           "--dump-dom", (out / "report.html").as_uri()],
-                          capture_output=True, text=True, timeout=120)
-    shutil.rmtree(profile, ignore_errors=True)
-    decoded = re.search(r'data-images-decoded="(\d+)"', proc.stdout)
-    assert decoded and int(decoded.group(1)) == n_img
+    assert decoded_images(out / "report.html") == (n_img, n_img)
+
+
+def test_demo_report_explains_its_numbers(demo):
+    """Rendered report of the real demo: which μ each number is, the live validator as a
+    table, the reason beside every non-Level-1 point, the steady-state error, the bank patch
+    per point."""
+    import html
+
+    from lpv_design.report import miss_reason, mu_basis
+
+    out, _ = demo
+    text = (out / "report.html").read_text()
+    s = json.loads((out / "summary.json").read_text())
+    assert "Which μ is which" in text
+    for stage in ("dkd", "reduce", "analyze"):
+        assert html.escape(mu_basis(s[stage]["mu_evaluation"])) in text, stage
+    assert "live validator (last /diagnostics verdict)" in text and "{&#x27;verdict" not in text
+    assert "<td class=\"text\">verdict</td>" in text
+    analyses = [s["analyze"]] + ([s["bank"]["analyze"]] if "bank" in s else [])
+    for a in analyses:
+        for m in a["misses"]:
+            assert html.escape(miss_reason(m)) in text
+    assert text.count("<th>steady error %</th>") == len(analyses)
+    assert "Steady-state error of the pitch-rate step" in text
+    if "bank" in s:
+        assert "<th>patch</th>" in text

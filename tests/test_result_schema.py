@@ -8,7 +8,6 @@ test_demo), the renamed-aircraft vocabulary in test_problem_files.
 """
 
 import json
-import sys
 from pathlib import Path
 
 import pytest
@@ -19,10 +18,8 @@ from lpv_design.commands.result_schema import SCHEMA, UNIT_SUFFIX, check_result,
 from lpv_design.io import write_lft
 from lpv_design.problems import validation_cases as cases
 from lpv_design.synthesis.plant import write_plant
-
-sys.path.insert(0, str(Path(__file__).parent))
-from test_analyze import pi_controller  # noqa: E402
-from test_dkd import tiny_plant  # noqa: E402
+from test_analyze import pi_controller
+from test_dkd import tiny_plant
 
 F16 = ["mach", "altitude_m"]
 

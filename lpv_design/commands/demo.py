@@ -201,7 +201,7 @@ def _run_hl20(args, out, stages):
     from lpv_design.problems import hl20_figures
 
     figs = stages.run("HL-20 figures", lambda: hl20_figures.write_figures(out))
-    s["figures"] = [str(p) for p in figs.values()]
+    s["figures"] = {name: str(p) for name, p in figs.items()}
     stages.run("report", lambda: _report_hl20(out, s))
     return s
 
@@ -217,11 +217,49 @@ def _fig(out, name, caption):
     return [(caption, p)] if p.exists() else []
 
 
+def _hq_table(a, bank=False):
+    """The frozen-grid table of an analyze result: each point's level, steady-state error and,
+    when it is not Level 1, why (and with a bank the patch serving it)."""
+    from lpv_design.report import Table, level_class, miss_reason, misses_by_condition
+
+    keys, by_point = misses_by_condition(a)
+    rows = []
+    for h in a["hq"]:
+        rows.append([h["mach"], h["altitude_m"], *([h.get("patch")] if bank else []),
+                     h["t1_s"], h["dq2_dq1"], h["delta_t_s"],
+                     "—" if h.get("q_ss") is None else h["q_ss"],
+                     "—" if h.get("steady_error") is None else round(100 * h["steady_error"], 3),
+                     h["level"], miss_reason(by_point.get(tuple(h[k] for k in keys)))])
+    return Table(["Mach", "altitude m", *(["patch"] if bank else []), "t1 s", "Δq2/Δq1",
+                  "Δt s", "q_ss (r → q DC gain)", "steady error %", "Level",
+                  "why not Level 1 (value vs Level 1 limit)"],
+                 rows, [level_class(h["level"]) for h in a["hq"]])
+
+
+def _steady_text(a):
+    """One sentence on the steady-state error over an analyze result's grid."""
+    errs = [h["steady_error"] for h in a["hq"] if h.get("steady_error") is not None]
+    if not errs:
+        return "No point was rated, so there is no steady-state error to report."
+    return (f"Steady-state error of the pitch-rate step (1 − q_ss, q_ss = closed-loop DC gain "
+            f"r → q): {100 * min(errs):.1f}–{100 * max(errs):.1f} % over the rated points "
+            f"(the Level 1 criteria t1, Δq2/Δq1 and Δt do not include it).")
+
+
 def _report_f16(out, s):
-    from lpv_design.report import Section, Table, level_class, write_report
+    from lpv_design.report import Section, Table, key_value_table, mu_basis, write_report
 
     m, d, r, a, f, v = (s[k] for k in ("model", "dkd", "reduce", "analyze", "flight",
                                         "validation"))
+    mu_note = (
+        f"Which μ is which. All are robust-performance μ upper bounds of the weighted closed "
+        f"loop, each the maximum over its own set of frozen points. D-K-D "
+        f"({d['mu_history'][d['best_iteration'] - 1]:.4g}) and reduction "
+        f"({r['mu_peak_before']:.4g} → {r['mu_peak_after']:.4g}): "
+        f"{mu_basis(r.get('mu_evaluation'))}. Verification "
+        f"({'—' if a.get('mu_peak') is None else format(a['mu_peak'], '.4g')}): "
+        f"{mu_basis(a.get('mu_evaluation'))}. A different point set gives a different "
+        f"maximum; robust performance needs all of them below 1.")
     sections = [
         Section("Design model", [
             "Short-period LPV model fitted to trimmed linearisations of the nonlinear F-16 "
@@ -233,21 +271,24 @@ def _report_f16(out, s):
                                                  m.get("fit_rms", {}).items()])]),
         Section("D-K-D iterations", [
             f"Weights {s['weights']}, design envelope {s['envelope_fraction']} of the "
-            f"scheduling half ranges around M 0.6 / 15000 ft. Stop: {d.get('stop_reason')}."],
+            f"scheduling half ranges around M 0.6 / 15000 ft. Stop: {d.get('stop_reason')}. "
+            f"μ per iteration: {mu_basis(d.get('mu_evaluation'))}."],
             [Table(["iteration", "gamma", "mu upper", "mu lower", "order"],
                    [[i + 1, g, mu, ml, it.get("controller_order")] for i, (g, mu, ml, it) in
                     enumerate(zip(d["gamma_history"], d["mu_history"], d["mu_lower_history"],
                                   d.get("iterations", [{}] * len(d["mu_history"]))))])],
             _fig(out, "mu_iterations.png", "mu upper bound versus frequency per iteration")),
         Section("Controller reduction", [
-            f"Order {d['order']} -> {r['order']}; mu peak {r['mu_peak_before']:.4g} -> "
-            f"{r['mu_peak_after']:.4g}."]),
+            f"Order {d['order']} -> {r['order']}; μ peak {r['mu_peak_before']:.4g} -> "
+            f"{r['mu_peak_after']:.4g} ({mu_basis(r.get('mu_evaluation'))}).", mu_note]),
         Section("Frozen-grid handling qualities (reduced controller, linear models)",
-                [f"mu peak {a.get('mu_peak')}; stable everywhere: {a.get('stable_everywhere')}."],
-                [Table(["Mach", "altitude m", "t1 s", "dq2/dq1", "dt s", "Level"],
-                       [[h["mach"], h["altitude_m"], h["t1_s"], h["dq2_dq1"], h["delta_t_s"], h["level"]]
-                        for h in a["hq"]], [level_class(h["level"]) for h in a["hq"]])],
-                _fig(out, "step_grid.png", "pitch-rate step responses with Level 1 limits")),
+                [f"μ peak {'—' if a.get('mu_peak') is None else format(a['mu_peak'], '.4g')} "
+                 f"({mu_basis(a.get('mu_evaluation'))}); stable everywhere: "
+                 f"{a.get('stable_everywhere')}; Level counts "
+                 f"{_counts_text(a.get('level_counts'))}.", _steady_text(a)],
+                [_hq_table(a)],
+                _fig(out, "step_grid.png", "pitch rate per unit command step q/r [-] versus "
+                     "time after the step [s], one panel per grid point, with the Level 1 limits")),
         Section("Nonlinear closed loop over ROS 2 DDS", [
             f"Pitch-rate step at M {f['mach']} / {f['altitude_m']:.0f} m on the nonlinear F-16, "
             f"q recorded from /flight/pitch_rate: t1 {f['t1']:.3f} s, dq2/dq1 "
@@ -256,10 +297,14 @@ def _report_f16(out, s):
             figures=_fig(out, "closed_loop.png",
                          "q, q_cmd, elevator, Mach, altitude (scheduling) with Level 1 limits")),
         Section("Model validation of the recorded flight", [
-            f"Multisine flight recorded to {f['validation_flight']['bag']}; live validator: "
-            f"{f['validation_flight']['validator']}. Offline: invalidated = "
+            f"Multisine flight recorded to {f['validation_flight']['bag']}; the live validator "
+            f"node's last verdict is in the first table. Offline: invalidated = "
             f"{v['invalidated']}, gamma_max = {v['gamma_max']:.4g} ({v.get('method')})."],
-            figures=_fig(out, "validation_gamma.png", "validation gamma(omega) with the unit line")),
+            [key_value_table(f["validation_flight"].get("validator"),
+                             caption="live validator (last /diagnostics verdict)")],
+            figures=_fig(out, "validation_gamma.png", "validation γ (smallest scaling of the "
+                         "uncertainty and noise bounds that explains the data) versus "
+                         "frequency [rad/s], with the unit line")),
         *_bank_sections(out, s.get("bank")),
         Section("Timing", tables=[Table(["stage", "seconds"],
                                         [[x["stage"], x["time_s"]] for x in s["stages"]])]),
@@ -272,10 +317,9 @@ def _bank_sections(out, b):
     """Report sections of the full-envelope bank (none when the demo skipped it)."""
     if not b:
         return []
-    from lpv_design.report import Section, Table, level_class
+    from lpv_design.report import Section, Table, level_class, mu_basis
 
     d, a = b["design"], b["analyze"]
-    hq = a["hq"]
     rows = [[p["name"], _box_text(p["box"]), " → ".join(f"{x:.3g}" for x in p["mu_history"]),
              p["mu_reduced"], p.get("wp_gain", 1.0), p["order"]] for p in d["patches"]]
     flights = [[f["mach"], f["altitude_m"], f["t1"], f["dq2_dq1"], f["dt"], f["level"],
@@ -289,14 +333,17 @@ def _bank_sections(out, b):
             "performance weight raised per patch until the patch's grid points are Level 1 "
             "(--hq-tune). The scheduler node switches patches with hysteresis (the overlap) "
             "and a bumpless handover.",
-            f"Peak mu over the patches (reduced controllers): {d['mu_peak']:.4g}. Full 5 x 5 "
-            f"grid, each point rated with its patch: mu peak {a.get('mu_peak')}, Level counts "
-            f"{counts}, stable everywhere: {a.get('stable_everywhere')}."],
+            f"Peak μ over the patches (reduced controllers, each at its own Wp gain): "
+            f"{d['mu_peak']:.4g} ({mu_basis(d.get('mu_evaluation'))}). Full grid, each point "
+            f"rated with the patch that serves it: μ peak "
+            f"{'—' if a.get('mu_peak') is None else format(a['mu_peak'], '.4g')} "
+            f"({mu_basis(a.get('mu_evaluation'))}), {_counts_text(counts)}, stable "
+            f"everywhere: {a.get('stable_everywhere')}.", _steady_text(a)],
             [Table(["patch", "box", "mu per iteration", "mu reduced", "Wp gain", "order"], rows),
-             Table(["Mach", "altitude m", "patch", "t1 s", "dq2/dq1", "dt s", "Level"],
-                   [[h["mach"], h["altitude_m"], h.get("patch"), h["t1_s"], h["dq2_dq1"],
-                     h["delta_t_s"], h["level"]] for h in hq], [level_class(h["level"]) for h in hq])],
-            _fig(out / "bank", "step_grid.png", "bank: pitch-rate steps on the full grid")),
+             _hq_table(a, bank=True)],
+            _fig(out / "bank", "step_grid.png", "bank: pitch rate per unit command step q/r [-] "
+                 "versus time after the step [s] on the full grid, the patch serving each point "
+                 "in its panel title")),
         Section("Bank flights on the nonlinear F-16 over ROS 2 DDS", [
             "Pitch-rate steps from trimmed level flight, scheduler node running the bank."],
             [Table(["Mach", "altitude m", "t1 s", "dq2/dq1", "dt s", "Level", "patch"],
@@ -307,11 +354,18 @@ def _bank_sections(out, b):
     ]
 
 
+def _counts_text(counts):
+    """``{"1": 20, "2": 5, ...}`` as "Level 1: 20, Level 2: 5, ..." (empty levels left out)."""
+    return ", ".join(f"Level {k}: {n}" if k != "none" else f"not rated: {n}"
+                     for k, n in (counts or {}).items() if n) or "none"
+
+
 def _box_text(box):
     return ", ".join(f"{k} {lo:.4g}–{hi:.4g}" for k, (lo, hi) in box.items())
 
 
 def _report_hl20(out, s):
+    from lpv_design.problems import hl20_figures
     from lpv_design.report import Section, Table, write_report
 
     m = s["model"]
@@ -319,7 +373,7 @@ def _report_hl20(out, s):
         f"Mach grid {m.get('mach_grid')}; order {m.get('order')}."],
         [Table(["block", "kind", "size"], [[b["name"], b["kind"], b["size"]]
                                             for b in m["blocks"]])],
-        [(Path(p).stem, p) for p in s["figures"]])]
+        [(hl20_figures.CAPTIONS[name], p) for name, p in s["figures"].items()])]
     write_report(out / "report.html", "HL-20 LFT/LPV modelling", sections)
 
 

@@ -561,9 +561,9 @@ def check_result(command, result, conditions=()):
 def schema_markdown():
     """docs/cli.md section "JSON results": the rules and one table per command."""
     out = ["## JSON results", "",
-           f"Generated from `lpv_design/commands/result_schema.py`; "
-           f"`tests/test_result_schema.py` runs every command and checks its `--json` "
-           f"object against these tables.", ""]
+           "Generated from `lpv_design/commands/result_schema.py`. The tests run every "
+           "command and check its `--json` object against these tables (which test runs "
+           "which: `tests/test_result_schema.py`).", ""]
     out += [f"* {r}" for r in RULES] + [""]
     out += ["Key notation: `a.b` is key `b` inside `a`, `a[].b` key `b` of each item of list "
             "`a`, `?` marks a key that may be absent, `<name>` any key (block, patch or "

@@ -17,6 +17,7 @@ from pathlib import Path
 
 import numpy as np
 
+from lpv_design.models.hl20 import INPUT_UNITS, OUTPUT_UNITS, OUTPUTS
 from lpv_design.problems import hl20_longitudinal as P
 
 #: Mach numbers of the pole comparisons (grid points for IV-4, off-grid for IV-5)
@@ -28,6 +29,33 @@ _STYLE = {"LTI": dict(marker="x", color="k", ls="none", ms=8),
           "LPV-3": dict(marker="+", color="tab:red", ls="none", ms=10)}
 _LINE = {"LTI": dict(color="k", lw=2.0), "LPV-2": dict(color="tab:blue", ls="--"),
          "LPV-3": dict(color="tab:red", ls=":")}
+
+
+#: report caption of each figure: what is plotted, with units
+CAPTIONS = {
+    "hl20_trim": "Trim along the subsonic approach trajectory (nominal): elevator trim [deg], "
+                 "angle of attack α [deg], flight-path angle γ [deg] and altitude [km] versus "
+                 "Mach (paper Fig. IV-3)",
+    "hl20_closure_poles": "Poles in the complex plane [1/s] of the LFT closed at Δ = ±40 % versus "
+                          "the direct linearisation at the same point and re-trimmed, Mach 0.35 "
+                          "and 0.55 (paper Fig. IV-4)",
+    "hl20_fit_poles": "Poles [1/s] of the direct linearisation versus the 2nd- and 3rd-order "
+                      "LFT-LPV fits at off-grid Mach 0.325 and 0.525, Δ = ±20 % (paper Fig. "
+                      "IV-5)",
+    "hl20_modes_vs_mach": "Natural frequency ωn [rad/s], damping ζ [-] and real part of each "
+                          "pole [1/s] versus Mach, Δ = 0: direct linearisation and the LFT-LPV "
+                          "fits (paper Fig. IV-6)",
+    "hl20_freq_response": "Gain |y / δe| from the elevator [rad] to q [(rad/s)/rad], n_z [g/rad] "
+                          "and α [rad/rad] versus frequency [rad/s] at Mach 0.325, 0.45 and "
+                          "0.575, Δ = 0: direct linearisation and the LFT-LPV fits (paper Fig. "
+                          "IV-7)",
+}
+
+
+def _gain_units(output):
+    """Units of |output / delta_ele|, e.g. ``(rad/s)/rad``."""
+    u, uin = OUTPUT_UNITS[OUTPUTS.index(output)], INPUT_UNITS[0]
+    return f"({u})/{uin}" if "/" in u else f"{u}/{uin}"
 
 
 def _pyplot():
@@ -113,8 +141,8 @@ def _fig_closure(plt, data, path):
                                   "LTI_Delta re-trimmed")):
                 a.plot(ev.real, ev.imag, ls="none", label=lab, **sty)
             a.set_title(f"Mach {m}, Delta = {v:+.0%}  (max rel. err {r['max_rel_error']:.1e})", fontsize=9)
-            a.set_xlabel("Re")
-            a.set_ylabel("Im")
+            a.set_xlabel("Re [1/s]")
+            a.set_ylabel("Im [rad/s]")
             a.grid(True, alpha=0.3)
     axes[0, 0].legend(fontsize=7)
     fig.suptitle("Poles: LFT-LTI closed at Delta vs direct linearisation (paper Fig. IV-4)")
@@ -131,8 +159,8 @@ def _fig_fit_poles(plt, data, path):
             for lab, ev in data["fit_poles"][(m, v)].items():
                 a.plot(ev.real, ev.imag, label=lab, **_STYLE.get(lab, {}))
             a.set_title(f"Mach {m} (off grid), Delta = {v:+.0%}", fontsize=9)
-            a.set_xlabel("Re")
-            a.set_ylabel("Im")
+            a.set_xlabel("Re [1/s]")
+            a.set_ylabel("Im [rad/s]")
             a.grid(True, alpha=0.3)
     axes[0, 0].legend(fontsize=8)
     fig.suptitle("Poles: direct LTI vs LFT-LPV 2nd / 3rd order fits (paper Fig. IV-5)")
@@ -180,6 +208,7 @@ def _fig_freq(plt, data, path):
             for lab, mag in fr[float(m)].items():
                 a.loglog(w, mag[j], label=lab, **_LINE.get(lab, {}))
             a.set_title(f"Mach {m}: |{o} / delta_ele|", fontsize=9)
+            a.set_ylabel(f"|{o} / delta_ele| [{_gain_units(o)}]", fontsize=8)
             a.grid(True, which="both", alpha=0.3)
     for a in axes[-1]:
         a.set_xlabel("frequency [rad/s]")
