@@ -2,9 +2,11 @@
 
 The documented keys come from one source, ``lpv_design/commands/result_schema.py``, which
 also generates the "JSON results" section of docs/cli.md (``tests/test_docs.py`` checks that
-it is current). Cheap commands run here; ``weights``, ``bank``, ``demo`` and the bank form of
-``analyze`` are checked where their own tests run them (test_validation_cli, test_bank_design,
-test_demo), the renamed-aircraft vocabulary in test_problem_files.
+it is current). Cheap runs of inspect, synth, dkd, reduce, analyze and validate are here;
+``model``, ``trim`` and ``simulate`` are checked on the README's lines (test_readme_commands),
+``weights``, ``bank``, ``demo`` and the bank form of ``analyze`` where their own tests run
+them (test_validation_cli, test_bank_design, test_demo), the renamed-aircraft vocabulary
+(``M``, ``h_ft``) in test_problem_files.
 """
 
 import json
@@ -81,16 +83,13 @@ def files(tmp_path_factory):
     return d
 
 
-def test_model_inspect_trim_simulate(files, capsys):
-    m = files / "m.yaml"
-    out = _json(capsys, ["model", "f16-paper", "--out", m])
-    assert check_result("model", out) == [] and out["files"] == {"model": str(m)}
-    assert out["sample_time_s"] is None
-    assert check_result("inspect", _json(capsys, ["inspect", m])) == []
-    out = _json(capsys, ["trim", "f16", "--mach", "0.6", "--altitude-m", "4572"])
-    assert check_result("trim", out) == [] and 150 < out["vt_m_s"] < 250       # m/s, not ft/s
-    out = _json(capsys, ["simulate", "f16", "--duration", "1", "--step-time", "0.5"])
-    assert check_result("simulate", out) == [] and out["step_time_s"] == 0.5
+def test_inspect(files, capsys):
+    """(model, trim and simulate: their README lines run in tests/test_readme_commands.py)"""
+    from lpv_design.problems.f16_pitch import paper_lpv_model
+
+    m = write_lft(files / "m.yaml", paper_lpv_model(), kind="model", name="m")
+    out = _json(capsys, ["inspect", m])
+    assert check_result("inspect", out) == [] and out["sample_time_s"] is None
 
 
 def test_synth_dkd_reduce(files, capsys):
