@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 from lpv_design.handling import handling_qualities, level_limits
+from lpv_design.units import FT
 from lpv_design.validation.data import write_flight_bag
 from lpv_ros.ros_common import DATA_QOS, blas_threads, restore_blas_threads
 from lpv_ros.validator_node import ValidatorNode
@@ -274,8 +275,10 @@ def run_closed_loop(controller_file, out_dir, *, model="f16", mach=0.6, altitude
     Returns
     -------
     dict
-        ``{"mach", "altitude_m", "t1", "dq2_dq1", "dt", "level", "samples",
-        "controller", "plant", ...}`` (also written to closed_loop.json).
+        ``{"mach", "altitude_m", "t1_s", "dq2_dq1", "delta_t_s", "level", "failed",
+        "samples", "controller", "plant", ...}`` (also written to closed_loop.json; the
+        vocabulary of ``lpv-design analyze``, docs/cli.md "JSON results": SI units in the keys,
+        ``failed`` the missed Level 1 criteria, ``files`` what was written).
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -288,17 +291,20 @@ def run_closed_loop(controller_file, out_dir, *, model="f16", mach=0.6, altitude
     wall = time.perf_counter() - t_wall
     t = np.arange(len(arr["q"])) / rate_hz
     hq = handling_qualities(t, arr["q"], mach, altitude_m, t_step=start_s)
-    d = hq.as_dict()
-    result = {"mach": float(mach), "altitude_m": float(altitude_m), "t1": d["t1"],
-              "dq2_dq1": d["dq2_dq1"], "dt": d["dt"], "level": int(d["level"]),
+    m = hq.metrics
+    result = {"mach": float(mach), "altitude_m": float(altitude_m), "t1_s": float(m.t1),
+              "dq2_dq1": float(m.dq2_dq1), "delta_t_s": float(m.dt), "level": int(hq.level),
+              "q_ss_rad_s": float(m.q_ss),
+              "steady_error": float(1.0 - (m.q_ss - m.q0) / amplitude),
               "samples": int(len(arr["q"])), "controller": str(controller_file),
               "plant": model, "rate_hz": float(rate_hz), "step_rad_s": float(amplitude),
-              "vt_fps": d["vt_fps"], "failures": d["failures"],
+              "vt_m_s": float(hq.vt_fps * FT), "failed": hq.level1_misses(),
               "wall_time_s": round(wall, 3), "source": "q recorded from /flight/pitch_rate",
               "trim_schedule": trim_source, "controller_run": str(run_file),
-              "step_time": float(start_s)}
+              "step_time_s": float(start_s), "files": {"figures": []}}
     if plot:
-        result["figure"] = str(plot_closed_loop(arr, t, hq, out / "closed_loop.png", result))
+        result["files"]["figures"].append(
+            str(plot_closed_loop(arr, t, hq, out / "closed_loop.png", result)))
     (out / "closed_loop.json").write_text(json.dumps(result, indent=2))
     return result
 
@@ -314,7 +320,7 @@ def plot_closed_loop(arr, t, hq, path, info):
     fig, ax = plt.subplots(4, 1, figsize=(8, 9), sharex=True)
     ax[0].plot(t, np.degrees(arr["q_cmd"]), "k--", label="q_cmd")
     ax[0].plot(t, np.degrees(arr["q"]), "b", label="q (over DDS)")
-    t0 = info.get("step_time", 1.0)
+    t0 = info.get("step_time_s", 1.0)
     q0, qss = math.degrees(m.q0), math.degrees(m.q_ss)
     # tangent at max slope and Level 1 t1 limit
     ts = np.array([t0 + m.t1, t0 + m.t2])

@@ -48,7 +48,8 @@ def test_demo_products_and_numbers(demo):
     assert len(res["mu_history"]) == 2 and res["mu_history"][1] < res["mu_history"][0]
     flight = json.loads((out / "closed_loop.json").read_text())
     assert flight["samples"] == 600 and flight["plant"] == "f16"
-    assert flight["level"] == 1, flight["failures"]
+    assert flight["level"] == 1 and not flight["failed"], flight["failed"]
+    assert abs(flight["steady_error"]) < 0.1 and flight["files"]["figures"]
     val = json.loads((out / "validation.json").read_text())
     assert not check_result("validate", val, ["mach", "altitude_m"])
     assert len(val["frequencies_rad_s"]) == len(val["gamma"]) > 10

@@ -293,7 +293,7 @@ def _demo_figures(res, s):
     assert s["analyze"]["level_counts"]["1"] == int(n_pts) == len(s["analyze"]["hq"])
     t1, dq, dt = quoted(r"t1 ([\d.]+) s, Δq2/Δq1 ([\d.]+), Δt ([\d.]+) s → \*\*Level 1\*\*")
     f = s["flight"]
-    assert agrees(f["t1"], t1) and agrees(f["dq2_dq1"], dq) and agrees(f["dt"], dt)
+    assert agrees(f["t1_s"], t1) and agrees(f["dq2_dq1"], dq) and agrees(f["delta_t_s"], dt)
     assert f["level"] == 1
     verdict, g_live = quoted(r"live validator: (\w+), γ ([\d.]+)\)")
     v = f["validation_flight"]["validator"]
@@ -310,7 +310,7 @@ def _demo_figures(res, s):
     assert b["analyze"]["level_counts"]["1"] == int(n_bank)
     dts = quoted(r"all \*\*Level 1\*\* \(Δt ([\d.]+), ([\d.]+), ([\d.]+) s\)")
     assert [fl["level"] for fl in b["flights"]] == [1, 1, 1]
-    assert all(agrees(fl["dt"], q) for fl, q in zip(b["flights"], dts))
+    assert all(agrees(fl["delta_t_s"], q) for fl, q in zip(b["flights"], dts))
 
 
 @pytest.mark.slow

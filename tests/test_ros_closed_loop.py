@@ -37,12 +37,12 @@ def test_closed_loop_level1_at_m06_15000ft(synth_controller, tmp_path):
                           amplitude=STEP, duration_s=6.0)
     print(json.dumps(res, indent=1))
     data = json.loads((tmp_path / "closed_loop.json").read_text())
-    for key in ("mach", "altitude_m", "t1", "dq2_dq1", "dt", "level", "samples", "controller",
-                "plant"):
+    for key in ("mach", "altitude_m", "t1_s", "dq2_dq1", "delta_t_s", "level", "samples",
+                "controller", "plant", "steady_error", "vt_m_s", "step_time_s"):
         assert key in data
     assert (tmp_path / "closed_loop.png").stat().st_size > 10_000
     assert data["samples"] == 600 and data["plant"] == "f16"
-    assert data["level"] == 1, data["failures"]
+    assert data["level"] == 1, data["failed"]
 
 
 @pytest.mark.parametrize("model, mach, alt, extra", [

@@ -247,7 +247,8 @@ def _steady_text(a):
 
 
 def _report_f16(out, s):
-    from lpv_design.report import Section, Table, key_value_table, mu_basis, write_report
+    from lpv_design.report import (Section, Table, key_value_table, miss_reason, mu_basis,
+                                   write_report)
 
     m, d, r, a, f, v = (s[k] for k in ("model", "dkd", "reduce", "analyze", "flight",
                                         "validation"))
@@ -291,9 +292,10 @@ def _report_f16(out, s):
                      "time after the step [s], one panel per grid point, with the Level 1 limits")),
         Section("Nonlinear closed loop over ROS 2 DDS", [
             f"Pitch-rate step at M {f['mach']} / {f['altitude_m']:.0f} m on the nonlinear F-16, "
-            f"q recorded from /flight/pitch_rate: t1 {f['t1']:.3f} s, dq2/dq1 "
-            f"{f['dq2_dq1']:.3f}, dt {f['dt']:.3f} s -> Level {f['level']}. "
-            + ("; ".join(f.get("failures") or []))],
+            f"q recorded from /flight/pitch_rate: t1 {f['t1_s']:.3f} s, Δq2/Δq1 "
+            f"{f['dq2_dq1']:.3f}, Δt {f['delta_t_s']:.3f} s -> Level {f['level']}; "
+            f"steady-state error {100 * f['steady_error']:.2f} %. "
+            + miss_reason({"failed": f["failed"], "level": f["level"]} if f["failed"] else None)],
             figures=_fig(out, "closed_loop.png",
                          "q, q_cmd, elevator, Mach, altitude (scheduling) with Level 1 limits")),
         Section("Model validation of the recorded flight", [
@@ -322,7 +324,7 @@ def _bank_sections(out, b):
     d, a = b["design"], b["analyze"]
     rows = [[p["name"], _box_text(p["box"]), " → ".join(f"{x:.3g}" for x in p["mu_history"]),
              p["mu_reduced"], p.get("wp_gain", 1.0), p["order"]] for p in d["patches"]]
-    flights = [[f["mach"], f["altitude_m"], f["t1"], f["dq2_dq1"], f["dt"], f["level"],
+    flights = [[f["mach"], f["altitude_m"], f["t1_s"], f["dq2_dq1"], f["delta_t_s"], f["level"],
                 f["patch"]] for f in b["flights"]]
     counts = a.get("level_counts", {})
     return [
