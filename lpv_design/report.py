@@ -145,7 +145,8 @@ def miss_reason(miss):
     if miss.get("error"):
         return f"not rated: {miss['error']}"
     ops = {"max": ">", "min": "<"}
-    return "; ".join(f"{c['criterion']} {c['value']:.3g} {ops[c['bound']]} {c['limit']:.3g}"
+    return "; ".join(f"{c['criterion']} {c['value']:.4g} {ops[c['bound']]} {c['limit']:.4g} "
+                     f"(by {c['amount']:.2g})"
                      for c in miss.get("failed", [])) or f"Level {miss.get('level')}"
 
 

@@ -95,8 +95,9 @@ def test_hq_table_gives_each_point_its_steady_error_and_reason(tmp_path, capsys)
             assert row[err] == pytest.approx(100 * (1 - h["q_ss"]), abs=1e-3)
     first = a["misses"][0]["failed"][0]
     op = ">" if first["bound"] == "max" else "<"
-    assert html.escape(f"{first['criterion']} {first['value']:.3g} {op} {first['limit']:.3g}") \
-        in render_html("x", [Section("hq", tables=[t])])
+    assert html.escape(f"{first['criterion']} {first['value']:.4g} {op} {first['limit']:.4g} "
+                       f"(by {first['amount']:.2g})") in render_html("x", [Section("hq",
+                                                                                 tables=[t])])
     assert "Steady-state error" in _steady_text(a)
     assert mu_basis(a["mu_evaluation"]) == ("max over 25 frozen points (the 25 analysis points "
                                             "of f16-paper (the hq grid)), 8 frequencies "

@@ -122,12 +122,12 @@ def run(args):
         hq_tune=args.hq_tune, gains=gains, orders=orders, hq_grid=args.hq_grid,
         workers=args.workers, scheduler=args.scheduler)
     say("bank", f"bank written to {path}")
-    from lpv_design.commands.result_schema import mu_evaluation
+    from lpv_design.commands.result_schema import frozen_grid, mu_evaluation
 
     out = {"patches": [d.as_dict() for d in designs],
            "mu_peak": max(d.mu_reduced for d in designs),
-           "mu_evaluation": mu_evaluation(args.grid ** 2, f"per patch {args.grid} frozen points "
-                                          f"per parameter over the patch box",
+           "mu_evaluation": mu_evaluation(args.grid ** 2,
+                                          "per patch " + frozen_grid(args.grid, "the patch box"),
                                           default_omegas(args.omega_points), source.get("weights")),
            "sources": source, "total_time_s": time.perf_counter() - t0,
            "files": {"bank": str(path),

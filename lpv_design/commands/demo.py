@@ -242,7 +242,7 @@ def _steady_text(a):
     if not errs:
         return "No point was rated, so there is no steady-state error to report."
     return (f"Steady-state error of the pitch-rate step (1 − q_ss, q_ss = closed-loop DC gain "
-            f"r → q): {100 * min(errs):.1f}–{100 * max(errs):.1f} % over the rated points "
+            f"r → q): {100 * min(errs):.2f} to {100 * max(errs):.2f} % over the rated points "
             f"(the Level 1 criteria t1, Δq2/Δq1 and Δt do not include it).")
 
 

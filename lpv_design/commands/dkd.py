@@ -117,10 +117,10 @@ def run(args):
         figures.append(str(p))
     out = {k: summary[k] for k in ("mu_history", "mu_lower_history", "gamma_history", "order",
                                    "times_s")}
-    from lpv_design.commands.result_schema import mu_evaluation
+    from lpv_design.commands.result_schema import frozen_grid, mu_evaluation
 
     out.update(best_iteration=res.best, stop_reason=res.stop_reason,
-               mu_evaluation=mu_evaluation(len(best.mu.points), res.grid_note,
+               mu_evaluation=mu_evaluation(len(best.mu.points), frozen_grid(args.grid),
                                            default_omegas(args.omega_points),
                                            source.get("weights")),
                iterations=summary["iterations"], trim_kept=ktrim is not None, sources=source,

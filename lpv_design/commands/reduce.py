@@ -63,7 +63,7 @@ def _closed_loop_stats(plant, K, omegas, n_grid):
 
 
 def run(args):
-    from lpv_design.commands.result_schema import mu_evaluation
+    from lpv_design.commands.result_schema import frozen_grid, mu_evaluation
     from lpv_design.io import write_lft
     from lpv_design.synthesis.controller_reduction import reduce_controller
     from lpv_design.synthesis.dkd import default_omegas
@@ -107,9 +107,8 @@ def run(args):
            "error_bound": rep.error_bound, "hsv": rep.hsv.tolist(),
            "n_unstable_kept": rep.n_unstable, "method": args.method,
            "trim_kept": cf.trim is not None,
-           "mu_evaluation": mu_evaluation(len(after.points), f"{args.grid} frozen points per "
-                                          f"parameter over the normalised design envelope "
-                                          f"[-1, 1]", w, source.get("weights")),
+           "mu_evaluation": mu_evaluation(len(after.points), frozen_grid(args.grid), w,
+                                          source.get("weights")),
            "sources": source, "files": {"controller": str(args.out)},
            "total_time_s": time.perf_counter() - t0}
     return check_goal(args, out, after.peak_upper)

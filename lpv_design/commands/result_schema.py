@@ -29,7 +29,7 @@ import re
 from dataclasses import dataclass
 
 __all__ = ["SCHEMA", "Field", "fields", "check_result", "schema_markdown", "UNIT_SUFFIX",
-           "RULES", "mu_evaluation", "condition"]
+           "RULES", "mu_evaluation", "frozen_grid", "condition"]
 
 #: unit -> required key suffix
 UNIT_SUFFIX = {"s": "_s", "m": "_m", "m/s": "_m_s", "rad": "_rad", "rad/s": "_rad_s",
@@ -431,6 +431,11 @@ files.report  str  -  report.html
 files.summary  str  -  summary.json (every stage's result)
 """,
 }
+
+
+def frozen_grid(n_grid, over="the normalised design envelope [-1, 1]"):
+    """``mu_evaluation.grid`` of a regular frozen grid: "3 frozen points per parameter over ..."."""
+    return f"{n_grid} frozen points per parameter over {over}"
 
 
 def mu_evaluation(points, grid, omegas, weights):
