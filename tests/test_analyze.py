@@ -134,3 +134,40 @@ def test_cli_analyze(tmp_path, capsys):
     assert len(chk["misses"]) == 9 - chk["level_counts"]["1"]
     assert out["files"]["figures"] == [str(tmp_path / "step_grid.png")]
     assert (tmp_path / "step_grid.png").stat().st_size > 1000
+
+
+def test_cli_analyze_mu_is_the_grid_mu(tmp_path, capsys):
+    """analyze rates one task per point; its μ peak and where it is are :func:`mu_on_grid`'s on
+    all points at once (independent call), and the progress bar is on stderr only."""
+    from lpv_design.cli import main
+    from lpv_design.commands.result_schema import condition
+    from lpv_design.io import write_lft
+    from lpv_design.problems.design_sources import sources_from_problem
+    from lpv_design.problems.problem_file import analysis_points
+    from lpv_design.synthesis.dkd import default_omegas, mu_on_grid
+
+    kf = tmp_path / "pi.yaml"
+    write_lft(kf, pi_controller(), kind="controller", name="pi")
+    rc = main(["analyze", "--controller", str(kf), "--omega-points", "12", "--t-end", "3",
+               "--check-grid", "0", "--json"])
+    assert rc in (0, None)
+    out, err = capsys.readouterr()
+    out = json.loads(out)
+    assert "analyze" in err and "25/25" in err
+    src = sources_from_problem("f16-paper")
+    plant = src.plant()
+    blk = {b.name: b for b in plant.scheduling_blocks}
+    pts = analysis_points(src.problem, src.model)
+    theta = np.array([[blk[n].normalize(p[n]) for n in blk] for p in pts])
+    g = mu_on_grid(plant, pi_controller(), default_omegas(12), points=theta)
+    assert out["mu_peak"] == g.peak_upper
+    assert out["mu_peak_at"] == pytest.approx(condition({n: blk[n].physical(v)
+                                                         for n, v in zip(blk, g.points[g.worst])},
+                                                        blk), rel=1e-12)
+
+
+def test_analyze_refuses_a_bad_worker_count(capsys):
+    from lpv_design.cli import main
+
+    assert main(["analyze", "--controller", "k.yaml", "--workers", "0"]) == 2
+    assert "--workers=0 must be >= 1" in capsys.readouterr().err

@@ -80,3 +80,29 @@ def test_bad_arguments():
         run_tasks(_spectrum, [1], workers=0)
     with pytest.raises(LPVError, match="retries must be an integer >= 0, got retries=-1"):
         run_tasks(_spectrum, [1], retries=-1)
+
+
+@pytest.mark.slow
+def test_analyze_on_the_cluster_equals_serial(cluster, tmp_path, capsys):
+    """``lpv-design analyze --scheduler ADDRESS`` (one task per grid point on the 2-worker
+    cluster) prints the same JSON as the serial run (bar the wall time). Slow: the workers
+    import the synthesis stack (20-30 s on a loaded 2-core machine)."""
+    import json
+
+    from test_analyze import pi_controller
+
+    from lpv_design.cli import main
+    from lpv_design.io import write_lft
+
+    kf = tmp_path / "pi.yaml"
+    write_lft(kf, pi_controller(), kind="controller", name="pi")
+    args = ["analyze", "--controller", str(kf), "--omega-points", "12", "--t-end", "3", "--json"]
+    runs = []
+    for extra in ([], ["--scheduler", cluster]):
+        assert main([*args, *extra]) in (0, None)
+        res = json.loads(capsys.readouterr().out)
+        res.pop("total_time_s")
+        runs.append(res)
+    assert runs[0] == runs[1]
+    assert len(runs[0]["hq"]) == 25 and runs[0]["mu_peak"] > 0
+

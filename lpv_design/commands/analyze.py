@@ -23,6 +23,9 @@ import numpy as np
 
 from lpv_design.commands.result_schema import condition, mu_evaluation
 from lpv_design.errors import LPVError
+from lpv_design.problems.problem_file import airspeed_function
+from lpv_design.sweep import run_tasks
+from lpv_design.synthesis.closed_loop_hq import hq_points
 from lpv_design.synthesis.dkd import default_omegas, mu_on_grid
 
 NAME = "analyze"
@@ -38,8 +41,9 @@ T_END_RANGE_S = (2.0, 600.0)
 
 
 def configure(parser):
-    from lpv_design.commands.problem_options import (add_envelope_options, add_override_option,
-                                                     add_problem_option, add_source_options)
+    from lpv_design.commands.problem_options import (add_envelope_options, add_executor_options,
+                                                     add_override_option, add_problem_option,
+                                                     add_source_options)
 
     parser.add_argument("--controller", required=True, metavar="FILE",
                         help="controller file, or an lpv-bank/1 bank file (each grid point uses "
@@ -68,6 +72,7 @@ def configure(parser):
     parser.add_argument("--certify-grid", type=int, default=5,
                         help="with rate bounds: design-grid size n (the SDP uses 2(n-1)+1 points "
                              "per parameter; default 5)")
+    add_executor_options(parser, "rate the grid points (one task per point)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -83,14 +88,14 @@ def check_options(args):
     at_least("--certify-grid", args.certify_grid, 2)
     if args.check_grid not in (None, 0):
         at_least("--check-grid", args.check_grid, 2)
+    if args.workers is not None:
+        at_least("--workers", args.workers, 1)
 
 
 def run(args):
     from lpv_design.bank import is_bank_file
     from lpv_design.commands.problem_options import recorded_sources
-    from lpv_design.problems.problem_file import (airspeed_function, analysis_points,
-                                                  check_points)
-    from lpv_design.synthesis.closed_loop_hq import hq_points
+    from lpv_design.problems.problem_file import analysis_points, check_points
     from lpv_design.synthesis.dkd_io import read_controller, say
 
     check_options(args)
@@ -107,18 +112,30 @@ def run(args):
         points = analysis_points(replace(prob, grid=None), model)
     else:
         points = analysis_points(prob, model, fraction=src.envelope_fraction)
-    say("analyze", f"frozen closed loops at {len(points)} points of {prob.name}")
-    pts = hq_points(model, src.weights.actuator, K, points, airspeed_function(prob),
-                    control=prob.control, measured=prob.measured, t_end=args.t_end, dt=args.dt)
+    plant = src.plant()
+    names = [b.name for b in plant.scheduling_blocks]
+    blk = {b.name: b for b in plant.scheduling_blocks}
+    say("analyze", f"frozen closed loops{'' if args.no_mu else ' and μ'} at {len(points)} "
+        f"points of {prob.name}")
+    omegas = None if args.no_mu else default_omegas(args.omega_points)
+    n_check = CHECK_GRID if args.check_grid is None else args.check_grid
+    off_grid = check_points(points, n_check) if n_check else []
+    # one task per point: the analysis points (HQ and μ), then the check points (HQ only)
+    jobs = [(model, src.weights.actuator, K, prob, pt, plant, omegas,
+             [float(blk[n].normalize(pt[n])) for n in names], args.t_end, args.dt)
+            for pt in points]
+    jobs += [(model, src.weights.actuator, K, prob, pt, None, None, None, args.t_end, args.dt)
+             for pt in off_grid]
+    done = run_tasks(_frozen_point, jobs, workers=args.workers, scheduler=args.scheduler,
+                     progress=True, label="analyze")
+    done, checked = done[:len(points)], done[len(points):]
+    pts = [p for p, _ in done]
     hq = [p.as_dict() for p in pts]
     stable = all(p.stable for p in pts)
     misses = _misses(pts, hq)
     check = None
-    n_check = CHECK_GRID if args.check_grid is None else args.check_grid
     if n_check:
-        cpts = hq_points(model, src.weights.actuator, K, check_points(points, n_check),
-                         airspeed_function(prob), control=prob.control, measured=prob.measured,
-                         t_end=args.t_end, dt=args.dt)
+        cpts = [p for p, _ in checked]
         chq = [p.as_dict() for p in cpts]
         check = {"points_per_axis": n_check, "hq": chq,
                  "level_counts": _level_counts(chq), "misses": _misses(cpts, chq),
@@ -127,17 +144,12 @@ def run(args):
             f"Level 1 on the {n_check}-per-axis check grid")
     mu_peak = None
     mu_where = None
-    plant = src.plant()
-    blk = {b.name: b for b in plant.scheduling_blocks}
     mu_eval = None
     if not args.no_mu:
-        names = [b.name for b in plant.scheduling_blocks]
-        grid = [[float(blk[n].normalize(pt[n])) for n in names] for pt in points]
-        say("analyze", "μ on the same frozen points")
-        omegas = default_omegas(args.omega_points)
-        g = mu_on_grid(plant, K, omegas, points=np.array(grid))
-        mu_peak = g.peak_upper
-        mu_where = condition({n: blk[n].physical(v) for n, v in zip(names, g.points[g.worst])},
+        peaks = np.array([m for _, m in done])
+        worst = int(np.argmax(peaks))
+        mu_peak = float(peaks[worst])
+        mu_where = condition({n: blk[n].physical(v) for n, v in zip(names, jobs[worst][7])},
                              blk)
         mu_eval = mu_evaluation(len(points), f"the {len(points)} analysis points of "
                                 f"{prob.name} (the hq grid)", omegas, src.weights.source)
@@ -160,6 +172,18 @@ def _box(box, blocks):
         return None
     keys = condition({n: 0.0 for n in box}, blocks)
     return {k: [float(v) for v in box[n]] for n, k in zip(box, keys)}
+
+
+def _frozen_point(job):
+    """One analysis point (a :func:`lpv_design.sweep.run_tasks` task): its
+    :class:`~lpv_design.synthesis.closed_loop_hq.HQPoint` and its μ upper-bound peak (None
+    without frequencies); the μ is :func:`mu_on_grid`'s at that single point."""
+    model, actuator, K, prob, pt, plant, omegas, theta, t_end, dt = job
+    hq = hq_points(model, actuator, K, [pt], airspeed_function(prob), control=prob.control,
+                   measured=prob.measured, t_end=t_end, dt=dt)[0]
+    if omegas is None:
+        return hq, None
+    return hq, float(mu_on_grid(plant, K, omegas, points=np.array([theta])).peaks_upper[0])
 
 
 def _level_counts(hq):
@@ -230,6 +254,9 @@ def _run_bank(args, t0):
         raise LPVError(f"--check-grid {args.check_grid}: the off-grid check is for one "
                        f"scheduled controller, not a bank file (its patches serve the grid "
                        f"points only)")
+    if args.workers is not None or args.scheduler is not None:
+        raise LPVError("--workers/--scheduler: a bank file's grid is rated serially (not "
+                       "distributed yet); leave them out")
     bank = read_bank(args.controller)
     src = recorded_sources(args, bank.meta, args.controller)
     grid = src.problem.grid or {}

@@ -30,8 +30,8 @@ NAME = "bank"
 
 
 def configure(parser):
-    from lpv_design.commands.problem_options import (add_goal_option, add_problem_option,
-                                                     add_source_options)
+    from lpv_design.commands.problem_options import (add_executor_options, add_goal_option,
+                                                     add_problem_option, add_source_options)
 
     add_problem_option(parser, help_extra="; default f16-paper (scheduled on mach and altitude)")
     add_source_options(parser)
@@ -64,19 +64,13 @@ def configure(parser):
                              "5000..25000 ft; 5 (default) = the analyze grid, 9, 13, ... refine "
                              "it (contain its points)")
     parser.add_argument("--out", required=True, metavar="DIR", help="output directory")
-    ex = parser.add_mutually_exclusive_group()
-    ex.add_argument("--workers", type=int, default=None, metavar="N",
-                    help="design the patches on N local worker processes (Dask LocalCluster; "
-                         "same controllers as serial; docs/sweeps.md)")
-    ex.add_argument("--scheduler", metavar="ADDRESS",
-                    help="design the patches on the Dask cluster at ADDRESS, e.g. "
-                         "tcp://10.0.0.5:8786 (docs/sweeps.md)")
+    add_executor_options(parser, "design the patches")
     add_goal_option(parser)
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
 def run(args):
-    from lpv_design.commands.problem_options import check_goal, design_sources
+    from lpv_design.commands.problem_options import at_least, check_goal, design_sources
     from lpv_design.synthesis.bank_design import design_bank, parse_patches
     from lpv_design.synthesis.dkd import default_omegas
     from lpv_design.synthesis.dkd_io import check_dkd_arguments, say
@@ -85,8 +79,8 @@ def run(args):
     check_dkd_arguments(args)
     if args.order < 1:
         raise LPVError(f"--order={args.order} must be >= 1")
-    if args.workers is not None and args.workers < 1:
-        raise LPVError(f"--workers={args.workers} must be >= 1")
+    if args.workers is not None:
+        at_least("--workers", args.workers, 1)
     from lpv_design.synthesis.bank_tuning import parse_gains
 
     gains = parse_gains(args.wp_gains)

@@ -14,7 +14,7 @@ from lpv_design.errors import LPVError
 __all__ = ["add_problem_option", "add_source_options", "add_envelope_options",
            "add_design_source_options", "add_goal_option", "add_override_option",
            "design_sources", "load_design", "recorded_sources", "report_sources", "check_goal",
-           "GoalNotMet", "positive", "at_least"]
+           "GoalNotMet", "positive", "at_least", "add_executor_options"]
 
 
 class GoalNotMet(LPVError):
@@ -78,6 +78,21 @@ def add_goal_option(parser):
     parser.add_argument("--require-mu-below", type=float, metavar="X", default=None,
                         help="exit with status 3 (result still printed and files written) when "
                              "the robust-performance μ peak is not below X (e.g. 1)")
+
+
+def add_executor_options(parser, what):
+    """``--workers N`` | ``--scheduler ADDRESS`` (exclusive; :func:`lpv_design.sweep.run_tasks`).
+
+    ``what`` says what runs as independent tasks, e.g. "design the patches". The command
+    checks ``--workers`` with :func:`at_least`.
+    """
+    ex = parser.add_mutually_exclusive_group()
+    ex.add_argument("--workers", type=int, default=None, metavar="N",
+                    help=f"{what} on N local worker processes (Dask LocalCluster; same results "
+                         f"as serial; docs/sweeps.md)")
+    ex.add_argument("--scheduler", metavar="ADDRESS",
+                    help=f"{what} on the Dask cluster at ADDRESS, e.g. tcp://10.0.0.5:8786 "
+                         f"(docs/sweeps.md)")
 
 
 def _explicit(args):
