@@ -183,7 +183,7 @@ def _forms_siso(G, U, Y, wd, ww):
     Lw = np.zeros((nf, 1, 2), complex)
     Lw[:, 0, 0] = -G * wd / ww
     Lw[:, 0, 1] = (Y - G * U) / ww
-    return F._Forms(Lxi, Leta, Lw, (F.BlockSpec("d", "complex_full", 1, 1),))
+    return F.Forms(Lxi, Leta, Lw, (F.BlockSpec("d", "complex_full", 1, 1),))
 
 
 cplx = st.tuples(st.floats(-10, 10), st.floats(-10, 10)).map(lambda p: complex(*p))
@@ -207,7 +207,7 @@ def test_property_closed_form_and_monotone(G, U, Y, wd, ww):
 
 def _forms_real(G, U, Y, wd, ww):
     f = _forms_siso(G, U, Y, wd, ww)
-    return F._Forms(f.Lxi, f.Leta, f.Lw, (F.BlockSpec("d", "real_scalar", 1, 1),))
+    return F.Forms(f.Lxi, f.Leta, f.Lw, (F.BlockSpec("d", "real_scalar", 1, 1),))
 
 
 def test_full_block_exact_where_the_multiplier_optimum_is_extreme():
@@ -237,7 +237,7 @@ def test_full_block_exact_where_the_multiplier_optimum_is_extreme():
                 assert np.all(res.gamma_upper <= closed * (1 + max(rtol, 1e-5)))
                 if scale == 1e-4 and ww == 1e-8:
                     # the old search on the same forms: best level over its bracket
-                    Xi, H, W = (F._gram(L) for L in (forms.Lxi, forms.Leta, forms.Lw))
+                    Xi, H, W = (F.gram(L) for L in (forms.Lxi, forms.Leta, forms.Lw))
                     E = np.zeros_like(Xi)
                     E[:, -1, -1] = 1.0
                     best = np.full(nf, -np.inf)

@@ -55,7 +55,8 @@ import scipy.linalg
 from lpv_design.discretize import zoh
 from lpv_design.errors import DataError
 from lpv_design.sdp import SOLVED, solve_clarabel
-from lpv_design.validation.frequency import ValidationSolverError, pencil_level
+from lpv_design.validation.certificate import ValidationSolverError
+from lpv_design.validation.exact_levels import pencil_level
 
 
 @dataclass(frozen=True)
