@@ -17,6 +17,7 @@ import time
 import numpy as np
 
 from lpv_design.errors import LPVError
+from lpv_design.progress import progress_bar
 
 NAME = "reduce"
 
@@ -46,11 +47,11 @@ def configure(parser):
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def _closed_loop_stats(plant, K, omegas, n_grid):
+def _closed_loop_stats(plant, K, omegas, n_grid, bar):
     from lpv_design.synthesis.dkd import closed_loop_open, mu_on_grid
     from lpv_design.synthesis.riccati import hinf_norm
 
-    g = mu_on_grid(plant, K, omegas, n_grid=n_grid)
+    g = mu_on_grid(plant, K, omegas, n_grid=n_grid, bar=bar)
     cl = closed_loop_open(plant, K)
     gmax = 0.0
     for th in g.points:
@@ -86,8 +87,12 @@ def run(args):
     w = default_omegas(args.omega_points)
     say("reduce", f"{K.nstates} -> {rep.order_after} states ({rep.n_unstable} unstable/marginal "
         f"kept), bound 2*sum(tail hsv) = {rep.error_bound:.4g}; closed-loop μ before/after")
-    before, gb = _closed_loop_stats(plant, K, w, args.grid)
-    after, ga = _closed_loop_stats(plant, rep.controller, w, args.grid)
+    bar = progress_bar(2 * args.grid ** len(plant.scheduling_blocks), "reduce: μ points")
+    try:
+        before, gb = _closed_loop_stats(plant, K, w, args.grid, bar)
+        after, ga = _closed_loop_stats(plant, rep.controller, w, args.grid, bar)
+    finally:
+        bar.close()
     meta = dict(cf.meta or {})
     meta.update({"created_by": "lpv-design " + " ".join(sys.argv[1:]),
                  "reduced_from": {"file": args.controller, "order": K.nstates,

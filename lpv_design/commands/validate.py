@@ -23,6 +23,7 @@ import sys
 import numpy as np
 
 from lpv_design.errors import LPVError
+from lpv_design.progress import progress_bar
 
 NAME = "validate"
 
@@ -156,7 +157,12 @@ def run(args):
     structure = args.structure
     if structure == "auto" and hyp.structure is not None:
         structure = hyp.structure            # a weights file states the structure it bounds
-    res = F.validate(fm, fd, wdelta=wdelta, wnoise=wnoise, structure=structure, tol=args.tol)
+    bar = progress_bar(fd.omega.size, "validate: frequencies")
+    try:
+        res = F.validate(fm, fd, wdelta=wdelta, wnoise=wnoise, structure=structure, tol=args.tol,
+                         bar=bar)
+    finally:
+        bar.close()
     out = res.summary()
     out["frequencies_rad_s"] = out.pop("frequencies")
     out["inconclusive_frequencies_rad_s"] = out.pop("inconclusive_frequencies")

@@ -17,6 +17,7 @@ from __future__ import annotations
 import sys
 
 from lpv_design.errors import LPVError
+from lpv_design.progress import progress_bar
 
 NAME = "weights"
 
@@ -49,6 +50,7 @@ def run(args):
     if args.order < 0 or args.order > 6:
         raise LPVError(f"--order={args.order} must be between 0 and 6")
     fds, notes, mf, fm = [], [], None, None
+    bar = progress_bar(len(args.bag) + 1, "weights: runs, then the fit")
     for bag in args.bag:
         with warnings.catch_warnings(record=True) as caught:
             warnings.simplefilter("always", DataWarning)
@@ -58,6 +60,7 @@ def run(args):
         fm = frozen_for_run(mf.lft, rn, args.output)   # each run at its own mean schedule
         fds.append((fm, rn))
         notes.extend(f"{bag}: {n}" for n in rn.notes)
+        bar.update(1)
     machs = [rn.schedule for _, rn in fds]
     # weights are designed at one frozen model: all runs must share the condition
     from lpv_design.commands.validate import tolerances
@@ -74,6 +77,8 @@ def run(args):
     mw = Wt.minimal_weights(fm, [rn.fd for _, rn in fds], coverage_alpha=args.alpha,
                             noise_gain=args.noise_gain)
     w, stats = Wt.fit_overbound(mw.omega, mw.w_delta, order=args.order)
+    bar.update(1)
+    bar.close()
     blocks = [b.name for b in fm.structure]
     Wt.write_weights(args.out, w, mw, blocks, name=f"{mf.name}_weights",
                      outputs=[fm.outputs[0]] if fm.outputs else ["y"],

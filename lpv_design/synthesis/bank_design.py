@@ -372,7 +372,8 @@ def design_bank(model, weights, out_dir, n_mach=2, n_alt=2, overlap=0.1, iterati
 
     The patches are independent: they run one after the other, or on ``workers`` local
     processes, or on the Dask cluster at ``scheduler`` (:func:`lpv_design.sweep.run_tasks`);
-    the controllers are the same either way.
+    the controllers are the same either way. With ``progress`` (a callable receiving status
+    lines) a tqdm bar on stderr also counts the finished patches.
 
     Writes ``out_dir/<patch>.yaml`` (reduced controller, trim schedule from
     ``trim`` via :func:`lpv_design.synthesis.dkd_io.controller_trim`),
@@ -408,7 +409,7 @@ def design_bank(model, weights, out_dir, n_mach=2, n_alt=2, overlap=0.1, iterati
         if serial:
             tasks[k]["progress"] = (lambda m, name=name: say(f"{name}: {m}"))
     results = run_tasks(design_bank_patch, tasks, workers=workers, scheduler=scheduler,
-                        progress=not serial, label="bank patches")
+                        progress=progress is not None, label="bank patches")
     designs, entries = [], []
     for d in results:
         name = d.name

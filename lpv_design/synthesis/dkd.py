@@ -218,7 +218,7 @@ def closed_loop_open(plant: GeneralizedPlant, controller: LFTSystem):
 
 
 def mu_on_grid(plant: GeneralizedPlant, controller: LFTSystem, omegas=None, n_grid=3,
-               points=None, lower=True) -> GridMu:
+               points=None, lower=True, bar=None) -> GridMu:
     """Robust-performance μ of ``Fl(P, K)`` at frozen scheduling points.
 
     Structure: the plant's uncertainty blocks (in block order) plus a full
@@ -239,6 +239,8 @@ def mu_on_grid(plant: GeneralizedPlant, controller: LFTSystem, omegas=None, n_gr
         Normalised θ points (column order = scheduling-block order of the closed loop).
     lower : bool
         Also compute lower bounds.
+    bar : tqdm, optional
+        A progress bar (:func:`lpv_design.progress.progress_bar`) advanced by one per point.
 
     Returns
     -------
@@ -266,6 +268,8 @@ def mu_on_grid(plant: GeneralizedPlant, controller: LFTSystem, omegas=None, n_gr
             pu.append(np.inf)
             pl.append(np.inf)
             stab.append(False)
+            if bar is not None:
+                bar.update(1)
             continue
         F = frequency_response((f.A, f.B, f.C, f.D), w)
         r = mu_sweep(F, w, blocks, lower=lower)
@@ -277,6 +281,8 @@ def mu_on_grid(plant: GeneralizedPlant, controller: LFTSystem, omegas=None, n_gr
         pu.append(max(r.peak_upper, pinf.upper))
         pl.append(max(r.peak_lower, pinf.lower))
         stab.append(True)
+        if bar is not None:
+            bar.update(1)
     pu, pl, stab = np.array(pu), np.array(pl), np.array(stab)
     centre = None
     for i, th in enumerate(pts):
