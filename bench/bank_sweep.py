@@ -49,21 +49,29 @@ def max_difference(a, b):
     return worst
 
 
+def rows(patches="2x2", iterations=1, workers=2):
+    """The two table rows (``bench/run_all.py``): wall times and the controller difference."""
+    nm, nh = (int(v) for v in patches.split("x"))
+    with tempfile.TemporaryDirectory() as d:
+        t_serial, serial = design(Path(d) / "serial", nm, nh, iterations, None)
+        t_par, par = design(Path(d) / "workers", nm, nh, iterations, workers)
+    return [{"what": f"bank {patches} ({iterations} D-K-D iteration(s)) on {workers} workers vs "
+                     f"serial [s]", "ours": t_par, "baseline": t_serial, "ratio": t_par / t_serial},
+            {"what": "max |controller difference|", "ours": max_difference(serial, par),
+             "baseline": 0.0, "ratio": "-"}]
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--patches", default="2x2")
     ap.add_argument("--iterations", type=int, default=1)
     ap.add_argument("--workers", type=int, default=2)
     args = ap.parse_args(argv)
-    nm, nh = (int(v) for v in args.patches.split("x"))
-    with tempfile.TemporaryDirectory() as d:
-        t_serial, serial = design(Path(d) / "serial", nm, nh, args.iterations, None)
-        t_par, par = design(Path(d) / "workers", nm, nh, args.iterations, args.workers)
-    print(f"bank {args.patches}, {args.iterations} D-K-D iteration(s) per patch")
     print("what | ours | baseline | ratio")
-    print(f"design on {args.workers} workers vs serial [s] | {t_par:.1f} | {t_serial:.1f} | "
-          f"{t_par / t_serial:.3f}")
-    print(f"max |controller difference| | {max_difference(serial, par):.3g} | 0 | -")
+    for r in rows(args.patches, args.iterations, args.workers):
+        cells = [f"{v:.3g}" if isinstance(v, float) else str(v)
+                 for v in (r["ours"], r["baseline"], r["ratio"])]
+        print(" | ".join([r["what"], *cells]))
 
 
 if __name__ == "__main__":
