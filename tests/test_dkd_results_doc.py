@@ -1,14 +1,17 @@
 """docs/dkd_results.md is what bench/dkd_results.py gives (its cases, and a fresh run)."""
 
+import importlib.util
 import re
-import sys
 from pathlib import Path
 
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT / "bench"))
-import dkd_results  # noqa: E402
+# loaded from its file: bench/ on sys.path would shadow Dask's `distributed` with
+# bench/distributed.py for every test module collected after this one (test_sweep)
+_spec = importlib.util.spec_from_file_location("dkd_results", ROOT / "bench" / "dkd_results.py")
+dkd_results = importlib.util.module_from_spec(_spec)
+_spec.loader.exec_module(dkd_results)
 
 
 def _rows():
