@@ -122,6 +122,7 @@ def test_cli_analyze_bank(pi_bank, capsys):
         capsys.readouterr().err
 
 
+@pytest.mark.slow   # 26 s; the bank file, runtime and analyze paths stay in the default suite
 def test_cli_bank_tiny(tmp_path, capsys):
     """1x2 bank, 1 D-K-D iteration on a coarse grid: files, JSON, bank file loads."""
     from lpv_design.cli import main

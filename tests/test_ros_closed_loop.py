@@ -69,6 +69,7 @@ def test_lockstep_ros_equals_offline_sample_for_sample(tmp_path, model, mach, al
     assert np.ptp(rec.q) > 0.05          # the doublet really moved the aircraft
 
 
+@pytest.mark.slow   # 32 s; theta swept over DDS in the default suite by test_envelope_flight
 def test_climbing_accelerating_manoeuvre_sweeps_theta(synth_controller, tmp_path):
     """f16_paper_lpv plant with prescribed Mach/altitude ramps; step metrics per segment.
 

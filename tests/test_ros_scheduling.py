@@ -98,9 +98,11 @@ def test_renamed_controller_in_feet_commands_what_the_original_does(pi_pair):
     d = sched[-1]
     assert d["h_units"] == "ft" and d["M_units"] == "1"
     assert d["h_topic"] == "/flight/altitude" and d["M_topic"] == "/flight/mach"
-    # the altitude flown (m) seen by the controller in feet
+    # the altitude flown (m) seen by the controller in feet; the last diagnostics may carry
+    # the plant's sample after the recording stopped (one ramp step, measured in a CI run)
     alt = arr["altitude"]
-    assert alt.min() / FT - 1e-6 <= float(d["h"]) <= alt.max() / FT + 1e-6
+    step = float(np.abs(np.diff(alt)).max())
+    assert (alt.min() - step) / FT - 1e-6 <= float(d["h"]) <= (alt.max() + step) / FT + 1e-6
     assert "h_rate_per_s" in d and "M_rate_per_s" in d and "altitude_rate_per_s" not in d
 
 

@@ -8,7 +8,12 @@ from lpv_design.problems import validation_cases as cases
 IDS = [c["id"] for c in cases.CASES]
 
 
-@pytest.mark.parametrize("case", cases.CASES, ids=IDS)
+#: the longest case (25 s in CI) runs in the slow suite; the others keep both verdicts
+SLOW_CASES = {"4"}
+
+
+@pytest.mark.parametrize("case", [pytest.param(c, marks=pytest.mark.slow) if c["id"] in SLOW_CASES
+                                  else c for c in cases.CASES], ids=IDS)
 def test_case_verdict(case):
     res, _ = cases.run_case(case)
     assert res.invalidated == case["expect"], (case["id"], case["why"], res.gamma_max)
