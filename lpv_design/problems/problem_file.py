@@ -434,7 +434,11 @@ def analysis_points(problem, model, fraction=1.0):
         else:
             vals = [float(v) for v in b.physical(np.linspace(-1.0, 1.0, problem.grid_points))]
         axes.append([float(v) for v in vals])
-    names = [p.name for p in problem.scheduling]
+    return _grid_points([p.name for p in problem.scheduling], axes)
+
+
+def _grid_points(names, axes):
+    """Every combination of the ``axes`` values as ``{name: value}``, first parameter fastest."""
     mesh = np.meshgrid(*axes, indexing="ij")
     flat = [m.ravel(order="F") for m in mesh]     # first parameter fastest (Mach rows)
     return [{n: float(v[k]) for n, v in zip(names, flat)} for k in range(flat[0].size)]
@@ -464,9 +468,7 @@ def check_points(points, n):
     axes = [[float(f"{v:.12g}") for v in np.linspace(min(p[k] for p in points),
                                                      max(p[k] for p in points), int(n))]
             for k in names]
-    mesh = np.meshgrid(*axes, indexing="ij")
-    flat = [m.ravel(order="F") for m in mesh]     # first parameter fastest, as analysis_points
-    return [{k: float(v[i]) for k, v in zip(names, flat)} for i in range(flat[0].size)]
+    return _grid_points(names, axes)
 
 
 def airspeed_function(problem):
