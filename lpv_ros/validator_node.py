@@ -13,8 +13,9 @@ sliding window of ``window_s`` (samples paired by arrival order, sample
 ``evaluate_every_s`` (node clock; sim time with ``use_sim_time``) hands a
 snapshot to the frequency-domain test **on a worker thread** (the executor
 stays responsive; one evaluation at a time, a tick while one runs is
-counted as skipped). A timer on the executor thread publishes each finished
-verdict:
+counted as skipped; the worker is a daemon thread, so Ctrl-C ends the node at
+once, abandoning an evaluation in flight). A timer on the executor thread
+publishes each finished verdict:
 
 * ``/diagnostics`` (diagnostic_msgs/DiagnosticArray, 1 Hz and on every
   verdict): ``OK`` (gamma_max <= warn_level), ``WARN`` (near 1), ``ERROR``
@@ -31,7 +32,7 @@ from __future__ import annotations
 
 import math
 import threading
-from concurrent.futures import ThreadPoolExecutor
+from concurrent.futures import Future
 from pathlib import Path
 
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
@@ -125,7 +126,6 @@ class ValidatorNode(Node):
         self.last = None                  # latest Verdict
         self._pending = None
         self._lock = threading.Lock()
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="validator")
         group = MutuallyExclusiveCallbackGroup()
         for role in ("mach", "altitude", "pitch_rate", "elevator_cmd"):
             self.create_subscription(Float64, P[f"{role}_topic"],
@@ -177,7 +177,7 @@ class ValidatorNode(Node):
                 return
             snap = self.window.snapshot(self.p["dt"])
             validator = self._validator()
-            self._pending = self._pool.submit(validator.evaluate, snap, self.excitation)
+            self._pending = in_daemon_thread(validator.evaluate, snap, self.excitation)
 
     def _on_poll(self):
         with self._lock:
@@ -250,9 +250,26 @@ class ValidatorNode(Node):
         arr.status = [st]
         self._diag_pub.publish(arr)
 
-    def destroy_node(self):
-        self._pool.shutdown(wait=True, cancel_futures=True)
-        return super().destroy_node()
+
+
+def in_daemon_thread(fn, *args):
+    """Run ``fn(*args)`` on a new daemon thread; its :class:`~concurrent.futures.Future`.
+
+    Unlike a ``ThreadPoolExecutor`` worker (joined at interpreter exit), a daemon
+    thread does not hold up the process's exit: a node stopped during a long
+    evaluation exits at once (an evaluation under load can outlast ``ros2 run``'s
+    patience with Ctrl-C).
+    """
+    fut = Future()
+
+    def run():
+        try:
+            fut.set_result(fn(*args))
+        except BaseException as exc:  # noqa: BLE001 - handed to the caller via the future
+            fut.set_exception(exc)
+
+    threading.Thread(target=run, name="validator-evaluation", daemon=True).start()
+    return fut
 
 
 def main(args=None):

@@ -153,3 +153,16 @@ def test_validator_node_ok_for_true_model_error_for_wrong(setup):
     assert levels["val_true"][2] == "5 s, 25 lines", levels
     assert node_true.counters["evaluations"] >= 1
     assert any(p.name.endswith("_ERROR") for p in rec_dir.iterdir())   # window recorded
+
+
+def test_evaluation_in_flight_does_not_hold_up_exit():
+    """A process whose validator evaluation is still running exits at once (a pool
+    worker would be joined at exit: Ctrl-C under load then met SIGKILL)."""
+    import subprocess
+    import sys
+
+    code = ("import time\nfrom lpv_ros.validator_node import in_daemon_thread\n"
+            "fut = in_daemon_thread(time.sleep, 60)\n"
+            "ok = in_daemon_thread(sum, [1, 2]).result(timeout=10)\n"
+            "assert ok == 3 and not fut.done()\n")
+    subprocess.run([sys.executable, "-c", code], check=True, timeout=50)  # the sleep is 60 s
