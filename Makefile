@@ -21,8 +21,15 @@ $(LAYOUT): $(STAMP) lpv_ros/ros_layout.py $(wildcard ros/*/package.xml ros/resou
 demo: $(LAYOUT)
 	$(VENV)/bin/lpv-design demo
 
+# Two passes: everything but the wall-clock ROS tests on 2 pytest-xdist workers (one test file
+# per worker at a time), then the `realtime` tests serially, without parallel load. Both run;
+# the target fails if either does. LPV_TEST_SHARED_DIR lets both passes share the session's
+# designed controller (tests/conftest.py: once_per_run).
 test: $(LAYOUT)
-	OPENBLAS_NUM_THREADS=1 $(PY) -m pytest -q
+	shared=$$(mktemp -d) && export LPV_TEST_SHARED_DIR=$$shared OPENBLAS_NUM_THREADS=1; \
+	$(PY) -m pytest -q -n 2 --dist loadfile -m "not slow and not realtime"; a=$$?; \
+	$(PY) -m pytest -q -m "realtime and not slow"; b=$$?; \
+	rm -rf $$shared; test $$a -eq 0 && test $$b -eq 0
 
 test-all: $(LAYOUT)
 	$(PY) -m pytest -q -m ""
