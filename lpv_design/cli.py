@@ -37,6 +37,10 @@ def _fmt(value):
     if isinstance(value, float):
         text = f"{value:.4g}"
         return f"{value:.0f}" if "e+" in text and abs(value) < 1e9 else text
+    if isinstance(value, dict) and {"criterion", "bound", "value", "limit"} <= value.keys():
+        # a missed criterion (docs/cli.md "JSON results": misses[].failed[])
+        op = ">" if value["bound"] == "max" else "<"
+        return f"{value['criterion']} {_fmt(value['value'])} {op} {_fmt(value['limit'])}"
     if isinstance(value, dict):
         return "{" + ", ".join(f"{k}: {_fmt(v)}" for k, v in value.items()) + "}"
     if isinstance(value, list):

@@ -160,10 +160,13 @@ class Assessment:
         return {c.margin_key: float(c.margin) for c in self.checks if c.level == 1}
 
     def as_dict(self) -> dict:
-        """JSON-serialisable summary."""
+        """JSON summary in the result vocabulary (docs/cli.md "JSON results"): ``level``,
+        ``t1_s``, ``dq2_dq1``, ``delta_t_s``, ``vt_m_s`` and ``failed`` (the missed Level 1
+        criteria, :meth:`level1_misses`)."""
         m = self.metrics
-        return {"level": self.level, "vt_fps": self.vt_fps, "t1": m.t1, "dq2_dq1": m.dq2_dq1, "dt": m.dt,
-                "failures": self.failures}
+        return {"level": int(self.level), "t1_s": float(m.t1), "dq2_dq1": float(m.dq2_dq1),
+                "delta_t_s": float(m.dt), "vt_m_s": float(self.vt_fps * FT),
+                "failed": self.level1_misses()}
 
 
 def true_airspeed_m_s(mach: float, altitude_m: float) -> float:

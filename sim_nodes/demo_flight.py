@@ -417,7 +417,7 @@ def record_validation_flight(controller_file, out_dir, validation_model, *, mode
     excitation = make_profile("multisine", amplitude, 0.0, 1e6, frequencies_hz).excitation()
     write_flight_bag(bag, t, arr["mach"], arr["altitude"], arr["q"], arr["elevator"],
                      excitation=excitation, storage=storage)
-    return {"bag": str(bag), "samples": int(n), "validator": live,
+    return {"files": {"bag": str(bag)}, "samples": int(n), "validator": live,
             "wall_time_s": round(time.perf_counter() - t_wall, 3),
             "excitation": {"amplitude_rad_s": amplitude, "period_s": period_s,
                            "frequencies_hz": list(frequencies_hz)}}

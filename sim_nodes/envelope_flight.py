@@ -119,9 +119,10 @@ def rate_steps(t, q, q_cmd, mach, altitude_m, edges, window_s, t_engage=0.0):
     Returns
     -------
     list of dict
-        Per edge: time, Mach, altitude, the command change measured on ``q_cmd``,
-        ``level`` (None when the record cannot be rated: ``error`` says why), ``t1``,
-        ``dq2_dq1``, ``dt``, ``failures`` and ``steady_state_error``
+        Per edge: ``t_s``, ``mach``, ``altitude_m``, the command change measured on
+        ``q_cmd``, ``level`` (None when the record cannot be rated: ``error`` says why), the
+        keys of :meth:`lpv_design.handling.Assessment.as_dict` (``t1_s``, ``dq2_dq1``,
+        ``delta_t_s``, ``vt_m_s``, ``failed``) and ``steady_error``
         ``(q_cmd - q_ss) / Δq_cmd`` at the end of the record (module docstring).
     """
     out = []
@@ -133,17 +134,15 @@ def rate_steps(t, q, q_cmd, mach, altitude_m, edges, window_s, t_engage=0.0):
         sel = (t >= te - 0.3) & (t < te + window_s - 1e-9)
         dq_cmd = float(q_cmd[k] - q_cmd[k - 1])
         k_end = int(np.nonzero(sel)[0][-1])
-        row = {"t": float(t[k]), "mach": float(mach[k]), "altitude_m": float(altitude_m[k]),
+        row = {"t_s": float(t[k]), "mach": float(mach[k]), "altitude_m": float(altitude_m[k]),
                "command_change_rad_s": dq_cmd, "nominal_change_rad_s": float(nominal)}
         try:
             hq = handling_qualities(t[sel], q[sel], mach[k], altitude_m[k], t_step=float(t[k]))
         except DataError as exc:
             row.update(level=None, error=str(exc))
         else:
-            m = hq.metrics
-            row.update(level=int(hq.level), t1=m.t1, dq2_dq1=m.dq2_dq1, dt=m.dt,
-                       failures=hq.failures, vt_fps=hq.vt_fps,
-                       steady_state_error=(float(q_cmd[k_end]) - m.q_ss) / dq_cmd)
+            row.update(hq.as_dict(),
+                       steady_error=(float(q_cmd[k_end]) - hq.metrics.q_ss) / dq_cmd)
         out.append(row)
     return out
 
@@ -225,7 +224,7 @@ def run_envelope_flight(controller_file, out_dir, *, plan="full", duration_s=Non
         "controller": str(controller_file), "controller_run": str(run_file),
         "trim_schedule": trim_source, "plan": plan, "duration_s": duration,
         "samples": int(n), "rate_hz": float(rate_hz), "wall_time_s": round(wall, 3),
-        "bag": str(bag), "start": {"mach": float(arr["mach"][0]),
+        "files": {"bag": str(bag), "figures": []}, "start": {"mach": float(arr["mach"][0]),
                                     "altitude_m": float(arr["altitude"][0])},
         "end": {"mach": float(arr["mach"][-1]), "altitude_m": float(arr["altitude"][-1])},
         "profile": {k: ap_params[k] for k in ("mach0", "altitude0_m", "mach1", "altitude1_m",
@@ -245,12 +244,11 @@ def run_envelope_flight(controller_file, out_dir, *, plan="full", duration_s=Non
         "levels": [s["level"] for s in steps],
         "level1_steps": sum(1 for s in rated if s["level"] == 1),
         "rated_steps": len(rated),
-        "max_abs_steady_state_error": max((abs(s["steady_state_error"]) for s in rated),
-                                          default=None),
+        "max_abs_steady_error": max((abs(s["steady_error"]) for s in rated), default=None),
     }
     if plot:
-        result["figure"] = str(plot_envelope_flight(t, arr, throttle, ref, steps,
-                                                    out / "envelope_flight.png", result))
+        result["files"]["figures"].append(str(plot_envelope_flight(
+            t, arr, throttle, ref, steps, out / "envelope_flight.png", result)))
     (out / "envelope_flight.json").write_text(json.dumps(result, indent=2))
     return result
 
@@ -322,7 +320,7 @@ def plot_envelope_flight(t, arr, throttle, ref, steps, path, info):
     colours = {1: "tab:green", 2: "tab:orange", 3: "tab:red"}
     for s in steps:
         lv = s["level"]
-        ax[5].plot(s["t"], 4 if lv is None else lv, "o", color=colours.get(lv, "k"))
+        ax[5].plot(s["t_s"], 4 if lv is None else lv, "o", color=colours.get(lv, "k"))
     ax[5].set_ylim(0.5, 4.5)
     ax[5].set_yticks([1, 2, 3, 4], ["Level 1", "Level 2", "Level 3", "not rated"])
     ax[5].invert_yaxis()

@@ -54,7 +54,7 @@ def _fly_and_compare(tmp_path, duration_s=None, overrides=None):
     res = run_envelope_flight(ctrl, tmp_path / "out", plan="short", duration_s=duration_s,
                               autopilot=overrides)
     print(json.dumps({k: res[k] for k in ("duration_s", "wall_time_s", "rates", "levels",
-                                          "max_abs_steady_state_error", "tracking",
+                                          "max_abs_steady_error", "tracking",
                                           "scheduler_rate_estimate")}, indent=1))
     n = res["samples"]
     out = tmp_path / "out"
@@ -115,17 +115,17 @@ def test_short_envelope_flight_is_recorded_rated_and_equals_the_offline_loop(tmp
     assert 0.002 < mdot < 0.01 and 20.0 < hdot < 60.0
 
     # every doublet edge rated, independently of rate_steps: from the offline record
-    assert [round(s["t"], 2) for s in res["steps"]] == [8.0, 11.0, 17.0, 20.0]
+    assert [round(s["t_s"], 2) for s in res["steps"]] == [8.0, 11.0, 17.0, 20.0]
     for s in res["steps"]:
-        sel = (rec.t >= s["t"] - 0.3) & (rec.t < s["t"] + 3.0 - 1e-9)
-        k = int(round(s["t"] * 100))
+        sel = (rec.t >= s["t_s"] - 0.3) & (rec.t < s["t_s"] + 3.0 - 1e-9)
+        k = int(round(s["t_s"] * 100))
         hq = handling_qualities(rec.t[sel], rec.q[sel], rec.mach[k], rec.altitude_m[k],
-                                t_step=s["t"])
-        assert s["level"] == hq.level and s["t1"] == pytest.approx(hq.metrics.t1, abs=1e-9)
+                                t_step=s["t_s"])
+        assert s["level"] == hq.level and s["t1_s"] == pytest.approx(hq.metrics.t1, abs=1e-9)
         assert abs(s["command_change_rad_s"]) == pytest.approx(
             abs(s["nominal_change_rad_s"]), rel=1e-9)
     assert res["levels"] == [1, 1, 1, 1]                 # the fast PI loop: measured Level 1
-    assert res["max_abs_steady_state_error"] < 0.02
+    assert res["max_abs_steady_error"] < 0.02
     # doublets with the flight-path loop faded out cost ~90 m (autopilot docstring)
     assert res["tracking"]["max_abs_altitude_error_m"] < 120.0
     assert res["tracking"]["max_abs_mach_error"] < 0.01

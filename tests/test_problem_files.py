@@ -2,6 +2,7 @@
 option checks of the design commands."""
 
 import json
+import re
 from dataclasses import replace
 from pathlib import Path
 
@@ -286,6 +287,9 @@ def test_human_output_is_a_table(tmp_path, capsys):
     assert out[head].split()[:4] == ["mach", "altitude_m", "stable", "q_ss"]
     row = out[head + 1].split()
     assert row[:2] == ["0.4", "1524"] and len(row[3]) <= 6      # 4 significant digits
+    # a missed point says which criterion, its value and the limit (not a dict dump)
+    miss = out.index("misses:") + 2
+    assert re.search(r"  \[dq2_dq1 0\.\d{1,4} > 0\.3\]  ", out[miss]), out[miss]
 
 
 def test_hl20_problem_one_parameter_and_altitude_table():

@@ -105,7 +105,7 @@ def test_climbing_accelerating_manoeuvre_sweeps_theta(synth_controller, tmp_path
     (tmp_path / "sweep.json").write_text(json.dumps(report, indent=1))
     for r in report:
         print(f"t={r['t']:5.1f} M={r['mach']:.3f} h={r['altitude_m']:7.1f} m: level "
-              f"{r['level']} t1={r['t1']:.3f} dq2/dq1={r['dq2_dq1']:.3f} dt={r['dt']:.3f}")
+              f"{r['level']} t1={r['t1_s']:.3f} dq2/dq1={r['dq2_dq1']:.3f} dt={r['delta_t_s']:.3f}")
     levels = [r["level"] for r in report]
     assert len(report) >= 6
     # Measured with the half-envelope D-K-D design: Level 1 up to M 0.6, then dt grows too long

@@ -299,8 +299,8 @@ def _report_f16(out, s):
             figures=_fig(out, "closed_loop.png",
                          "q, q_cmd, elevator, Mach, altitude (scheduling) with Level 1 limits")),
         Section("Model validation of the recorded flight", [
-            f"Multisine flight recorded to {f['validation_flight']['bag']}; the live validator "
-            f"node's last verdict is in the first table. Offline: invalidated = "
+            f"Multisine flight recorded to {f['validation_flight']['files']['bag']}; the live "
+            f"validator node's last verdict is in the first table. Offline: invalidated = "
             f"{v['invalidated']}, gamma_max = {v['gamma_max']:.4g} ({v.get('method')})."],
             [key_value_table(f["validation_flight"].get("validator"),
                              caption="live validator (last /diagnostics verdict)")],
