@@ -23,7 +23,7 @@ from pathlib import Path
 sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 
 
-def _cli(argv):
+def cli(argv):
     """``lpv-design ARGV --json`` in this process: (result dict, wall time [s])."""
     from lpv_design.cli import main
 
@@ -41,10 +41,10 @@ def measure(workers=2, omega_points=73):
     """Wall times of the serial and the ``workers`` analyze and whether their JSON agree."""
     with tempfile.TemporaryDirectory() as d:
         k = str(Path(d) / "k.yaml")
-        _cli(["synth", "--problem", "f16-paper", "--out", k])
+        cli(["synth", "--problem", "f16-paper", "--out", k])
         base = ["analyze", "--controller", k, "--omega-points", str(omega_points)]
-        serial, t_serial = _cli(base)
-        par, t_par = _cli([*base, "--workers", str(workers)])
+        serial, t_serial = cli(base)
+        par, t_par = cli([*base, "--workers", str(workers)])
     serial.pop("total_time_s")
     par.pop("total_time_s")
     return {"serial_s": t_serial, "workers_s": t_par, "identical": serial == par,
@@ -65,8 +65,13 @@ def main(argv=None):
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--omega-points", type=int, default=73)
     args = ap.parse_args(argv)
+    print_rows(rows(args.workers, args.omega_points))
+
+
+def print_rows(table):
+    """The rows as ``what | ours | baseline | ratio`` lines (times to 0.1 s)."""
     print("what | ours | baseline | ratio")
-    for r in rows(args.workers, args.omega_points):
+    for r in table:
         ours = f"{r['ours']:.1f}" if isinstance(r["ours"], float) else r["ours"]
         base = f"{r['baseline']:.1f}" if isinstance(r["baseline"], float) else r["baseline"]
         ratio = f"{r['ratio']:.3f}" if isinstance(r["ratio"], float) else r["ratio"]

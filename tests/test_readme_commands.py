@@ -171,6 +171,11 @@ def _analyze(res, cwd):
     assert (cwd / "figs" / "step_grid.png").exists()
 
 
+def _montecarlo(res, cwd):
+    assert not check_result("montecarlo", res, F16) and res["summary"]["n_runs"] == 200
+    assert sum(res["summary"]["level_counts"].values()) == 200
+
+
 def _weights(res, cwd):
     assert not check_result("weights", res, F16) and res["order"] == 1 and res["n_runs"] == 2
 
@@ -195,6 +200,8 @@ RUNS = {
     "--hq-tune --workers 2 --out bank --json": ("slow", _bank),
     "lpv-design reduce --controller k.yaml --order 8 --out k8.yaml --json": ("slow", _reduce),
     "lpv-design analyze --controller k8.yaml --figures figs --json": ("slow", _analyze),
+    "lpv-design montecarlo --controller k8.yaml --runs 200 --seed 1 --workers 2 --json":
+        ("slow", _montecarlo),
     "lpv-design validate --model build/demo/validation_model.yaml --bag build/demo/flight_bag "
     "--json": ("test_demo", None),
     "lpv-design weights --model plant.yaml --bag r1 --bag r2 --order 1 --out w.yaml --json":

@@ -106,3 +106,62 @@ def test_analyze_on_the_cluster_equals_serial(cluster, tmp_path, capsys):
     assert runs[0] == runs[1]
     assert len(runs[0]["hq"]) == 25 and runs[0]["mu_peak"] > 0
 
+
+
+def _montecarlo_die_once(arg):
+    """A ``lpv-design montecarlo`` run task whose worker dies the first time run 2 starts."""
+    from lpv_design.commands.montecarlo import one_run
+
+    marker, job = arg
+    if job[1] == 2 and not Path(marker).exists():
+        Path(marker).write_text(str(os.getpid()))
+        os._exit(1)
+    return one_run(job), os.getpid()
+
+
+def _montecarlo_args(tmp_path, runs):
+    from test_analyze import pi_controller
+
+    from lpv_design.io import write_lft
+
+    kf = tmp_path / "pi.yaml"
+    write_lft(kf, pi_controller(), kind="controller", name="pi")
+    return ["montecarlo", "--controller", str(kf), "--runs", str(runs), "--seed", "11",
+            "--t-end", "3", "--dt", "0.01", "--json"]
+
+
+@pytest.mark.slow
+def test_montecarlo_on_the_cluster_equals_serial(cluster, tmp_path, capsys):
+    """``lpv-design montecarlo --scheduler ADDRESS`` prints the serial run's JSON (bar the wall
+    time). Slow: the workers import the synthesis stack."""
+    import json
+
+    from lpv_design.cli import main
+
+    args = _montecarlo_args(tmp_path, 8)
+    runs = []
+    for extra in ([], ["--scheduler", cluster]):
+        assert main([*args, *extra]) == 0
+        res = json.loads(capsys.readouterr().out)
+        res.pop("total_time_s")
+        runs.append(res)
+    assert runs[0] == runs[1]
+    assert runs[0]["summary"]["n_runs"] == 8 and len(runs[0]["runs"]) == 8
+
+
+@pytest.mark.slow
+def test_montecarlo_run_of_a_killed_worker_runs_again_elsewhere(tmp_path):
+    """A worker dies while flying run 2 of a Monte Carlo sweep (``workers=2``): the run is
+    flown again in another process and every run equals the serial sweep's."""
+    from lpv_design.commands import montecarlo
+    from lpv_design.problems.design_sources import sources_from_record
+    from lpv_design.synthesis.dkd_io import read_controller
+
+    kf = _montecarlo_args(tmp_path, 5)[2]
+    cf = read_controller(kf)
+    jobs = montecarlo.sweep_jobs(sources_from_record(cf.meta, kf), cf.lft, 5, 11, 3.0, 0.01)
+    serial = [montecarlo.one_run(j) for j in jobs]
+    marker = tmp_path / "killed"
+    out = run_tasks(_montecarlo_die_once, [(str(marker), j) for j in jobs], workers=2)
+    assert [r for r, _ in out] == serial
+    assert out[2][1] != int(marker.read_text())                 # rerun in another process

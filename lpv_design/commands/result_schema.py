@@ -313,6 +313,41 @@ total_time_s  float  s  wall time
 files  dict  -  files written
 files.figures  list  -  step_grid.png (--figures)
 """ + _SOURCES,
+    "montecarlo": "\nseed  int  -  the sweep's seed (run i draws from default_rng([seed, i]))\n"
+                  "runs  list  -  every run, in run order\nruns[].run  int  -  run index i\n"
+                  + re.sub(r"(?m)^(?=\S)", "runs[].", _HQ) + """
+runs[].input_gain  float  -  g of the input uncertainty δ(s) = g (a - s)/(a + s), in [-1, 1]
+runs[].input_allpass_rad_s  float  rad/s  its all-pass corner a
+runs[].uncertainty  dict  -  drawn value of each uncertainty block of the model
+runs[].uncertainty.<name>?  float  -  normalised value within the block's bound
+summary  dict  -  over all runs
+summary.n_runs  int  -  runs
+summary.level_counts  dict  -  runs per level
+summary.level_counts.<name>  int  -  "1", "2", "3", "none"
+summary.level1_all  bool  -  every run Level 1
+summary.unstable_runs  int  -  runs with an unstable closed loop
+summary.unrated_runs  int  -  stable runs that could not be rated (see runs[].error)
+summary.t1_max_s  float|null  s  largest t1 of the rated runs
+summary.dq2_dq1_max  float|null  -  largest Δq2/Δq1
+summary.delta_t_min_s  float|null  s  smallest Δt
+summary.delta_t_max_s  float|null  s  largest Δt
+summary.steady_error_max  float|null  -  largest |1 - q_ss|
+summary.worst_runs  dict  -  the run of each worst value (null: no rated run)
+summary.worst_runs.<name>  int|null  -  t1_max_s, dq2_dq1_max, delta_t_min_s, delta_t_max_s, steady_error_max
+misses  list  -  the runs that are not Level 1
+misses[].run  int  -  run index
+""" + re.sub(r"(?m)^(?=\S)", "misses[].", MISS_FIELDS) + """
+sampling  dict  -  what the runs are drawn from
+sampling.envelope_box  dict  -  flight conditions: uniform over this box
+sampling.envelope_box.<condition>  list  -  [low, high]
+sampling.input_allpass_range_rad_s  list  rad/s  a: log-uniform over [low, high]
+sampling.uncertainty_bounds  dict  -  bound b of each model uncertainty block (uniform in [-b, b])
+sampling.uncertainty_bounds.<name>?  float  -  b
+envelope_fraction  float  -  fraction of the half ranges used
+controller_file  str  -  the controller flown
+controller_order  int  -  its states
+total_time_s  float  s  wall time
+""" + _SOURCES,
     "bank": """
 patches  list  -  one entry per patch
 patches[].name  str  -  patch name
