@@ -17,7 +17,7 @@ handling-quality ``t1`` and ``Delta t`` (:mod:`lpv_design.handling`):
 
 Controllers: ``--controller FILE`` (repeatable; default the ros_loop
 benchmark's ``build/f16_controller.yaml``, synthesised when missing, whose
-frozen poles reach 950-2850 rad/s). Aircraft model: ``--model FILE``
+frozen poles reach 2150 rad/s). Aircraft model: ``--model FILE``
 (default the paper polynomials), actuator from params/f16_weights_dkd.yaml.
 """
 

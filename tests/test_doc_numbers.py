@@ -3,12 +3,19 @@
 Each check finds a sentence of a doc by a regular expression whose groups are the quoted
 numbers and compares every quoted number with the value computed here: they must agree to
 the precision quoted (half a unit of the last digit written). A doc edited to another
-number, or code that changes the figure, fails the check. (README.md, docs/dkd.md and
-docs/rate_bounded_curve.md have their own checks.)
+number, or code that changes the figure, fails the check. Covered here: docs/handling.md,
+f16_model.md, method.md, lft.md, problems.md, hl20.md (trims, fits, closure),
+synthesis.md (the default and spec designs, slow; the rate-bounded table against the
+README's checked figures), mu.md (slow), rate_bounded_curve.md (slow, against its
+generator), bank.md (tuned table against README.md), nodes.md (parameter tables) and
+README.md's highlights. Elsewhere: README.md's command figures in
+tests/test_readme_commands.py, docs/dkd_results.md in tests/test_dkd_results_doc.py, the
+validation cases' γ in tests/test_validation_cases.py.
 """
 
 from __future__ import annotations
 
+import functools
 import re
 from decimal import Decimal
 from pathlib import Path
@@ -16,7 +23,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-DOCS = Path(__file__).resolve().parents[1] / "docs"
+ROOT = Path(__file__).resolve().parents[1]
+DOCS = ROOT / "docs"
 
 
 def quoted(doc, pattern):
@@ -29,6 +37,7 @@ def quoted(doc, pattern):
 
 def agrees(written, value):
     """``value`` rounds to ``written`` (half a unit of its last digit, e.g. 0.095 -> 5e-4)."""
+    written = written.replace("−", "-")            # the docs' minus sign
     exp = Decimal(written).as_tuple().exponent
     return abs(float(written) - value) <= 0.5 * 10.0 ** exp * (1 + 1e-9)
 
@@ -58,17 +67,19 @@ def test_handling_reference_model_figures():
           [a.metrics.t1, a.metrics.dq2_dq1, a.metrics.dt, vt, 9.0 / vt, 500.0 / vt])
 
 
-def test_handling_limit_table():
-    """docs/handling.md: the Level 1 / Level 2 limit table is lpv_design.handling.LIMITS."""
+@pytest.mark.parametrize("doc, dt_unit", [("handling.md", ""), ("method.md", " s")])
+def test_level_limit_tables(doc, dt_unit):
+    """docs/handling.md and docs/method.md §4: the Level 1 / Level 2 limit table is
+    lpv_design.handling.LIMITS."""
     from lpv_design.handling import LIMITS
 
     rows = {"t1 max": ("t1", r"([\d.]+) s \| ([\d.]+) s"),
             "Δq2/Δq1 max": ("dq2_dq1", r"([\d.]+) \| ([\d.]+)"),
-            "Δt max": ("dt_max", r"([\d.]+)/VT \| ([\d.]+)/VT"),
-            "Δt min": ("dt_min", r"([\d.]+)/VT \| ([\d.]+)/VT")}
+            "Δt max": ("dt_max", rf"([\d.]+)/VT{dt_unit} \| ([\d.]+)/VT{dt_unit}"),
+            "Δt min": ("dt_min", rf"([\d.]+)/VT{dt_unit} \| ([\d.]+)/VT{dt_unit}")}
     for label, (key, cells) in rows.items():
         _, l1, l2 = LIMITS[key]
-        check("handling.md", re.escape(f"| {label} | ") + cells + r" \|", [l1, l2])
+        check(doc, re.escape(f"| {label} | ") + cells + r" \|", [l1, l2])
 
 
 @pytest.mark.parametrize("written, value, ok", [("0.095", 0.0953, True), ("0.095", 0.0956, False),
@@ -77,7 +88,7 @@ def test_the_precision_rule_can_fail(written, value, ok):
     assert agrees(written, value) is ok
 
 
-N = r"(-?[\d.]+)"
+N = r"([-−]?[\d.]+)"
 
 
 @pytest.mark.parametrize("xcg, label", [(0.30, "xcg 0.30: alpha, throttle, elevator"),
@@ -113,3 +124,503 @@ def test_f16_trim_command_line_and_short_period():
     _, sp35 = short_period_at(0.6, 15000 * FT, xcg=0.35)
     ev = np.sort(np.linalg.eigvals([[sp35.Z_alpha, sp35.Z_q], [sp35.M_alpha, sp35.M_q]]).real)
     check("f16_model.md", rf"same, xcg 0\.35 \| poles \+{N}, {N} \(statically", [ev[1], ev[0]])
+
+
+# ------------------------------------------------------------------ docs/method.md §4
+_SYMBOL = {"Zα": "Z_alpha", "Mα": "M_alpha", "Mq": "M_q", "Zδe": "Z_de", "Mδe": "M_de"}
+
+
+def test_method_paper_polynomials():
+    """docs/method.md §4: the five polynomials as printed are f16_pitch.PAPER_POLYNOMIALS."""
+    from lpv_design.problems.f16_pitch import PAPER_POLYNOMIALS
+
+    text = (DOCS / "method.md").read_text().replace("−", "-")
+    powers = {"": (0, 0), "h": (0, 1), "M": (1, 0), "M h": (1, 1), "M²": (2, 0), "M² h": (2, 1)}
+    for sym, name in _SYMBOL.items():
+        m = re.search(rf"^{sym} += (.+)$", text, flags=re.M)
+        assert m, f"docs/method.md: no polynomial line for {sym}"
+        terms = re.findall(r"([+-]?) ?(\d\.\d+e[+-]\d+) ?((?:M²|M)?(?: ?h)?)", m.group(1))
+        got = {powers[p.strip()]: float(s + v) for s, v, p in terms}
+        assert got == PAPER_POLYNOMIALS[name], (sym, got)
+
+
+def test_method_coefficients_and_poles_at_the_centre():
+    from lpv_design.problems.f16_pitch import paper_coefficients
+
+    c = paper_coefficients(0.6, 15000.0)
+    ev = np.linalg.eigvals([[c["Z_alpha"], 1.0], [c["M_alpha"], c["M_q"]]])
+    ev = ev[np.argsort(-ev.imag)]
+    check("method.md", rf"At M = 0\.6, h = 15000 ft they give Zα ≈ {N}, Mα ≈ {N}, Mq ≈ {N}, "
+          rf"Zδe ≈ {N}, Mδe ≈ {N} and short-period poles ≈ {N} ± {N}j",
+          [c[n] for n in _SYMBOL.values()] + [ev[0].real, ev[0].imag])
+
+
+def test_method_envelope_normalisation_and_rate_bounds():
+    """docs/method.md §2b/§4: the envelope, its normalisation in metres, and the f16-envelope
+    rate bounds in normalised units."""
+    from lpv_design.problems.f16_pitch import scheduling_blocks
+    from lpv_design.problems.problem_file import find_problem
+    from lpv_design.units import FT
+
+    mach, alt = scheduling_blocks()
+    check("method.md", r"Design envelope M ∈ \[([\d.]+), ([\d.]+)\], h ∈ \[(\d+), (\d+)\] ft, "
+          r"normalised `δM = \(M − ([\d.]+)\)/([\d.]+)`, `δh = \(h − (\d+) ft\)/(\d+) ft`",
+          [mach.center - mach.half_range, mach.center + mach.half_range,
+           (alt.center - alt.half_range) / FT, (alt.center + alt.half_range) / FT,
+           mach.center, mach.half_range, alt.center / FT, alt.half_range / FT])
+    check("method.md", r"\(center (\d+) m, half range (\d+) m\)", [alt.center, alt.half_range])
+    rb = find_problem("f16-envelope").rate_bounds
+    check("method.md", r"`\|Ṁ\| ≤ ([\d.]+) /s`, `\|ḣ\| ≤ (\d+) m/s`, i\.e\. `\|θ̇_M\| ≤ ([\d.]+) "
+          r"/s` and `\|θ̇_h\| ≤ ([\d.]+) /s`",
+          [rb["mach"], rb["altitude"], rb["mach"] / mach.half_range,
+           rb["altitude"] / alt.half_range])
+
+
+def test_method_weights():
+    """docs/method.md §4: the weights quoted are params/f16_weights.yaml's."""
+    from lpv_design.synthesis.pitch_rate_plant import load_weights
+
+    w = load_weights(ROOT / "params" / "f16_weights.yaml")
+    (num,), den = w.reference_model
+    wn = np.sqrt(den[2])
+    check("method.md", r"reference model `(\d+)/\(s² \+ (\d+)s \+ (\d+)\)` \(ζ = ([\d.]+), "
+          r"ωn = (\d+) rad/s\); actuator `([\d.]+)/\(s \+ ([\d.]+)\)`",
+          [num, den[1], den[2], den[1] / (2 * wn), wn, w.actuator[0][0], w.actuator[1][1]])
+    check("method.md", r"sensor noise weight W_n \((\d+) % of the measurement\); elevator-rate "
+          r"weight W_c \((\d+) deg/s maximum rate\)",
+          [100 * w.noise_gain / w.command_gain, w.rate_limit_deg_s])
+
+
+# ------------------------------------------------------------------ docs/lft.md
+@functools.lru_cache(maxsize=1)
+def paper_eval_error():
+    """``max_eval_error`` of the paper LFT (2048 evaluations; docs/lft.md and README.md)."""
+    from lpv_design.problems import f16_pitch
+
+    return f16_pitch.max_eval_error(f16_pitch.paper_lpv_model())
+
+
+def test_lft_paper_model_order_and_accuracy():
+    """docs/lft.md: the paper model's realisation (blocks, naive order, error over 2048
+    points) and the M² coefficients that make δM need 4 repetitions."""
+    from lpv_design.problems import f16_pitch
+
+    lft = f16_pitch.paper_lpv_model()
+    sizes = {b.name: b.size for b in lft.scheduling_blocks}
+    npts = 2 * len(f16_pitch.envelope_grid())
+    check("lft.md", r"`lpv-design model f16-paper` gives δM × (\d) and δh × (\d) \(the naive "
+          r"monomial-by-monomial realisation: (\d+)\); the LFT equals the polynomials to "
+          r"([\d.e-]+) over (\d+) points",
+          [sizes["mach"], sizes["altitude"], f16_pitch.naive_order(), paper_eval_error(), npts])
+    check("lft.md", r"## The paper's F-16 model: order (\d), lower bound (\d)",
+          [sum(sizes.values()), 5])
+    coef = f16_pitch.normalised_coefficients(f16_pitch.PAPER_POLYNOMIALS)
+    qdot = 1                                       # row of q̇ in [[A, B], [C, D]]
+    m2, m2h = coef[(2, 0)][qdot], coef[(2, 1)][qdot]
+    check("lft.md", rf"{N} : {N} vs {N} : {N}\)", [m2[0], m2[2], m2h[0], m2h[2]])
+
+
+# ------------------------------------------------------------------ docs/problems.md
+def test_problems_table_is_the_shipped_files():
+    """docs/problems.md: weights, rate bounds and HL-20 options of the shipped problems, the
+    hl20 generator's fit orders and its number of physical uncertainty blocks."""
+    from lpv_design.models.hl20 import UNCERTAIN_PARAMETERS
+    from lpv_design.problems.problem_file import find_problem, problem_names
+
+    text = re.sub(r"\s+", " ", (DOCS / "problems.md").read_text())
+    rows = {n: (w, b) for n, w, b in
+            re.findall(r"\| `([\w-]+)` \| [^|]+ \| `([^`]+)` \| ([^|]+) \|", text)}
+    assert sorted(rows) == problem_names()
+    for name, (weights, bounds) in rows.items():
+        p = find_problem(name)
+        assert Path(p.weights_file) == ROOT / weights, name
+        if p.rate_bounds is None:
+            assert bounds.startswith("none"), name
+        else:
+            quoted_bounds = dict(re.findall(r"(\w+) ([\d.]+) ", bounds + " "))
+            assert {k: float(v) for k, v in quoted_bounds.items()} == p.rate_bounds, name
+    hl = find_problem("hl20-nominal")
+    check("problems.md", r"HL-20 Mach fit of order (\d) \(generator `hl20`\)",
+          [hl.generator_options["fit_order"]])
+    assert hl.generator_options["uncertainty"] is False and \
+        hl.generator_options["states"] == ["q", "alpha"]          # "nominal, states q and alpha"
+    lo, hi = quoted("problems.md", r"`fit_order` \((\d)\.\.(\d), the order")
+    from lpv_design.errors import ModelFileError
+    from lpv_design.problems.problem_file import GENERATORS
+
+    for bad in (int(lo) - 1, int(hi) + 1):          # refused before any fitting
+        with pytest.raises(ModelFileError, match=rf"expected an integer {lo}\.\.{hi}, got {bad}"):
+            GENERATORS["hl20"](fit_order=bad)
+    words = {"eight": 8}
+    n, = quoted("problems.md", r"`uncertainty` \(true keeps the (\w+) physical uncertainty")
+    assert words[n] == len(UNCERTAIN_PARAMETERS)
+
+
+# ------------------------------------------------------------------ docs/synthesis.md
+
+
+def test_synthesis_rate_bounded_figures_are_the_checked_ones():
+    """docs/synthesis.md's rate-bounded table quotes the README's figures (recomputed by the
+    slow README test, tests/test_readme_commands.py) and the γ(ν) curve of the generated
+    docs/rate_bounded_curve.md (bench/rate_curve.py)."""
+    readme = re.sub(r"\s+", " ", (ROOT / "README.md").read_text())
+    g_opt, g, cert, ratio = re.search(
+        r"γ_opt is ([\d.]+), on the weights' own floor of 10; the controller is built at "
+        r"([\d.]+) and the shipped file is certified at ([\d.]+), ([\d.]+) × that",
+        readme).groups()
+    vals = [float(v) for v in (g_opt, g, cert, ratio, g)]
+    check("synthesis.md", r"\| γ_opt \(rate-bounded\) \| ([\d.]+) \| \| controller built at "
+          r"\(δ = 0\.1\) \| ([\d.]+) \|", vals[:2])
+    check("synthesis.md", r"/ \*\*([\d.]+)\*\* \(([\d.]+) × the claimed ([\d.]+)\)", vals[2:])
+    curve = re.findall(r"^\| [\d.]+ \| [\d.]+ \| [\d.]+ \| ([\d.]+) \| [\d.]+ \|$",
+                       (DOCS / "rate_bounded_curve.md").read_text(), flags=re.M)
+    ag, = quoted("rate_bounded_curve.md", r"Apkarian–Gahinet γ_opt \(same plant\): ([\d.]+)\.")
+    check("synthesis.md", r"× the bounds: ([\d.]+), ([\d.]+), ([\d.]+), ([\d.]+), ([\d.]+), "
+          r"against the arbitrarily fast AG γ_opt ([\d.]+) on the same plant",
+          [float(v) for v in curve] + [float(ag)])
+
+
+def _cli(argv):
+    """``lpv-design ARGV --json`` in this process: its result."""
+    import contextlib
+    import io
+    import json
+
+    from lpv_design.cli import main
+
+    out = io.StringIO()
+    with contextlib.redirect_stdout(out):
+        assert main([*argv, "--json"]) == 0
+    return json.loads(out.getvalue())
+
+
+def _synth(tmp, *options):
+    path = tmp / f"k{len(list(tmp.iterdir()))}.yaml"
+    return _cli(["synth", "--problem", "f16-paper", *options, "--out", str(path)]), path
+
+
+@pytest.mark.slow
+def test_synthesis_f16_paper_design(tmp_path):
+    """docs/synthesis.md "Measured": `synth --problem f16-paper` (δ 0.1, 0.03, 0.2), its
+    verification, the centre step response, and the spec normalisation (≈ 4 min)."""
+    from lpv_design.io import read_lft
+    from lpv_design.problems.f16_pitch import paper_lpv_model
+    from lpv_design.synthesis.closed_loop_hq import frozen_closed_loop, step_response
+
+    res, k = _synth(tmp_path)
+    v = res["verified"]
+    check("synthesis.md", r"δ = 0\.1, envelope normalisation\): γ_opt = ([\d.]+), γ = ([\d.]+); "
+          r"verification passed: (\d+) grid points all stable, max frozen gain ([\d.]+), "
+          r"analysis γ = ([\d.]+) \(certified at γ\(1\+1e-3\)\), switching simulation V "
+          r"monotone, growth ≤ ([\d.]+); controller order (\d+), blocks mach (\d), altitude (\d);",
+          [res["gamma_opt"], res["gamma"], v["grid_points"], v["max_frozen_gain"],
+           v["analysis_gamma"], v["sim_max_growth"], res["order"], res["blocks"]["mach"],
+           res["blocks"]["altitude"]])
+    assert v["passed"] and v["all_stable"] and v["analysis_certified"] and v["sim_v_monotone"]
+    assert v["sim_max_growth"] <= float(quoted("synthesis.md", r"growth ≤ ([\d.]+);")[0])
+    check("synthesis.md", r"fastest frozen controller pole ([\d.]+e\d) rad/s",
+          [res["fastest_controller_pole_rad_s"]])
+    lo, hi = quoted("synthesis.md", r"cond\(X_cl\) ≈ 1e(\d)–1e(\d)")
+    assert 10 ** int(lo) <= res["cond_xcl"] <= 10 ** int(hi)
+    # the frozen loop at the centre (actuator of the weights the design used)
+    K = read_lft(k).lft
+    (A, B, C, D), _ = frozen_closed_loop(paper_lpv_model(), ([20.2], [1.0, 20.2]), K, 0.6, 4572.0)
+    t, q = step_response(A, B, C, D, t_end=5.0, dt=0.001)
+    _, ref = step_response(np.array([[0.0, 1.0], [-16.0, -4.0]]), np.array([[0.0], [16.0]]),
+                           np.array([[1.0, 0.0]]), np.zeros((1, 1)), t_end=1.0, dt=0.001)
+    check("synthesis.md", r"\(q\(1 s\) ≈ ([\d.]+), q\(5 s\) ≈ ([\d.]+), reference ([\d.]+) at 1 s\)",
+          [q[1000], q[5000], ref[-1]])
+    # larger δ lowers the fastest pole, the analysis γ stays
+    runs = {0.1: res}
+    for d in (0.03, 0.2):
+        runs[d] = _synth(tmp_path, "--delta", str(d))[0]
+    check("synthesis.md", r"Larger δ lowers the pole \(δ = 0\.03: ([\d.]+e\d), 0\.1: ([\d.]+e\d), "
+          r"0\.2: ([\d.]+e\d) rad/s; the analysis γ stays ≈ ([\d.]+) while",
+          [runs[d]["fastest_controller_pole_rad_s"] for d in (0.03, 0.1, 0.2)]
+          + [runs[0.1]["verified"]["analysis_gamma"]])
+    for d in (0.03, 0.2):
+        assert runs[d]["verified"]["analysis_gamma"] == pytest.approx(
+            runs[0.1]["verified"]["analysis_gamma"], rel=0.01)
+    spec, kspec = _synth(tmp_path, "--normalization", "spec")
+    s = spec["verified"]
+    check("synthesis.md", r"gives γ_opt = ([\d.]+), γ = ([\d.]+) — the scaled gain is then only "
+          r"guaranteed for ‖Θ‖ ≤ 1/γ ≈ ([\d.]+) — verified on that box \(max frozen gain "
+          r"([\d.]+), analysis γ ([\d.]+)\)",
+          [spec["gamma_opt"], spec["gamma"], 1 / spec["gamma"], s["max_frozen_gain"],
+           s["analysis_gamma"]])
+    # robust-performance μ on the 5 x 5 grid, 80 frequencies
+    an, an_spec = (_cli(["analyze", "--controller", str(c), "--omega-points", "80",
+                         "--check-grid", "0"]) for c in (k, kspec))
+    unstable = sum(not p["stable"] for p in an_spec["hq"])
+    check("synthesis.md", r"of the default controller peaks at \*\*([\d.]+)\*\*; the spec "
+          r"controller, certified on ‖Θ‖ ≤ 1/γ only, is unstable at (\d+) of the (\d+) points "
+          r"\(μ = ∞\)", [an["mu_peak"], unstable, len(an_spec["hq"])])
+    assert an["stable_everywhere"] and an_spec["mu_peak"] == float("inf")
+
+
+# ------------------------------------------------------------------ docs/mu.md
+@pytest.mark.slow
+def test_mu_random_structures_agreement_and_gaps():
+    """docs/mu.md: 200 random structures (tests/test_mu.py's generator, default_rng(11)): our
+    bounds vs a direct ab13md call, and the lower-bound gaps (≈ 3 min: mixed lower bounds)."""
+    from test_mu import ab13md_reference, cplx, dims, random_structure
+
+    from lpv_design.synthesis.mu import mu_bounds
+
+    rng = np.random.default_rng(11)
+    rel, gap, complex_only = [], [], []
+    for _ in range(200):
+        blocks = random_structure(rng, square_only=False)
+        M = cplx(rng, *dims(blocks))
+        ref = ab13md_reference(M, blocks)
+        if ref == 0:
+            continue
+        pt = mu_bounds(M, blocks)
+        rel.append(abs(pt.upper - ref) / ref)
+        gap.append((pt.upper - pt.lower) / pt.upper)
+        complex_only.append(all(b[0] != "real_scalar" for b in blocks))
+    rel, gap, co = np.array(rel), np.array(gap), np.array(complex_only)
+    check("mu.md", r"`default_rng\(11\)` with the generator of tests/test_mu\.py, (\d+) with "
+          r"μ > 0\): max relative difference ([\d.e-]+)\.", [rel.size, rel.max()])
+    check("mu.md", r"over the same (\d+) structures: complex-only \((\d+)\) median ([\d.e-]+), "
+          r"max ([\d.e-]+); mixed \((\d+)\) median ([\d.e-]+), 90th percentile ([\d.]+), max "
+          r"([\d.]+)\.",
+          [gap.size, co.sum(), np.median(gap[co]), gap[co].max(), (~co).sum(),
+           np.median(gap[~co]), np.percentile(gap[~co], 90), gap[~co].max()])
+
+
+@pytest.mark.slow
+def test_mu_lmi_against_ab13md_on_20_structures():
+    """docs/mu.md: the independent LMI bound vs ab13md on the 20 structures of default_rng(5)
+    (tests/test_mu.py runs the first 10; ≈ 1 min)."""
+    from test_mu import lmi_vs_ab13md
+
+    rel, co = lmi_vs_ab13md(20)
+    worse = rel[~co].max()
+    within = int(np.sum(np.abs(rel) < 1e-3))
+    check("mu.md", r"complex-only max \|rel\| ([\d.e-]+); mixed max ([\d.e-]+) worse, (\d+)/20 "
+          r"within 1e-3; in the other one \(the (\d+)th\) the LMI is ([\d.e-]+) \*lower\*",
+          [np.abs(rel[co]).max(), worse, within, np.argmin(rel) + 1, -rel.min()])
+    assert within == 19 and rel.size == 20
+
+
+# ------------------------------------------------------------------ docs/nodes.md
+NODES = {"scheduler_node": ("lpv_ros.scheduler_node", "SchedulerNode"),
+         "plant_node": ("sim_nodes.plant_node", "PlantNode"),
+         "pilot_node": ("sim_nodes.pilot_node", "PilotNode"),
+         "autopilot_node": ("sim_nodes.autopilot_node", "AutopilotNode")}
+
+
+def parameter_table(node):
+    """``[(names, default cell, range cell or None)]`` of the first parameter table under
+    ``## NODE`` in docs/nodes.md."""
+    text = (DOCS / "nodes.md").read_text()
+    section = re.search(rf"^## {node} .*?\n(.*?)(?=^## )", text, flags=re.M | re.S).group(1)
+    lines = [ln for ln in section.splitlines() if ln.startswith("| ")]
+    header = [c.strip() for c in lines[0].strip("|").split(" | ")]
+    out = []
+    for ln in lines[2:]:
+        cells = [c.strip() for c in re.split(r"(?<!\\)\|", ln.strip().strip("|"))]
+        names = re.findall(r"`(\w+)`", cells[0])
+        out.append((names, cells[1], cells[2] if header[2] == "range" else None))
+    return out
+
+
+def _cell_values(cell, n):
+    """The default cell as ``n`` written values (None: not a literal, e.g. "see topics")."""
+    cell = re.sub(r"\s*\([^)]*\)", "", cell).strip()        # "0.4363 (25°)" -> "0.4363"
+    parts = [p.strip() for p in cell.split(", ")] if n > 1 else [cell]
+    if len(parts) == 1 and n > 1:
+        parts = parts * n                                    # one value for every name
+    return parts if len(parts) == n else [None] * n
+
+
+def _same(written, value):
+    if written is None or written.startswith("see "):
+        return True
+    if value is None or isinstance(value, (list, tuple)):
+        return written.strip("`") == ("[]" if not value else str(list(value)))
+    if isinstance(value, bool):
+        return written == str(value).lower()
+    if isinstance(value, (int, float)):
+        return agrees(written.replace("−", "-"), float(value))
+    return written.strip("`") == ('""' if value == "" else value)
+
+
+@pytest.mark.ros
+def test_node_parameter_tables_are_the_declared_defaults_and_ranges():
+    """docs/nodes.md: every default and range in the parameter tables of the scheduler, plant,
+    pilot and autopilot nodes is what the node declares (a node built with its defaults)."""
+    import importlib
+
+    import rclpy
+    from rclpy.context import Context
+
+    ctx = Context()
+    rclpy.init(context=ctx)
+    try:
+        for node_name, (module, cls) in NODES.items():
+            node = getattr(importlib.import_module(module), cls)(context=ctx)
+            try:
+                rows = parameter_table(node_name)
+                assert len(rows) >= 5, node_name
+                bad = []
+                for names, default, rng in rows:
+                    for name, written in zip(names, _cell_values(default, len(names))):
+                        value = node.get_parameter_or(name).value   # None: an empty array
+                        if not _same(written, value):
+                            bad.append(f"{name}: doc {written!r}, node {value!r}")
+                        m = re.fullmatch(r"([-−\d.e]+)–([-−\d.e]+)", rng or "")
+                        if m:
+                            d = node.describe_parameters([name])[0]
+                            r = d.floating_point_range or d.integer_range
+                            got = (r[0].from_value, r[0].to_value) if r else None
+                            if got is None or not all(agrees(w.replace("−", "-"), v)
+                                                      for w, v in zip(m.groups(), got)):
+                                bad.append(f"{name}: doc range {rng}, node {got}")
+                assert not bad, f"docs/nodes.md, {node_name}: {bad}"
+            finally:
+                node.destroy_node()
+    finally:
+        rclpy.try_shutdown(context=ctx)
+
+
+# ------------------------------------------------------------------ docs/hl20.md
+def test_hl20_trim_table():
+    """docs/hl20.md: the trims along the reference glide and their nominal poles."""
+    from lpv_design.problems import hl20_longitudinal as P
+
+    rows = re.findall(r"^\| (0\.\d\d) \| (.+) \|$", (DOCS / "hl20.md").read_text(), flags=re.M)
+    assert len(rows) == 7
+    for mach, rest in rows:
+        tp = P.trim(float(mach))
+        ev = P.sorted_poles(P.linearize_direct(tp.x, tp.u)[0])
+        cells = rest.split(" | ")
+        written = [cells[0], cells[1], cells[2], cells[3], cells[4],
+                   *cells[5].split(" / ")]
+        values = [tp.altitude, tp.x[2], np.rad2deg(tp.x[1]), np.rad2deg(tp.x[3]),
+                  np.rad2deg(tp.u[0]), tp.surfaces_deg[1], tp.surfaces_deg[2]]
+        poles = re.findall(r"(-[\d.]+)(?:±([\d.]+)j)?", cells[6])
+        for re_, im in poles:
+            written.append(re_)
+            values.append(ev[0].real)
+            if im:
+                written.append(im)
+                values.append(ev[0].imag)
+                ev = ev[2:]
+            else:
+                ev = ev[1:]
+        assert ev.size == 0, mach
+        bad = [(w, v) for w, v in zip(written, values) if not agrees(w, v)]
+        assert not bad, f"docs/hl20.md, Mach {mach}: quoted vs computed {bad}"
+
+
+# ------------------------------------------------------------------ README.md highlights
+def test_readme_highlights():
+    """README.md "Measured highlights": the LFT figures (recomputed), the μ agreement (the
+    figure docs/mu.md's slow check recomputes), the HL-20 closure (docs/hl20.md's) and the
+    number of validation cases."""
+    from lpv_design.problems import f16_pitch
+    from lpv_design.problems import validation_cases as cases
+
+    readme = re.sub(r"\s+", " ", (ROOT / "README.md").read_text())
+
+    def said(pattern):
+        m = re.search(pattern, readme)
+        assert m, f"README.md: no text matches {pattern!r}"
+        return m.groups()
+
+    lft = f16_pitch.paper_lpv_model()
+    err, npts, order, naive, bound = said(r"paper F-16 LFT equals the polynomials to ([\d.e-]+) "
+                                          r"over (\d+) points; order (\d) vs (\d+) naive \(rank "
+                                          r"bound (\d)")
+    assert agrees(err, paper_eval_error()) and int(npts) == 2 * 32 * 32
+    assert (int(order), int(naive), int(bound)) == (lft.order, f16_pitch.naive_order(), 5)
+    ab, = said(r"agrees with SLICOT ab13md to ([\d.e-]+) on 200 random structures")
+    mu_doc, = quoted("mu.md", r"μ > 0\): max relative difference ([\d.e-]+)\.")
+    assert agrees(ab, float(mu_doc))
+    closure, = said(r"LFT closure = perturbed linearisation to ([\d.e-]+);")
+    hl, = quoted("hl20.md", r"max relative eigenvalue error ([\d.e-]+) \(acceptance")
+    assert agrees(closure, float(hl))
+    n, = said(r"(\d+) paper-style cases, each a test")
+    assert int(n) == len(cases.CASES) + len(cases.NL_CASES)
+
+
+# ------------------------------------------------------------------ docs/bank.md
+def test_bank_tuned_table_agrees_with_readme():
+    """docs/bank.md's HQ-tuned table (measured on 2026-12-15; the slow tests/test_bank_tuning.py
+    re-designs the 2x2 and checks μ < 1 and Level 1) and what README.md and the text below the
+    table say about it."""
+    text = (DOCS / "bank.md").read_text()
+    rows = {name: cells for name, cells in
+            re.findall(r"^\| (paper 2x2|paper 3x3|nonlinear-fit 2x2|nonlinear-fit 3x3) \|(.+)\|$",
+                       text, flags=re.M)}
+    mu = {n: [float(v) for v in re.findall(r"\d\.\d+", c.split(" | ")[3])] for n, c in rows.items()}
+    readme = re.sub(r"\s+", " ", (ROOT / "README.md").read_text())
+    mu22, mu33 = re.search(r"HQ-tuned with 7 states: 2 × 2 patches give μ ≤ ([\d.]+) and 3 × 3 "
+                           r"give μ ≤ ([\d.]+)\.", readme).groups()
+    assert agrees(mu22, max(mu["paper 2x2"])) and agrees(mu33, max(mu["paper 3x3"]))
+    check("bank.md", r"every patch μ < 1 \(max ([\d.]+), at the", [max(max(v) for v in mu.values())])
+    assert all("**25 / 0 / 0**" in c for c in rows.values())     # "Level 1 at all 25 points"
+
+
+def test_hl20_fit_table_and_closure():
+    """docs/hl20.md: the order-2 and order-3 Mach fits (their ``model_report``) and the LFT
+    closure check at the 11 grid/off-grid Mach numbers (≈ 3 s)."""
+    from lpv_design.problems import hl20_longitudinal as P
+
+    rep = {k: P.model_report(P.fit_lpv(k)) for k in (2, 3)}
+    text = re.sub(r"\s+", " ", (DOCS / "hl20.md").read_text())
+
+    def row(label, key, *fmt):
+        m = re.search(re.escape(f"| {label} | ") + r"(.+?) \| (.+?) \|", text)
+        assert m, f"docs/hl20.md: no row {label!r}"
+        for k, cell in zip((2, 3), m.groups()):
+            written = re.findall(r"[\d.]+(?:e-\d+)?", cell)
+            values = key(rep[k])
+            assert len(written) == len(values) and all(agrees(w, v) for w, v in
+                                                       zip(written, values)), (label, k, cell, values)
+
+    row("Mach repetitions, entry-by-entry realisation", lambda r: [r["mach_repetitions_entrywise"]])
+    row("Mach repetitions, monomial-by-monomial (`sum k rank C_k`)",
+        lambda r: [r["mach_repetitions_unreduced"]])
+    row("**Mach repetitions after factoring + reduction** (paper: 20 / 30)",
+        lambda r: [r["mach_repetitions"]])
+    row("Delta channels before → after reduction",
+        lambda r: [r["delta_channels_unreduced"], r["delta_channels"]])
+    row("LFT order (Mach + Delta)", lambda r: [r["mach_repetitions"] + r["delta_channels"]])
+    row("max abs. fit residual of a matrix entry", lambda r: [r["fit_max_abs_residual"]])
+    row("eig. max rel. error, grid Mach, Delta ∈ {0, ±20 %}",
+        lambda r: [r["eig_max_rel_error"]["grid"]])
+    row("eig. max rel. error, off-grid Mach 0.325/0.425/0.525/0.575",
+        lambda r: [r["eig_max_rel_error"]["off_grid"]])
+    row("eig. error vs **re-trimmed** perturbed plant (fit + trim shift), grid / off",
+        lambda r: [r["eig_max_rel_error_retrimmed"]["grid"],
+                   r["eig_max_rel_error_retrimmed"]["off_grid"]])
+    row("max cond(I - D_blk Delta) over the vertices of all blocks",
+        lambda r: [r["well_posed_max_cond_vertices"]])
+    closure = max(r["max_rel_error"] for m in P.MACH_GRID + P.MACH_OFF_GRID
+                  for r in P.closure_check(m, random_directions=4))
+    check("hl20.md", r"at all (\d+) grid/off-grid Mach numbers, Delta = ±0\.2, ±0\.4 \(all "
+          r"parameters\) and (\d) random directions each: max relative eigenvalue error "
+          r"([\d.e-]+) \(acceptance",
+          [len(P.MACH_GRID + P.MACH_OFF_GRID), 4, closure])
+
+
+# ------------------------------------------------------------------ docs/rate_bounded_curve.md
+@pytest.mark.slow
+def test_rate_bounded_curve_is_current():
+    """docs/rate_bounded_curve.md (written by bench/rate_curve.py): its γ values are what the
+    generator computes today (≈ 6 min)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("rate_curve", ROOT / "bench" / "rate_curve.py")
+    rate_curve = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(rate_curve)
+    m = rate_curve.measure()
+    gammas = re.findall(r"^\| [\d.]+ \| [\d.]+ \| [\d.]+ \| ([\d.]+) \| [\d.]+ \|$",
+                        (DOCS / "rate_bounded_curve.md").read_text(), flags=re.M)
+    assert len(gammas) == len(m["curve"])
+    assert all(agrees(w, g) for w, (_, g, _) in zip(gammas, m["curve"])), (gammas, m["curve"])
+    check("rate_bounded_curve.md", r"\(5 x 5 grid\): ([\d.]+)\. Arbitrarily fast Apkarian–Gahinet "
+          r"γ_opt \(same plant\): ([\d.]+)\.", [m["frozen_max"], m["ag"]])

@@ -99,19 +99,13 @@ def test_auto_matches_slycot_on_random_structures():
     assert worst < 1e-6, worst
 
 
-@pytest.mark.slow  # 29 s; the default suite compares with ab13md in test_auto_matches_slycot_*
-def test_lmi_matches_ab13md_on_10_random_cases():
-    """Independent LMI D-G bound (started from D = I) versus ab13md on 10 random structures
-    (3 complex-only, 7 mixed; 10 cases to keep the default suite within the CI budget).
-
-    Complex-only structures: the D-scaling problem is convex and both must agree (1e-5).
-    Mixed structures: the LMI is never worse than ab13md by more than 1e-3 and agrees within
-    1e-3 on at least 90 % of the cases; where it is lower, ab13md stopped short (the LMI value is
-    certified by its own scalings, so it is a valid, tighter bound).
-    """
-    rng = np.random.default_rng(5)
+def lmi_vs_ab13md(n, seed=5):
+    """``(rel, complex_only)`` over the first ``n`` random structures of ``default_rng(seed)``:
+    the LMI D-G bound (started from D = I) relative to ab13md, ``(lmi - ab13md)/ab13md``, and
+    whether the structure has no real block. Each LMI value is re-certified by its scalings."""
+    rng = np.random.default_rng(seed)
     rels, complex_only = [], []
-    for _ in range(10):
+    for _ in range(n):
         blocks = random_structure(rng, square_only=False)
         p, m = dims(blocks)
         M = cplx(rng, p, m)
@@ -123,7 +117,20 @@ def test_lmi_matches_ab13md_on_10_random_cases():
         assert pt.lower <= pt.upper
         # certificate check through the public helper with the returned (normalised) scalings
         assert certified_upper(M, blocks, pt.d, pt.g) == pytest.approx(pt.upper, rel=1e-8)
-    rels, complex_only = np.array(rels), np.array(complex_only)
+    return np.array(rels), np.array(complex_only)
+
+
+@pytest.mark.slow  # 29 s; the default suite compares with ab13md in test_auto_matches_slycot_*
+def test_lmi_matches_ab13md_on_10_random_cases():
+    """Independent LMI D-G bound (started from D = I) versus ab13md on 10 random structures
+    (3 complex-only, 7 mixed; 10 cases to keep the default suite within the CI budget).
+
+    Complex-only structures: the D-scaling problem is convex and both must agree (1e-5).
+    Mixed structures: the LMI is never worse than ab13md by more than 1e-3 and agrees within
+    1e-3 on at least 90 % of the cases; where it is lower, ab13md stopped short (the LMI value is
+    certified by its own scalings, so it is a valid, tighter bound).
+    """
+    rels, complex_only = lmi_vs_ab13md(10)
     assert complex_only.sum() >= 3 and (~complex_only).sum() >= 7
     assert np.max(np.abs(rels[complex_only])) < 1e-5, rels
     assert np.max(rels) < 1e-3, rels

@@ -107,7 +107,7 @@ def run(args):
     bounds = uncertainty_bounds(model, src.model_source)
     say("montecarlo", f"{args.runs} runs of {src.problem.name}, seed {args.seed}")
     done = run_tasks(one_run, sweep_jobs(src, cf.lft, args.runs, args.seed, args.t_end,
-                                          args.dt),
+                                          args.dt, bounds),
                      workers=args.workers, scheduler=args.scheduler, progress=True,
                      label="montecarlo")
     runs = [r for r, _ in done]
@@ -129,7 +129,7 @@ def run(args):
             "sources": src.record(), "total_time_s": time.perf_counter() - t0}
 
 
-def sweep_jobs(src, controller, runs, seed, t_end, dt):
+def sweep_jobs(src, controller, runs, seed, t_end, dt, bounds=None):
     """The task items of a sweep: one per run ``0 .. runs-1`` (the argument of :func:`one_run`).
 
     Parameters
@@ -140,8 +140,11 @@ def sweep_jobs(src, controller, runs, seed, t_end, dt):
     runs, seed : int
     t_end, dt : float
         s.
+    bounds : dict, optional
+        The model's uncertainty bounds (default :func:`uncertainty_bounds` of ``src``).
     """
-    bounds = uncertainty_bounds(src.model, src.model_source)
+    if bounds is None:
+        bounds = uncertainty_bounds(src.model, src.model_source)
     w = src.weights
     return [(seed, i, src.model, bounds, w.actuator, w.uncertainty_weight, controller,
              src.problem, t_end, dt) for i in range(runs)]
