@@ -296,9 +296,9 @@ def test_cli_synth_rate_bounds(tmp_path, capsys):
                "--basis-degree", "1", "--out", str(out), "--json"])
     assert rc in (0, None)
     res = json.loads(capsys.readouterr().out)
-    for key in ("gamma", "gamma_opt", "rate_bounds", "design_grid", "basis_degree", "order",
-                "solve_time_s", "status", "frozen_gamma_max", "certified"):
-        assert key in res
+    from lpv_design.commands.result_schema import check_result
+
+    assert check_result("synth", res) == []        # the documented keys (delta was missing)
     assert set(res["certified"]) >= {"gamma", "grid_points", "dense_grid_points", "sim_gain_max"}
     assert res["status"] == "certified"
     assert res["frozen_gamma_max"] <= res["gamma_opt"] * (1 + 1e-4)

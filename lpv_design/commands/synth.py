@@ -198,7 +198,7 @@ def _run_rate_bounded(args, plant, source, name, t0):
         "time_s": cert["time_s"]}
     out = {"gamma": res.gamma, "gamma_opt": res.gamma_opt, "rate_bounds": rates.as_dict(),
            "design_grid": args.design_grid, "basis_degree": args.basis_degree,
-           "order": K.nstates, "blocks": {b.name: b.size for b in K.blocks},
+           "delta": args.delta, "order": K.nstates, "blocks": {b.name: b.size for b in K.blocks},
            "fit": {k: design.fit[k] for k in ("degree", "max_rel_error")},
            "frozen_gamma_max": design.frozen_gamma_max, "certified": certified,
            "sdp_size": res.size, "solve_time_s": res.times["total_s"],
