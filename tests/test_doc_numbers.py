@@ -569,7 +569,17 @@ def test_hl20_fit_table_and_closure():
     closure check at the 11 grid/off-grid Mach numbers (≈ 3 s)."""
     from lpv_design.problems import hl20_longitudinal as P
 
-    rep = {k: P.model_report(P.fit_lpv(k)) for k in (2, 3)}
+    models = {k: P.fit_lpv(k) for k in (2, 3)}
+    rep = {k: P.model_report(m) for k, m in models.items()}
+    off = [m for m in P.MACH_OFF_GRID if min(P.MACH_GRID) < m < max(P.MACH_GRID)]
+    for k, mdl in models.items():       # errors by mode: eigenvalues sorted by modulus
+        by_mode = {}
+        for where, machs in (("grid", P.MACH_GRID), ("off_grid", off)):
+            rel = np.array([P.match_eigenvalues(r["eig_direct"], r["eig_lpv"])[2] for r in
+                            P.eigen_errors(mdl.lft, machs, P.VALIDATION_DELTAS)])
+            by_mode[where] = {"short period": rel[:, :2].max(), "phugoid": rel[:, 2:4].max(),
+                              "height mode": rel[:, 4].max()}
+        rep[k]["by_mode"] = by_mode
     text = re.sub(r"\s+", " ", (DOCS / "hl20.md").read_text())
 
     def row(label, key, *fmt):
@@ -594,6 +604,10 @@ def test_hl20_fit_table_and_closure():
         lambda r: [r["eig_max_rel_error"]["grid"]])
     row("eig. max rel. error, off-grid Mach 0.325/0.425/0.525/0.575",
         lambda r: [r["eig_max_rel_error"]["off_grid"]])
+    row("same, by mode (grid / off-grid): short period",
+        lambda r: [r["by_mode"]["grid"]["short period"], r["by_mode"]["off_grid"]["short period"]])
+    for mode in ("phugoid", "height mode"):
+        row(mode, lambda r, mode=mode: [r["by_mode"]["grid"][mode], r["by_mode"]["off_grid"][mode]])
     row("eig. error vs **re-trimmed** perturbed plant (fit + trim shift), grid / off",
         lambda r: [r["eig_max_rel_error_retrimmed"]["grid"],
                    r["eig_max_rel_error_retrimmed"]["off_grid"]])
@@ -624,3 +638,38 @@ def test_rate_bounded_curve_is_current():
     assert all(agrees(w, g) for w, (_, g, _) in zip(gammas, m["curve"])), (gammas, m["curve"])
     check("rate_bounded_curve.md", r"\(5 x 5 grid\): ([\d.]+)\. Arbitrarily fast Apkarian–Gahinet "
           r"γ_opt \(same plant\): ([\d.]+)\.", [m["frozen_max"], m["ag"]])
+
+
+@pytest.mark.slow
+def test_synthesis_lti_agreement_figures():
+    """docs/synthesis.md "Measured": the 11 LTI problems of tests/test_synthesis.py (γ_opt vs
+    the Riccati γ-bisection, achieved norm / returned γ at δ = 0.03) and the textbook values."""
+    from test_synthesis import (LTI_CASES, achieved_norm, random_lti, textbook_mixed_sensitivity,
+                                to_plant)
+
+    from lpv_design.synthesis.lpv_hinf import lpv_hinf
+    from lpv_design.synthesis.riccati import riccati_gamma_opt
+
+    rel, ratio = [], []
+    for kind, seed in LTI_CASES:
+        mats = textbook_mixed_sensitivity() if kind == "textbook" else random_lti(seed)
+        g_ric = riccati_gamma_opt(*mats)
+        pd = to_plant(*mats)
+        res = lpv_hinf(pd, delta=0.03)
+        rel.append(abs(res.gamma_opt / g_ric - 1))
+        ratio.append(achieved_norm(pd, res)[0] / res.gamma)
+        if kind == "textbook":
+            textbook = (g_ric, res.gamma_opt)
+    check("synthesis.md", r"\(tests/test_synthesis\.py, (\d+) problems: .*?Riccati γ_opt ([\d.]+), "
+          r"and (\d+) seeded random", [len(LTI_CASES), textbook[0], len(LTI_CASES) - 1])
+    check("synthesis.md", r"\|γ_opt/γ_Riccati − 1\| ≤ ([\d.e-]+) on every one \(1 % required; "
+          r"textbook ([\d.]+) vs ([\d.]+)\); achieved closed-loop norm / returned γ between "
+          r"([\d.]+) and ([\d.]+)",
+          [max(rel), textbook[1], textbook[0], min(ratio), max(ratio)])
+    # "Algorithm and numerics" 1.: the contragredient re-solve on the textbook problem
+    from lpv_design.synthesis.lpv_hinf import balance_states, minimize_gamma
+
+    hist = minimize_gamma(balance_states(to_plant(*textbook_mixed_sensitivity()))[0],
+                          method="sdp").history
+    check("synthesis.md", r"this takes γ from ([\d.]+) to ([\d.]+), Riccati: ([\d.]+)\)",
+          [hist[0][0], hist[1][0], textbook[0]])
