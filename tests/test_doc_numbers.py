@@ -548,20 +548,26 @@ def test_readme_highlights():
 
 # ------------------------------------------------------------------ docs/bank.md
 def test_bank_tuned_table_agrees_with_readme():
-    """docs/bank.md's HQ-tuned table (measured on 2026-12-15; the slow tests/test_bank_tuning.py
-    re-designs the 2x2 and checks μ < 1 and Level 1) and what README.md and the text below the
-    table say about it."""
+    """docs/bank.md's HQ-tuned table (the paper rows re-measured on 2026-12-17 with the README's
+    bank commands; the slow tests/test_readme_commands.py re-runs the 2x2 and checks its μ) and
+    what README.md and the text below the table say about it."""
     text = (DOCS / "bank.md").read_text()
-    rows = {name: cells for name, cells in
-            re.findall(r"^\| (paper 2x2|paper 3x3|nonlinear-fit 2x2|nonlinear-fit 3x3) \|(.+)\|$",
-                       text, flags=re.M)}
+    rows = {name: cells for name, cells in re.findall(
+        r"^\| (paper 2x2|paper 3x3|nonlinear-fit 2x2|nonlinear-fit 3x3)(?: \([\d-]+\))? \|(.+)\|$",
+        text, flags=re.M)}
+    assert len(rows) == 4
     mu = {n: [float(v) for v in re.findall(r"\d\.\d+", c.split(" | ")[3])] for n, c in rows.items()}
+    level1 = {n: int(re.search(r"\*\*(\d+) / \d+ / \d+\*\*", c).group(1)) for n, c in rows.items()}
     readme = re.sub(r"\s+", " ", (ROOT / "README.md").read_text())
-    mu22, mu33 = re.search(r"HQ-tuned with 7 states: 2 × 2 patches give μ ≤ ([\d.]+) and 3 × 3 "
-                           r"give μ ≤ ([\d.]+)\.", readme).groups()
+    m = re.search(r"HQ-tuned with 7 states: 2 × 2 patches give μ ≤ ([\d.]+) and Level 1 at "
+                  r"(\d+) of the 25 grid points, 3 × 3 give μ ≤ ([\d.]+) and Level 1 at (\d+)",
+                  readme)
+    assert m, "README.md no longer states the tuned banks' μ and Level 1 counts"
+    mu22, n22, mu33, n33 = m.groups()
     assert agrees(mu22, max(mu["paper 2x2"])) and agrees(mu33, max(mu["paper 3x3"]))
-    check("bank.md", r"every patch μ < 1 \(max ([\d.]+), at the", [max(max(v) for v in mu.values())])
-    assert all("**25 / 0 / 0**" in c for c in rows.values())     # "Level 1 at all 25 points"
+    assert (int(n22), int(n33)) == (level1["paper 2x2"], level1["paper 3x3"])
+    check("bank.md", r"has every patch μ < 1 \(max ([\d.]+) over", [max(max(v) for v in mu.values())])
+    assert max(max(v) for v in mu.values()) < 1
 
 
 def test_hl20_fit_table_and_closure():

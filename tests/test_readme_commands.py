@@ -152,9 +152,11 @@ def _dkd_mine(res, cwd):
 
 
 def _bank(res, cwd):
-    mu, = quoted(r"2 × 2 patches give μ ≤ ([\d.]+)")
+    mu, n1 = quoted(r"2 × 2 patches give μ ≤ ([\d.]+) and Level 1 at (\d+) of the 25 grid points")
     assert not check_result("bank", res, F16) and len(res["patches"]) == 4
     assert res["mu_peak"] <= float(mu) + 0.005
+    levels = [h["level"] for p in res["patches"] for h in p["hq"]]
+    assert len(levels) == 25 and levels.count(1) == int(n1)
     assert Path(res["files"]["bank"]) == Path("bank/bank.yaml")
 
 
