@@ -298,8 +298,8 @@ def _demo_figures(res, s):
     n0, n1, mu_r = quoted(r"reduces the controller (\d+) → (\d+) states \(μ ([\d.]+)\)")
     assert s["reduce"]["order_before"] == int(n0) and s["reduce"]["order"] == int(n1)
     assert agrees(s["reduce"]["mu_peak_after"], mu_r)
-    n_pts, = quoted(r"Level 1 at all (\d+) grid points \(`step_grid\.png`\)")
-    assert s["analyze"]["level_counts"]["1"] == int(n_pts) == len(s["analyze"]["hq"])
+    n1, n_pts = quoted(r"Level 1 at (\d+) of (\d+) grid points \(`step_grid\.png`")
+    assert s["analyze"]["level_counts"]["1"] == int(n1) and int(n_pts) == len(s["analyze"]["hq"])
     t1, dq, dt = quoted(r"t1 ([\d.]+) s, Δq2/Δq1 ([\d.]+), Δt ([\d.]+) s → \*\*Level 1\*\*")
     f = s["flight"]
     assert agrees(f["t1_s"], t1) and agrees(f["dq2_dq1"], dq) and agrees(f["delta_t_s"], dt)
@@ -309,10 +309,10 @@ def _demo_figures(res, s):
     assert v["verdict"] == verdict and agrees(v["gamma_max"], g_live)
     g_max, = quoted(r"not invalidated, γ_max ([\d.]+);")
     assert not s["validation"]["invalidated"] and agrees(s["validation"]["gamma_max"], g_max)
-    gain, mu_a, mu_b = quoted(r"Measured: Wp gain ([\d.]+) in both patches, μ ([\d.]+) / "
-                              r"([\d.]+)")
+    gain_a, gain_b, mu_a, mu_b = quoted(r"Measured: Wp gain ([\d.]+) and ([\d.]+), μ ([\d.]+) / "
+                                        r"([\d.]+)")
     b = s["bank"]
-    assert [p["wp_gain"] for p in b["design"]["patches"]] == [float(gain)] * 2
+    assert [p["wp_gain"] for p in b["design"]["patches"]] == [float(gain_a), float(gain_b)]
     assert [agrees(p["mu_reduced"], q) for p, q in zip(b["design"]["patches"], (mu_a, mu_b))] \
         == [True, True]
     n_bank, = quoted(r"\*\*Level 1 at (\d+)/25\*\* grid points")
