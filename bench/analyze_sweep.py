@@ -37,17 +37,26 @@ def cli(argv):
     return json.loads(out.getvalue()), wall
 
 
-def measure(workers=2, omega_points=73):
-    """Wall times of the serial and the ``workers`` analyze and whether their JSON agree."""
+def serial_vs_workers(command, workers):
+    """Run ``command(controller_file)`` (lpv-design words) on a fresh ``synth --problem
+    f16-paper`` controller, serially and with ``--workers``: ``(serial JSON, its wall time,
+    the workers' wall time, whether both JSON agree)`` (``total_time_s`` left out)."""
     with tempfile.TemporaryDirectory() as d:
         k = str(Path(d) / "k.yaml")
         cli(["synth", "--problem", "f16-paper", "--out", k])
-        base = ["analyze", "--controller", k, "--omega-points", str(omega_points)]
+        base = command(k)
         serial, t_serial = cli(base)
         par, t_par = cli([*base, "--workers", str(workers)])
     serial.pop("total_time_s")
     par.pop("total_time_s")
-    return {"serial_s": t_serial, "workers_s": t_par, "identical": serial == par,
+    return serial, t_serial, t_par, serial == par
+
+
+def measure(workers=2, omega_points=73):
+    """Wall times of the serial and the ``workers`` analyze and whether their JSON agree."""
+    serial, t_serial, t_par, same = serial_vs_workers(
+        lambda k: ["analyze", "--controller", k, "--omega-points", str(omega_points)], workers)
+    return {"serial_s": t_serial, "workers_s": t_par, "identical": same,
             "points": len(serial["hq"]), "mu_peak": serial["mu_peak"]}
 
 

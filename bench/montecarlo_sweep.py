@@ -14,7 +14,6 @@ from __future__ import annotations
 import argparse
 import importlib.util
 import sys
-import tempfile
 from pathlib import Path
 
 # bench/analyze_sweep.py runs the CLI in-process and keeps this folder's distributed.py (the
@@ -27,15 +26,9 @@ _spec.loader.exec_module(_sweep)
 
 def measure(workers=2, runs=500):
     """Wall times of the serial and the ``workers`` sweep and whether their JSON agree."""
-    with tempfile.TemporaryDirectory() as d:
-        k = str(Path(d) / "k.yaml")
-        _sweep.cli(["synth", "--problem", "f16-paper", "--out", k])
-        base = ["montecarlo", "--controller", k, "--runs", str(runs), "--seed", "1"]
-        serial, t_serial = _sweep.cli(base)
-        par, t_par = _sweep.cli([*base, "--workers", str(workers)])
-    serial.pop("total_time_s")
-    par.pop("total_time_s")
-    return {"serial_s": t_serial, "workers_s": t_par, "identical": serial == par,
+    serial, t_serial, t_par, same = _sweep.serial_vs_workers(
+        lambda k: ["montecarlo", "--controller", k, "--runs", str(runs), "--seed", "1"], workers)
+    return {"serial_s": t_serial, "workers_s": t_par, "identical": same,
             "runs": serial["summary"]["n_runs"], "level_counts": serial["summary"]["level_counts"]}
 
 
