@@ -31,6 +31,13 @@ def lti_plant(seed, n=3):
     return A, B1, B2, C1, C2, D11, D12, D21
 
 
+def lti_plant_data(mats):
+    """:class:`PlantData` of :func:`lti_plant`'s matrices (no scheduling block)."""
+    A, B1, B2, C1, C2, D11, D12, D21 = mats
+    return PlantData(A, np.hstack([B1, B2]), np.vstack([C1, C2]),
+                     np.block([[D11, D12], [D21, np.zeros((1, 1))]]), (), 2, 1, 2, 1)
+
+
 def one_parameter_plant(seed, n=2, scale=0.6):
     """A(θ) = A0 + θ b c as an LFT (θ repeated once); disturbance + noise in, output + control
     effort out (a regular problem with a genuine γ floor)."""
@@ -82,19 +89,24 @@ def test_lmi_builder_lyapunov_matches_hinf_norm():
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_lti_limit_equals_riccati(seed):
     mats = lti_plant(seed)
-    A, B1, B2, C1, C2, D11, D12, D21 = mats
-    pd = PlantData(A, np.hstack([B1, B2]), np.vstack([C1, C2]),
-                   np.block([[D11, D12], [D21, np.zeros((1, 1))]]), (), 2, 1, 2, 1)
+    pd = lti_plant_data(mats)
     res = rate_bounded_hinf(pd, _no_rates(), grid=1, basis_degree=0, delta=0.05)
     ref = riccati_gamma_opt(*mats)
     assert res.gamma_opt == pytest.approx(ref, rel=1e-3)
     # the controller achieves the backed-off level (independent norm computation)
-    AK, BK, CK, DK = res.controller_at(np.zeros(0))
+    assert closed_loop_norm(mats, res.controller_at(np.zeros(0))) <= res.gamma * (1 + 1e-6)
+
+
+def closed_loop_norm(mats, controller):
+    """H∞ norm of the LTI plant ``mats`` closed by ``(A_K, B_K, C_K, D_K)`` (inf if unstable)."""
+    A, B1, B2, C1, C2, D11, D12, D21 = mats
+    AK, BK, CK, DK = controller
     Acl = np.block([[A + B2 @ DK @ C2, B2 @ CK], [BK @ C2, AK]])
+    if np.linalg.eigvals(Acl).real.max() >= 0:
+        return np.inf
     Bcl = np.vstack([B1 + B2 @ DK @ D21, BK @ D21])
     Ccl = np.hstack([C1 + D12 @ DK @ C2, D12 @ CK])
-    Dcl = D11 + D12 @ DK @ D21
-    assert hinf_norm(Acl, Bcl, Ccl, Dcl) <= res.gamma * (1 + 1e-6)
+    return hinf_norm(Acl, Bcl, Ccl, D11 + D12 @ DK @ D21)
 
 
 def _no_rates():

@@ -192,8 +192,8 @@ RUNS = {
     "lpv-design model f16-nonlinear --out m_nl.yaml --json": ("slow", _model_f16_nonlinear),
     "lpv-design model hl20 --fit-order 3 --out hl20.yaml --json": ("slow", _model_hl20),
     "lpv-design synth --problem f16-paper --out k.yaml --json": ("slow", _synth),
-    "lpv-design synth --problem f16-paper --rate-bounds mach=0.1,altitude=250 --design-grid 5 "
-    "--basis-degree 2 --out k_rb.yaml --json": ("slow", _synth_rate_bounded),
+    "lpv-design synth --problem f16-paper --rate-bounds mach=0.1,altitude=250 --rate-synthesis "
+    "joint --design-grid 5 --basis-degree 2 --out k_rb.yaml --json": ("slow", _synth_rate_bounded),
     "lpv-design dkd --problem f16-envelope --iterations 2 --no-certify --out k.yaml --figures "
     "figs --require-mu-below 1 --json": ("slow", _dkd_envelope),
     "lpv-design dkd --problem my_aircraft.yaml --iterations 3 --out k_mine.yaml --json":

@@ -67,7 +67,7 @@ def run(args):
               n_grid=args.grid, fit_order=args.fit_order, max_fit_order=args.max_fit_order,
               fit_tol_db=args.fit_tol_db, delta=args.delta, rates=rates,
               rate_options={"grid": args.design_grid, "basis_degree": args.basis_degree,
-                            "fit_degree": args.fit_degree},
+                            "fit_degree": args.fit_degree, "method": args.rate_synthesis},
               progress=True)
     summary = res.summary()
     best = res.best_iteration
@@ -88,7 +88,7 @@ def run(args):
         if not args.no_certify:
             say("dkd", "rate-bounded certificate of the best controller on its scaled plant")
             certified = certify_controller(scale_plant(plant, best.fits), K, rates,
-                                           design_grid=args.design_grid,
+                                           design_grid=args.certify_grid,
                                            basis_degree=args.basis_degree,
                                            progress=lambda m: say("dkd", m))
         meta["certified"] = certified
@@ -128,5 +128,6 @@ def run(args):
                files={"controller": str(args.out), "figures": figures})
     if rates is not None:
         out.update(rate_bounds=rates.as_dict(), design_grid=args.design_grid,
-                   basis_degree=args.basis_degree, certified=certified)
+                   basis_degree=args.basis_degree, rate_synthesis=args.rate_synthesis,
+                   certified=certified)
     return check_goal(args, out, best.mu_upper)

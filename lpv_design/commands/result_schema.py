@@ -149,6 +149,7 @@ rate_bounds?  dict  -  rate bounds, block units per second
 rate_bounds.<name>?  float  -  |dθ/dt| bound
 design_grid?  int  -  rate-bounded design grid per parameter
 basis_degree?  int  -  Lyapunov basis degree
+rate_synthesis?  str  -  explicit or joint (--rate-synthesis)
 """
 
 SCHEMA = {

@@ -48,6 +48,11 @@ def configure(parser):
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
+#: design grid points per parameter by --rate-synthesis (the explicit method's SDP is small
+#: enough for a grid whose cell centres it also meets)
+DEFAULT_DESIGN_GRID = {"explicit": 9, "joint": 5}
+
+
 def add_rate_bound_arguments(parser):
     """The rate-bounded synthesis options (shared by synth and dkd)."""
     rb = parser.add_argument_group("rate-bounded synthesis (parameter-dependent Lyapunov function)")
@@ -57,8 +62,18 @@ def add_rate_bound_arguments(parser):
                          "arbitrarily fast Apkarian-Gahinet design")
     rb.add_argument("--basis-degree", type=int, default=2,
                     help="total degree of the Lyapunov basis in theta (default 2)")
-    rb.add_argument("--design-grid", type=int, default=5,
-                    help="design grid points per parameter (default 5; 1 = the LTI limit)")
+    rb.add_argument("--rate-synthesis", choices=("explicit", "joint"), default="explicit",
+                    help="explicit (default): projected LMIs without controller variables, "
+                         "then the explicit central controller fitted by polynomials in theta; "
+                         "joint: gamma and polynomial controller variables in one SDP (about "
+                         "20x larger)")
+    rb.add_argument("--design-grid", type=int, default=None,
+                    help="design grid points per parameter (default 9 explicit, 5 joint; "
+                         "1 = the LTI limit)")
+    rb.add_argument("--certify-grid", type=int, default=5,
+                    help="grid size n of the rate-bounded certificate of the result (its SDP "
+                         "uses 2(n-1)+1 points per parameter and is re-checked at the cell "
+                         "centres; default 5)")
     rb.add_argument("--fit-degree", type=int, default=8,
                     help="largest total degree of the polynomial fit of the controller's "
                          "numerator (the denominator is realised exactly; the lowest degree "
@@ -66,10 +81,13 @@ def add_rate_bound_arguments(parser):
 
 
 def check_rate_bound_arguments(args):
-    """Integer options of :func:`add_rate_bound_arguments` in range (names the flag)."""
-    for name in ("basis_degree", "design_grid", "fit_degree"):
+    """Integer options of :func:`add_rate_bound_arguments` in range (names the flag); fills
+    the default ``--design-grid`` of the chosen ``--rate-synthesis``."""
+    if args.design_grid is None:
+        args.design_grid = DEFAULT_DESIGN_GRID[args.rate_synthesis]
+    for name in ("basis_degree", "design_grid", "certify_grid", "fit_degree"):
         v = getattr(args, name)
-        lo = 1 if name == "design_grid" else 0
+        lo = 1 if name in ("design_grid", "certify_grid") else 0
         if v < lo:
             raise SynthesisError(f"--{name.replace('_', '-')} must be >= {lo}, got {v}")
 
@@ -173,6 +191,7 @@ def _run_rate_bounded(args, plant, source, name, t0):
     design = rate_bounded_design(plant, rates, grid=args.design_grid,
                                  basis_degree=args.basis_degree, delta=args.delta,
                                  fit_degree=args.fit_degree, verify=not args.no_verify,
+                                 method=args.rate_synthesis, certify_grid=args.certify_grid,
                                  progress=_say)
     res, cert = design.synthesis, design.certificate
     K = design.controller
@@ -198,7 +217,7 @@ def _run_rate_bounded(args, plant, source, name, t0):
         "time_s": cert["time_s"]}
     out = {"gamma": res.gamma, "gamma_opt": res.gamma_opt, "rate_bounds": rates.as_dict(),
            "design_grid": args.design_grid, "basis_degree": args.basis_degree,
-           "delta": args.delta, "order": K.nstates, "blocks": {b.name: b.size for b in K.blocks},
+           "rate_synthesis": args.rate_synthesis, "delta": args.delta, "order": K.nstates, "blocks": {b.name: b.size for b in K.blocks},
            "fit": {k: design.fit[k] for k in ("degree", "max_rel_error")},
            "frozen_gamma_max": design.frozen_gamma_max, "certified": certified,
            "sdp_size": res.size, "solve_time_s": res.times["total_s"],

@@ -50,9 +50,11 @@ from lpv_design.errors import InfeasibleError, SynthesisError
 from lpv_design.synthesis.lmi import LMIProgram, bmat
 from lpv_design.synthesis.lpv_hinf import PlantData, balance_states, null_space
 from lpv_design.synthesis.rate_basis import LyapunovBasis, RateBounds, rate_vertices, unit_grid
+from lpv_design.synthesis.rate_explicit import (COUPLING, MAX_FIT_DEGREE,
+                                                fit_controller_variables, projected_lmis)
 
 __all__ = ["RateBoundedResult", "rate_bounded_hinf", "frozen_gamma_max", "gamma_both_varying",
-           "sdp_size", "MAX_SDP_ENTRIES"]
+           "sdp_size", "projected_size", "MAX_SDP_ENTRIES"]
 
 #: largest SDP accepted without ``max_entries`` raised (scalar entries of all LMI blocks)
 MAX_SDP_ENTRIES = 4_000_000
@@ -208,6 +210,12 @@ class RateBoundedResult:
         SDP size (:func:`sdp_size`).
     coupling : float
         β of the controller solve: ``[X βI; βI Y] >= 0`` (β > 1 keeps ``I − XY`` invertible).
+    method : str
+        ``"explicit"`` (projected LMIs + explicit controller variables,
+        :mod:`~lpv_design.synthesis.rate_explicit`) or ``"joint"`` (one SDP).
+    controller_fit : dict or None
+        Explicit method: the polynomial fit of the controller variables
+        (:func:`~lpv_design.synthesis.rate_explicit.fit_controller_variables`).
     """
 
     gamma: float
@@ -221,6 +229,8 @@ class RateBoundedResult:
     size: dict
     coupling: float
     controller_basis: LyapunovBasis
+    method: str = "joint"
+    controller_fit: dict | None = None
 
     def lyapunov_x(self, theta):
         """X(θ)."""
@@ -268,7 +278,7 @@ def _infeasible(what, status):
 
 def rate_bounded_hinf(pd: PlantData, rates: RateBounds, grid=5, basis_degree=2, delta=0.05,
                       controller_degree=None, max_entries=MAX_SDP_ENTRIES, gamma_only=False,
-                      progress=None) -> RateBoundedResult:
+                      method="joint", progress=None) -> RateBoundedResult:
     """Rate-bounded gain-scheduled H∞ controller on a design grid.
 
     Parameters
@@ -283,8 +293,10 @@ def rate_bounded_hinf(pd: PlantData, rates: RateBounds, grid=5, basis_degree=2, 
     basis_degree : int
         Total degree of the monomial basis of X(θ) (rate-bounded parameters only).
     controller_degree : int, optional
-        Total degree of the controller variables' monomials in every parameter (default
-        ``basis_degree``, at most the grid points per axis minus one).
+        Joint method: total degree of the controller variables' monomials in every
+        parameter (default ``basis_degree``, at most the grid points per axis minus one).
+        Explicit method: the largest degree tried for their fit (default
+        :data:`~lpv_design.synthesis.rate_explicit.MAX_FIT_DEGREE`).
     delta : float
         Back-off: the controller is taken at ``(1 + delta) gamma_opt``.
     max_entries : int
@@ -292,6 +304,12 @@ def rate_bounded_hinf(pd: PlantData, rates: RateBounds, grid=5, basis_degree=2, 
     gamma_only : bool
         Stop after the γ minimisation: ``gamma = gamma_opt`` and the coefficients are that
         solve's (β = 1, no conditioning; for γ(ν) curves, not for building a controller).
+    method : {"joint", "explicit"}
+        ``"joint"``: γ and the polynomial controller variables in one SDP, then a
+        conditioned re-solve at the backed-off γ. ``"explicit"``: the projected SDP (no
+        controller variables, about 20 × smaller, so a denser grid is affordable) and the
+        explicit central controller variables fitted by polynomials
+        (:mod:`~lpv_design.synthesis.rate_explicit`).
     progress : callable(str), optional
 
     Returns
@@ -309,6 +327,8 @@ def rate_bounded_hinf(pd: PlantData, rates: RateBounds, grid=5, basis_degree=2, 
     if not (np.isfinite(delta) and delta > 0):
         raise SynthesisError(f"delta must be > 0 (the controller needs slack), got {delta!r}")
     grid = _check_grid(grid)
+    if method not in ("joint", "explicit"):
+        raise SynthesisError(f"rate-bounded method must be 'joint' or 'explicit', got {method!r}")
     t0 = time.perf_counter()
     k = len(pd.theta_sizes)
     thetas = unit_grid(k, grid)
@@ -316,8 +336,11 @@ def rate_bounded_hinf(pd: PlantData, rates: RateBounds, grid=5, basis_degree=2, 
     kdeg = basis_degree if controller_degree is None else controller_degree
     kbasis = LyapunovBasis(k, min(int(kdeg), grid - 1))
     verts = rate_vertices(rates) if len(basis) > 1 else np.zeros((1, k))
-    size = sdp_size(pd, len(thetas), len(verts), len(basis), len(kbasis))
-    say(f"SDP: {size['lmis']} LMIs of size {size['lmi_dim']}, {size['variables']} variables, "
+    if method == "explicit":
+        size = projected_size(pd, len(thetas), len(verts), len(basis))
+    else:
+        size = sdp_size(pd, len(thetas), len(verts), len(basis), len(kbasis))
+    say(f"{method} SDP: {size['lmis']} LMIs of size {size['lmi_dim']}, {size['variables']} variables, "
         f"{size['entries']} matrix entries ({len(thetas)} grid points x {len(verts)} rate "
         f"vertices, {len(basis)} basis functions)")
     if size["entries"] > max_entries:
@@ -326,6 +349,9 @@ def rate_bounded_hinf(pd: PlantData, rates: RateBounds, grid=5, basis_degree=2, 
     pd, _ = balance_states(pd)       # diagonal state scaling; the controller's I/O is unchanged
     cases = _frozen_grid(pd, thetas)
     eps = _margin(cases)
+    if method == "explicit":
+        return _explicit(pd, rates, thetas, basis, verts, cases, eps, delta, controller_degree,
+                         gamma_only, size, t0, say)
     args = (cases, thetas, basis, kbasis, verts, pd.n, pd.n_u, pd.n_y, eps)
     prob = _Problem(*args)
     status = prob.solve("rate-bounded gamma minimisation")
@@ -346,6 +372,47 @@ def rate_bounded_hinf(pd: PlantData, rates: RateBounds, grid=5, basis_degree=2, 
                              times={"gamma_s": t1 - t0, "conditioning_s": t2 - t1,
                                     "total_s": t2 - t0},
                              size=size, coupling=coupling, controller_basis=kbasis)
+
+
+def projected_size(pd: PlantData, n_points, n_vertices, n_basis):
+    """Size of the projected SDP of the explicit method (as :func:`sdp_size`)."""
+    n, nd, ne, nu, ny = pd.n, pd.n_d, pd.n_e, pd.n_u, pd.n_y
+    rated = n_vertices if n_basis > 1 else 0
+    sym = n * (n + 1) // 2
+    dx, dy = n - nu + ne + nd, n - ny + nd + ne
+    n_lmi = n_points * (3 + rated)
+    n_var = (n_basis + (n_basis if rated else 0) + 1) * sym + 1
+    tri = lambda m: m * (m + 1) // 2        # noqa: E731
+    entries = n_points * (tri(dx) + tri(dy) + tri(2 * n) + rated * sym)
+    return {"lmis": int(n_lmi), "lmi_dim": int(max(dx, dy, 2 * n)), "variables": int(n_var),
+            "entries": int(entries)}
+
+
+def _explicit(pd, rates, thetas, basis, verts, cases, eps, delta, max_degree, gamma_only, size,
+              t0, say):
+    """The explicit method of :func:`rate_bounded_hinf` (after the common checks)."""
+    status, gamma_opt, coeffs = projected_lmis(cases, thetas, basis, verts, eps)
+    if status in ("infeasible", "unbounded") or coeffs is None:
+        raise _infeasible("rate-bounded projected gamma minimisation", status)
+    t1 = time.perf_counter()
+    say(f"gamma_opt = {gamma_opt:.6g} ({status}, projected LMIs, {t1 - t0:.2f} s)")
+    gamma = gamma_opt if gamma_only else (1.0 + delta) * gamma_opt
+    kbasis, K, fit = basis, [], None
+    if not gamma_only:
+        kbasis, K, fit = fit_controller_variables(
+            lambda th: _frozen_grid(pd, [th])[0], thetas, basis, coeffs, verts, gamma,
+            max_degree=MAX_FIT_DEGREE if max_degree is None else int(max_degree), progress=say)
+        if fit["lmi_max_eig"] >= 0:
+            say(f"explicit controller: the fitted controller variables miss the synthesis "
+                f"LMIs (largest eigenvalue {fit['lmi_max_eig']:.3g} at degree {fit['degree']}); "
+                f"the rate-bounded analysis of the shipped loop decides")
+    t2 = time.perf_counter()
+    return RateBoundedResult(gamma=gamma, gamma_opt=gamma_opt, rates=rates, thetas=thetas,
+                             basis=basis, coefficients={"X": coeffs["X"], "Y": coeffs["Y"], "K": K},
+                             pd=pd, times={"gamma_s": t1 - t0, "conditioning_s": t2 - t1,
+                                           "total_s": t2 - t0},
+                             size=size, coupling=COUPLING, controller_basis=kbasis,
+                             method="explicit", controller_fit=fit)
 
 
 def _conditioned(args, gamma, first, say):

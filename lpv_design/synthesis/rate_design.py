@@ -27,7 +27,8 @@ from lpv_design.synthesis.rate_basis import RateBounds, midpoints, unit_grid
 from lpv_design.synthesis.rate_bounded import (RateBoundedResult, frozen_gamma_max,
                                                rate_bounded_hinf)
 
-__all__ = ["RateDesign", "controller_lft", "rate_bounded_design", "certify_controller",
+__all__ = ["RateDesign", "controller_lft", "lyapunov_coordinates", "rate_bounded_design",
+           "certify_controller",
            "FIT_TOLERANCE"]
 
 #: relative error of the controller numerator's polynomial fit (at points the fit never saw)
@@ -85,8 +86,9 @@ def controller_lft(result: RateBoundedResult, plant: GeneralizedPlant, degree=8,
     polynomial when the plant is (the recovery formulas are products of the plant
     matrices, ``X(θ)`` and the controller variables). So the LFT realises::
 
-        ẋ_K = N_A(θ) w + B_K(θ) y,   u = N_C(θ) w + D_K(θ) y,   w = x_K + Y X(θ) w
+        ẋ_K = N_A(θ) w / s + B_K(θ) y,   u = N_C(θ) w / s + D_K(θ) y,   w = s x_K + Y X(θ) w
 
+    (``s`` balances the size of ``N_A, N_C`` against ``Y X``; in the coordinates of :func:`lyapunov_coordinates`)
     exactly in ``X(θ)`` (the denominator), and ``N(θ)`` from a least-squares polynomial
     fit on a ``fit_grid`` grid: the lowest total degree (up to ``degree``) whose error at
     the cell centres of that grid, which the fit never saw, is below ``tolerance``
@@ -124,12 +126,17 @@ def controller_lft(result: RateBoundedResult, plant: GeneralizedPlant, degree=8,
     n = Y.shape[0]
     ny, nu = len(kin), len(kout)
 
+    T = lyapunov_coordinates(result)
+    Ti = np.linalg.inv(T)
+    YT = Ti @ Y                     # the denominator in the shipped coordinates: Ti Y X(θ) T
+
     def sampled(thetas):
-        """Controllers [[A_K, B_K], [C_K, D_K]] and numerators N at ``thetas``."""
+        """Controllers [[A_K, B_K], [C_K, D_K]] (shipped coordinates) and numerators N."""
         frozen, numer = [], []
         for theta in thetas:
             AK, BK, CK, DK = result.controller_at(theta)
-            W = np.eye(n) - Y @ result.lyapunov_x(theta)
+            AK, BK, CK = Ti @ AK @ T, Ti @ BK, CK @ T
+            W = np.eye(n) - YT @ result.lyapunov_x(theta) @ T
             frozen.append(np.block([[AK, BK], [CK, DK]]))
             numer.append(np.block([[AK @ W, BK], [CK @ W, DK]]))
         return np.stack(frozen), np.stack(numer)
@@ -147,6 +154,12 @@ def controller_lft(result: RateBoundedResult, plant: GeneralizedPlant, degree=8,
     thetas, centres = unit_grid(k, n_fit), midpoints(k, n_fit)
     frozen, values = sampled(thetas)
     frozen_held, held_values = sampled(centres)
+    # w = s W⁻¹ x_K: s balances the numerator's w columns N_A, N_C against the denominator
+    # Y X(θ) (both can be ~1e5-1e8 apart; the realisation's rank decisions are relative)
+    den = max(float(np.abs(YT @ result.lyapunov_x(th) @ T).max()) for th in thetas)
+    s_w = max(float(np.abs(values[:, :, :n]).max()), 1e-300) / max(den, 1e-300)
+    values[:, :, :n] /= s_w
+    held_values[:, :, :n] /= s_w
     scale = max(float(np.abs(values).max()), 1e-300)
 
     def worst(poly, points, reference):
@@ -174,9 +187,10 @@ def controller_lft(result: RateBoundedResult, plant: GeneralizedPlant, degree=8,
         coefficients[tuple(e)] = S
     for e, Xe in X.items():
         S = coefficients.setdefault(tuple(e), np.zeros((2 * n + nu, 2 * n + ny)))
-        S[n + nu:, n + ny:] += Y @ Xe
+        S[n + nu:, n + ny:] += YT @ Xe @ T
     zero = tuple([0] * k)
-    coefficients.setdefault(zero, np.zeros((2 * n + nu, 2 * n + ny)))[n + nu:, :n] += np.eye(n)
+    coefficients.setdefault(zero, np.zeros((2 * n + nu, 2 * n + ny)))[n + nu:, :n] += \
+        s_w * np.eye(n)
     w_in = [Signal(f"w{i}", "1") for i in range(n)]
     w_out = [Signal(f"w{i}_out", "1") for i in range(n)]
     like = LFTSystem(np.zeros((n, n)), np.zeros((n, ny + n)), np.zeros((nu + n, n)),
@@ -195,6 +209,29 @@ def controller_lft(result: RateBoundedResult, plant: GeneralizedPlant, degree=8,
             "held_out_rel_error": realised,
             "order": {b.name: b.size for b in lft.blocks}}
     return lft, info
+
+
+def lyapunov_coordinates(result: RateBoundedResult):
+    """Controller state transformation ``x_K = T x̃`` of the shipped LFT.
+
+    The recovery formulas put the controller in the coordinates where the closed-loop
+    Lyapunov matrix is ``P = [[Y, I], [I, W]]``, ``W = X (Y X − I)⁻¹``. For the explicit
+    method W is badly scaled (eigenvalues several decades apart on the F-16), which stalls
+    the rate-bounded analysis of the shipped loop; ``T = W(0)^{-1/2}`` makes that block the
+    identity at the envelope centre (the transfer function is unchanged). The joint method's
+    ridge keeps its realisation moderate: ``T = I``.
+    """
+    Y = result.coefficients["Y"]
+    n = Y.shape[0]
+    if result.method != "explicit" or n == 0:
+        return np.eye(n)
+    X0 = result.lyapunov_x(np.zeros(result.thetas.shape[1]))
+    W = X0 @ np.linalg.inv(Y @ X0 - np.eye(n))
+    ev, V = np.linalg.eigh(0.5 * (W + W.T))
+    if ev.min() <= 0:
+        raise SynthesisError(f"explicit controller: the Lyapunov block W(0) is not positive "
+                             f"definite (smallest eigenvalue {ev.min():.3g})")
+    return V @ np.diag(ev ** -0.5) @ V.T
 
 
 def _with_inert_blocks(lft: LFTSystem, blocks):
@@ -220,9 +257,14 @@ def certify_controller(plant: GeneralizedPlant, controller: LFTSystem, rates: Ra
 
 def rate_bounded_design(plant: GeneralizedPlant, rates: RateBounds, grid=5, basis_degree=2,
                         delta=0.05, fit_degree=8, controller_degree=None, fit_grid=None,
-                        verify=True, frozen_bound=True, progress=None,
+                        verify=True, frozen_bound=True, method="joint", certify_grid=None,
+                        progress=None,
                         **certify_kwargs) -> RateDesign:
     """Synthesis + LFT fit + certificate of the shipped controller.
+
+    ``method`` is :func:`~lpv_design.synthesis.rate_bounded.rate_bounded_hinf`'s;
+    ``certify_grid`` (default ``grid``) is the certificate's grid size n (its SDP uses
+    ``2 (n − 1) + 1`` points per parameter).
 
     Raises
     ------
@@ -232,7 +274,7 @@ def rate_bounded_design(plant: GeneralizedPlant, rates: RateBounds, grid=5, basi
     say = progress or (lambda m: None)
     pd = plant.plant_data()
     res = rate_bounded_hinf(pd, rates, grid=grid, basis_degree=basis_degree, delta=delta,
-                            controller_degree=controller_degree, progress=say)
+                            controller_degree=controller_degree, method=method, progress=say)
     K, fit = controller_lft(res, plant, degree=fit_degree, fit_grid=fit_grid)
     say(f"controller LFT: {K.nstates} states, blocks {fit['order']}, fit degree "
         f"{fit['degree']} on a {fit['fit_grid']}-point grid per parameter, relative fit "
@@ -243,7 +285,9 @@ def rate_bounded_design(plant: GeneralizedPlant, rates: RateBounds, grid=5, basi
         say(f"frozen_gamma_max (pointwise LTI gamma_opt over the design grid) = {fmax:.6g}")
     cert = None
     if verify:
-        cert = certify_controller(plant, K, rates, design_grid=grid, basis_degree=basis_degree,
+        cert = certify_controller(plant, K, rates,
+                                  design_grid=grid if certify_grid is None else certify_grid,
+                                  basis_degree=basis_degree,
                                   progress=say, **certify_kwargs)
     if cert is not None and not np.isfinite(cert["gamma"]):
         raise SynthesisError(f"the fitted controller LFT is not certified (gamma "
