@@ -296,7 +296,8 @@ def _small_plant_file(tmp_path):
     return path
 
 
-def test_cli_synth_rate_bounds(tmp_path, capsys):
+@pytest.mark.parametrize("method", ["explicit", "joint"])
+def test_cli_synth_rate_bounds(tmp_path, capsys, method):
     import json
 
     from lpv_design.cli import main
@@ -305,18 +306,19 @@ def test_cli_synth_rate_bounds(tmp_path, capsys):
     plant = _small_plant_file(tmp_path)
     out = tmp_path / "k.yaml"
     rc = main(["synth", "--plant", str(plant), "--rate-bounds", "p=0.5", "--design-grid", "3",
-               "--basis-degree", "1", "--out", str(out), "--json"])
+               "--basis-degree", "1", "--rate-synthesis", method, "--out", str(out), "--json"])
     assert rc in (0, None)
     res = json.loads(capsys.readouterr().out)
     from lpv_design.commands.result_schema import check_result
 
     assert check_result("synth", res) == []        # the documented keys (delta was missing)
     assert set(res["certified"]) >= {"gamma", "grid_points", "dense_grid_points", "sim_gain_max"}
-    assert res["status"] == "certified"
+    assert res["status"] == "certified" and res["rate_synthesis"] == method
     assert res["frozen_gamma_max"] <= res["gamma_opt"] * (1 + 1e-4)
     assert res["certified"]["sim_gain_max"] <= res["certified"]["gamma"]
     meta = read_lft(out).meta
     assert meta["rate_bounds"]["p"]["per_s"] == 0.5 and meta["design_grid"] == 3
+    assert meta["rate_synthesis"] == method
     assert meta["certified"]["gamma"] == pytest.approx(res["certified"]["gamma"])
 
 

@@ -200,9 +200,9 @@ RUNS = {
         ("slow", _dkd_mine),
     "lpv-design bank --problem f16-paper --weights params/f16_weights_dkd.yaml --patches 2x2 "
     "--hq-tune --workers 2 --out bank --json": ("slow", _bank),
-    "lpv-design reduce --controller k.yaml --order 8 --out k8.yaml --json": ("slow", _reduce),
-    "lpv-design analyze --controller k8.yaml --figures figs --json": ("slow", _analyze),
-    "lpv-design montecarlo --controller k8.yaml --runs 200 --seed 1 --workers 2 --json":
+    "lpv-design reduce --controller k.yaml --order 10 --out k10.yaml --json": ("slow", _reduce),
+    "lpv-design analyze --controller k10.yaml --figures figs --json": ("slow", _analyze),
+    "lpv-design montecarlo --controller k10.yaml --runs 200 --seed 1 --workers 2 --json":
         ("slow", _montecarlo),
     "lpv-design validate --model build/demo/validation_model.yaml --bag build/demo/flight_bag "
     "--json": ("test_demo", None),

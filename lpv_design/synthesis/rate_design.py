@@ -66,6 +66,7 @@ class RateDesign:
                              "constant Y)",
                 "rate_bounds": s.rates.as_dict(), "design_grid": int(round(len(s.thetas) ** (
                     1.0 / max(1, s.thetas.shape[1])))),
+                "rate_synthesis": s.method, "controller_variables_fit": s.controller_fit,
                 "design_grid_points": int(len(s.thetas)), "basis_degree": s.basis.degree,
                 "gamma": float(s.gamma), "gamma_opt": float(s.gamma_opt),
                 "frozen_gamma_max": self.frozen_gamma_max, "fit": self.fit,
