@@ -66,7 +66,7 @@ def add_rate_bound_arguments(parser):
                     help="explicit (default): projected LMIs without controller variables, "
                          "then the explicit central controller fitted by polynomials in theta; "
                          "joint: gamma and polynomial controller variables in one SDP (about "
-                         "20x larger)")
+                         "3.6x more variables on the F-16)")
     rb.add_argument("--design-grid", type=int, default=None,
                     help="design grid points per parameter (default 9 explicit, 5 joint; "
                          "1 = the LTI limit)")

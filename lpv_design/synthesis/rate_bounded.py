@@ -307,7 +307,8 @@ def rate_bounded_hinf(pd: PlantData, rates: RateBounds, grid=5, basis_degree=2, 
     method : {"joint", "explicit"}
         ``"joint"``: γ and the polynomial controller variables in one SDP, then a
         conditioned re-solve at the backed-off γ. ``"explicit"``: the projected SDP (no
-        controller variables, about 20 × smaller, so a denser grid is affordable) and the
+        controller variables; on a 9-state F-16 plant 3.6 × fewer variables, and the number does
+        not grow with the grid, so a denser grid is affordable) and the
         explicit central controller variables fitted by polynomials
         (:mod:`~lpv_design.synthesis.rate_explicit`).
     progress : callable(str), optional

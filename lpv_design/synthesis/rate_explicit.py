@@ -17,7 +17,8 @@ constant, controller free of θ̇), solved in two steps instead of one SDP:
 
    ``Z(θ)`` is a polynomial slack (same degree as X) that stands in for ``−Ẋ`` at every
    vertex, so that one controller serves all rates. The SDP has no controller variables:
-   it is an order of magnitude smaller than the joint one, so it can use a denser grid.
+   on a 9-state F-16 plant it has 3.6 × fewer variables than the joint one, and their number
+   does not grow with the grid, so it can use a denser grid.
 2. **Explicit controller variables.** The synthesis LMI of
    :mod:`~lpv_design.synthesis.rate_bounded` is ``Ψ(θ) + He(Γ Θ̂ Λ) < 0`` in
    ``Θ̂ = [[Â, B̂], [Ĉ, D̂]]`` with ``Γ = [[0, B2], [I, 0], [0, 0], [0, D12]]`` and
