@@ -48,10 +48,11 @@ import numpy as np
 
 from lpv_design.errors import InfeasibleError, SynthesisError
 from lpv_design.synthesis.lmi import LMIProgram, bmat
-from lpv_design.synthesis.lpv_hinf import PlantData, balance_states, null_space
+from lpv_design.synthesis.lpv_hinf import PlantData, balance_states
 from lpv_design.synthesis.rate_basis import LyapunovBasis, RateBounds, rate_vertices, unit_grid
 from lpv_design.synthesis.rate_explicit import (COUPLING, MAX_FIT_DEGREE,
-                                                fit_controller_variables, projected_lmis)
+                                                fit_controller_variables, projected_lmis,
+                                                projection_weights)
 
 __all__ = ["RateBoundedResult", "rate_bounded_hinf", "frozen_gamma_max", "gamma_both_varying",
            "sdp_size", "projected_size", "MAX_SDP_ENTRIES"]
@@ -492,10 +493,7 @@ def gamma_both_varying(pd: PlantData, rates: RateBounds, grid=5, basis_degree=2)
         f = basis.values(th)
         X, Y = lp.combo(f, Xs), lp.combo(f, Ys)
         nd, ne = pc.B1.shape[1], pc.C1.shape[0]
-        NX = null_space(np.hstack([pc.B2.T, pc.D12.T]))
-        NY = null_space(np.hstack([pc.C2, pc.D21]))
-        WX = np.block([[NX, np.zeros((n + ne, nd))], [np.zeros((nd, NX.shape[1])), np.eye(nd)]])
-        WY = np.block([[NY, np.zeros((n + nd, ne))], [np.zeros((ne, NY.shape[1])), np.eye(ne)]])
+        WX, WY = projection_weights(pc)
         for v in verts:
             w = basis.rate_weights(th, v)
             Xv, Yv = lp.combo(w, Xs), lp.combo(w, Ys)

@@ -89,8 +89,8 @@ def controller_lft(result: RateBoundedResult, plant: GeneralizedPlant, degree=8,
 
         ẋ_K = N_A(θ) w / s + B_K(θ) y,   u = N_C(θ) w / s + D_K(θ) y,   w = s x_K + Y X(θ) w
 
-    (``s`` balances the size of ``N_A, N_C`` against ``Y X``; in the coordinates of :func:`lyapunov_coordinates`)
-    exactly in ``X(θ)`` (the denominator), and ``N(θ)`` from a least-squares polynomial
+    (``s`` balances the size of ``N_A, N_C`` against ``Y X``; in the coordinates of
+    :func:`lyapunov_coordinates`) exactly in ``X(θ)`` (the denominator), and ``N(θ)`` from a least-squares polynomial
     fit on a ``fit_grid`` grid: the lowest total degree (up to ``degree``) whose error at
     the cell centres of that grid, which the fit never saw, is below ``tolerance``
     relative to the largest entry (exact for polynomial plants; otherwise the error is

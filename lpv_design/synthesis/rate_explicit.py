@@ -45,7 +45,7 @@ from lpv_design.synthesis.lmi import LMIProgram, bmat
 from lpv_design.synthesis.lpv_hinf import null_space
 from lpv_design.synthesis.rate_basis import LyapunovBasis, midpoints
 
-__all__ = ["projected_lmis", "synthesis_lmi", "smallest_r", "central_solution", "lmi_violation",
+__all__ = ["projection_weights", "projected_lmis", "synthesis_lmi", "smallest_r", "central_solution", "lmi_violation",
            "fit_controller_variables", "MAX_FIT_DEGREE", "COUPLING"]
 
 #: largest total degree tried for the polynomial fit of the controller variables
@@ -57,16 +57,18 @@ R_FACTOR = None
 COUPLING = 1.05
 
 
-def _weights_x(pc):
+def projection_weights(pc):
+    """``(W_X, W_Y)``: the outer factors of the projected LMIs at one frozen point.
+
+    ``W_X = diag(N_X, I_d)`` with ``N_X`` spanning ker ``[B2ᵀ D12ᵀ]`` (rows x, e, then d);
+    ``W_Y = diag(N_Y, I_e)`` with ``N_Y`` spanning ker ``[C2 D21]`` (rows x, d, then e).
+    """
     n, nd, ne = pc.A.shape[0], pc.B1.shape[1], pc.C1.shape[0]
     NX = null_space(np.hstack([pc.B2.T, pc.D12.T]))
-    return np.block([[NX, np.zeros((n + ne, nd))], [np.zeros((nd, NX.shape[1])), np.eye(nd)]])
-
-
-def _weights_y(pc):
-    n, nd, ne = pc.A.shape[0], pc.B1.shape[1], pc.C1.shape[0]
     NY = null_space(np.hstack([pc.C2, pc.D21]))
-    return np.block([[NY, np.zeros((n + nd, ne))], [np.zeros((ne, NY.shape[1])), np.eye(ne)]])
+    WX = np.block([[NX, np.zeros((n + ne, nd))], [np.zeros((nd, NX.shape[1])), np.eye(nd)]])
+    WY = np.block([[NY, np.zeros((n + nd, ne))], [np.zeros((ne, NY.shape[1])), np.eye(ne)]])
+    return WX, WY
 
 
 def projected_lmis(cases, thetas, basis: LyapunovBasis, vertices, eps, coupling=COUPLING,
@@ -118,7 +120,7 @@ def projected_lmis(cases, thetas, basis: LyapunovBasis, vertices, eps, coupling=
         LY = bmat([[Y.rmul(pc.A) + Y.lmul(pc.A.T), Y.rmul(pc.B1), pc.C1.T],
                    [Y.rmul(pc.B1).T, level(nd), pc.D11.T],
                    [pc.C1, pc.D11, level(ne)]])
-        for W, L in ((_weights_x(pc), LX), (_weights_y(pc), LY)):
+        for W, L in zip(projection_weights(pc), (LX, LY)):
             lp.psd(-(L.lmul(W.T).rmul(W)), margin=eps)
         lp.psd(bmat([[X, coupling * I], [coupling * I, Y]]), margin=eps)
     status, x = lp.solve([(g.index[0, 0], 1.0)], what)
