@@ -6,7 +6,7 @@ import pytest
 from lpv_design.errors import LPVError, SynthesisError
 from lpv_design.lft import Block, LFTSystem
 from lpv_design.synthesis.controller_reduction import (balanced_reduce, hankel_singular_values,
-                                                       reduce_controller,
+                                                       modal_residualize, reduce_controller,
                                                        stable_antistable_split)
 from lpv_design.synthesis.mu import frequency_response
 
@@ -140,6 +140,73 @@ def test_bad_arguments():
     with pytest.raises(LPVError, match="exceeds"):
         reduce_controller(K, 7)
     with pytest.raises(LPVError, match="method"):
-        reduce_controller(K, 3, method="modal")
+        reduce_controller(K, 3, method="balanced")
     with pytest.raises(SynthesisError, match="stable"):
         hankel_singular_values(K.A, K.B, K.C)
+
+
+def _two_time_scale(rng, slow, fast, m=2, p=2):
+    """Stable system with given slow and fast eigenvalues (real, or pairs as complex)."""
+    blocks = []
+    for lam in list(slow) + list(fast):
+        if np.iscomplex(lam):
+            blocks.append(np.array([[lam.real, lam.imag], [-lam.imag, lam.real]]))
+        else:
+            blocks.append(np.array([[float(np.real(lam))]]))
+    import scipy.linalg as sla
+    Ad = sla.block_diag(*blocks)
+    n = Ad.shape[0]
+    V = np.eye(n) + 0.3 * rng.standard_normal((n, n))
+    A = V @ Ad @ np.linalg.inv(V)
+    return A, rng.standard_normal((n, m)), rng.standard_normal((p, n)), rng.standard_normal((p, m))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_modal_residualize_keeps_slow_poles_dc_gain_and_reports_its_error(seed):
+    rng = np.random.default_rng(40 + seed)
+    slow = [-0.5, -2.0 + 3.0j, -8.0]
+    fast = [-900.0 + 400.0j, -3000.0]
+    A, B, C, D = _two_time_scale(rng, slow, fast)
+    Ar, Br, Cr, Dr, err = modal_residualize(A, B, C, D, 4)
+    want = np.sort_complex(np.array([-0.5, -2 + 3j, -2 - 3j, -8.0]))
+    assert np.allclose(np.sort_complex(np.linalg.eigvals(Ar)), want, rtol=1e-8)
+    dc = D - C @ np.linalg.solve(A, B)
+    assert np.allclose(Dr - Cr @ np.linalg.solve(Ar, Br), dc, rtol=1e-9, atol=1e-12)
+    # the reported error is the H-infinity norm of the difference (independent: a dense grid)
+    n, r = A.shape[0], Ar.shape[0]
+    w = np.logspace(-3, 6, 3000)
+    diff = _hinf_grid(np.block([[A, np.zeros((n, r))], [np.zeros((r, n)), Ar]]),
+                      np.vstack([B, Br]), np.hstack([C, -Cr]), D - Dr, w)
+    assert diff.max() <= err * (1 + 1e-5)
+    assert diff.max() >= err * 0.99
+    # far below the fast modes the reduced system is accurate
+    lo = w < 5.0
+    assert diff[lo].max() <= 0.02 * _hinf_grid(A, B, C, D, w[lo]).max()
+
+
+def test_modal_residualize_refuses_to_split_a_pair_and_unstable_systems():
+    rng = np.random.default_rng(7)
+    A, B, C, D = _two_time_scale(rng, [-1.0], [-50.0 + 20.0j])
+    with pytest.raises(SynthesisError, match="splits modes of equal modulus"):
+        modal_residualize(A, B, C, D, 2)
+    with pytest.raises(SynthesisError, match="stable"):
+        modal_residualize(-A, B, C, D, 1)
+
+
+def test_reduce_controller_modal_keeps_structure_and_unstable_modes():
+    rng = np.random.default_rng(21)
+    K = _scheduled_controller(rng, 9, 2)
+    rep = reduce_controller(K, 5, "modal")
+    Kr = rep.controller
+    assert Kr.nstates == 5 and [b for b in Kr.blocks] == [b for b in K.blocks]
+    ev = np.sort(np.linalg.eigvals(K.A).real)[-2:]
+    assert np.allclose(np.sort(np.linalg.eigvals(Kr.A).real)[-2:], ev, rtol=1e-8)
+    # the kept stable modes are the slowest of K's stable modes
+    stable = np.linalg.eigvals(K.A)
+    stable = stable[stable.real < 0]
+    kept = np.sort(np.abs(stable))[:3]
+    got = np.sort(np.abs(np.linalg.eigvals(Kr.A)))
+    assert all(np.isclose(got, k, rtol=1e-7).any() for k in kept)
+    F = frequency_response((K.A, K.B, K.C, K.D), W)
+    Fr = frequency_response((Kr.A, Kr.B, Kr.C, Kr.D), W)
+    assert np.linalg.norm(F - Fr, 2, axis=(1, 2)).max() <= rep.error_bound * (1 + 1e-5)

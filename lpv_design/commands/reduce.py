@@ -3,8 +3,9 @@
 The LTI part K(s) (scheduling channels kept as inputs/outputs, so the result
 is scheduled by the same Θ) is split into stable and unstable/marginal parts;
 the unstable part is kept, the stable part is balanced and truncated or
-residualised. Reports the Hankel-singular-value bound 2Σσ_tail on
-‖K - K_r‖∞ and the closed-loop robust-performance μ peak (max over a frozen
+residualised (or, with ``--method modal``, its fastest modes are
+residualised). Reports the Hankel-singular-value bound 2Σσ_tail (modal: the
+exact error) on ‖K - K_r‖∞ and the closed-loop robust-performance μ peak (max over a frozen
 scheduling grid) and the largest frozen closed-loop H∞ norm before and after.
 The output file keeps the source's trim schedule and meta (plus the reduction).
 """
@@ -30,9 +31,12 @@ def configure(parser):
     parser.add_argument("--controller", required=True, metavar="FILE", help="controller file")
     parser.add_argument("--order", required=True, type=int, help="target number of states")
     parser.add_argument("--out", required=True, metavar="FILE", help="reduced controller file")
-    parser.add_argument("--method", choices=("truncate", "residualize"), default="residualize",
+    parser.add_argument("--method", choices=("truncate", "residualize", "modal"),
+                        default="residualize",
                         help="balanced truncation or residualisation (default residualize: keeps "
-                             "the DC gain)")
+                             "the DC gain), or modal: residualise the fastest modes (keeps the DC "
+                             "gain; for controllers whose fastest poles are far beyond the loop "
+                             "bandwidth)")
     src = parser.add_mutually_exclusive_group()
     add_problem_option(src, help_extra="; default: the problem the controller file records")
     src.add_argument("--plant", metavar="FILE",

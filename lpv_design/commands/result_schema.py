@@ -267,10 +267,10 @@ mu_lower_after  float  -  μ lower bound peak after
 stable_after  bool  -  every frozen closed loop stable after
 gamma_frozen_before  float  -  largest frozen closed-loop H∞ norm before
 gamma_frozen_after  float  -  same after
-error_bound  float  -  2 Σ tail Hankel singular values (bound on ‖K - K_r‖∞)
+error_bound  float  -  bound on ‖K - K_r‖∞: 2 Σ tail Hankel singular values (modal: the exact error)
 hsv  list  -  Hankel singular values
 n_unstable_kept  int  -  unstable/marginal states kept
-method  str  -  residualize or truncate
+method  str  -  residualize, truncate or modal
 trim_kept  bool  -  trim schedule kept
 robust_performance  bool  -  μ peak after < 1
 total_time_s  float  s  wall time

@@ -36,11 +36,31 @@ import scipy.linalg as sla
 
 from lpv_design.errors import LPVError, SynthesisError
 from lpv_design.lft import LFTSystem
+from lpv_design.synthesis.riccati import hinf_norm
 
 __all__ = ["stable_antistable_split", "hankel_singular_values", "balanced_reduce",
-           "ReducedController", "reduce_controller", "METHODS"]
+           "modal_residualize", "ReducedController", "reduce_controller", "METHODS"]
 
-METHODS = ("truncate", "residualize")
+METHODS = ("truncate", "residualize", "modal")
+
+
+def _decoupled_split(A, B, C, first):
+    """Split ``(A, B, C)`` into the decoupled modes where ``first(λ)`` holds and the others.
+
+    Ordered real Schur form, then a Sylvester equation removes the coupling:
+    ``C (sI - A)^-1 B = C1 (sI - A1)^-1 B1 + C2 (sI - A2)^-1 B2``.
+    """
+    A = np.asarray(A, float)
+    n = A.shape[0]
+    T, Z, ns = sla.schur(A, output="real", sort=lambda re, im: first(complex(re, im)))
+    A11, A12, A22 = T[:ns, :ns], T[:ns, ns:], T[ns:, ns:]
+    # [[I, X], [0, I]] decouples: A11 X - X A22 = -A12
+    X = sla.solve_sylvester(A11, -A22, -A12) if ns and ns < n else np.zeros((ns, n - ns))
+    Bz = Z.T @ B
+    Cz = C @ Z
+    # x_z = [[I, X],[0, I]] x_d  ->  B_d = [[I, -X],[0, I]] B_z,  C_d = C_z [[I, X],[0, I]]
+    return ((A11, Bz[:ns] - X @ Bz[ns:], Cz[:, :ns]),
+            (A22, Bz[ns:], Cz[:, :ns] @ X + Cz[:, ns:]))
 
 
 def stable_antistable_split(A, B, C, stable_tol=1e-8):
@@ -60,24 +80,53 @@ def stable_antistable_split(A, B, C, stable_tol=1e-8):
         ``C (sI - A)^-1 B = Cs (sI - As)^-1 Bs + Cu (sI - Au)^-1 Bu``.
     """
     A = np.asarray(A, float)
-    n = A.shape[0]
-    if n == 0:
+    if A.shape[0] == 0:
         e = (np.zeros((0, 0)), np.zeros((0, B.shape[1])), np.zeros((C.shape[0], 0)))
         return e, e
-    scale = max(1.0, float(np.abs(np.linalg.eigvals(A)).max()))
-    thr = -stable_tol * scale
-    T, Z, ns = sla.schur(A, output="real", sort=lambda re, im: re < thr)
-    A11, A12, A22 = T[:ns, :ns], T[:ns, ns:], T[ns:, ns:]
-    # [[I, X], [0, I]] decouples: A11 X - X A22 = -A12
-    X = sla.solve_sylvester(A11, -A22, -A12) if ns and ns < n else np.zeros((ns, n - ns))
-    Bz = Z.T @ B
-    Cz = C @ Z
-    # x_z = [[I, X],[0, I]] x_d  ->  B_d = [[I, -X],[0, I]] B_z,  C_d = C_z [[I, X],[0, I]]
-    Bs = Bz[:ns] - X @ Bz[ns:]
-    Bu = Bz[ns:]
-    Cs = Cz[:, :ns]
-    Cu = Cz[:, :ns] @ X + Cz[:, ns:]
-    return (A11, Bs, Cs), (A22, Bu, Cu)
+    thr = -stable_tol * max(1.0, float(np.abs(np.linalg.eigvals(A)).max()))
+    return _decoupled_split(A, B, C, lambda lam: lam.real < thr)
+
+
+def modal_residualize(A, B, C, D, order):
+    """Keep the ``order`` slowest modes (smallest ``|λ|``) and residualise the others.
+
+    The fast part ``C_f (sI - A_f)^-1 B_f`` is replaced by its DC gain
+    ``-C_f A_f^-1 B_f``, so the DC gain is kept exactly and the error is small
+    where ``|s|`` is far below the fast modes: the "truncate the fastest modes and
+    residualise" step of controllers whose fastest poles lie far beyond the loop's
+    bandwidth.
+
+    Parameters
+    ----------
+    A, B, C, D : ndarray
+        A stable system.
+    order : int
+        0 <= order <= n; must not split a complex-conjugate pair.
+
+    Returns
+    -------
+    (Ar, Br, Cr, Dr, error) : reduced matrices and ``‖K - K_r‖∞`` (exact, from the
+    fast part).
+    """
+    A, B, C, D = (np.asarray(x, float) for x in (A, B, C, D))
+    n = A.shape[0]
+    if not 0 <= order <= n:
+        raise LPVError(f"order must be in 0..{n}, got order={order}")
+    if order == n:
+        return A, B, C, D.copy(), 0.0
+    ev = np.linalg.eigvals(A)
+    if ev.real.max() >= 0:
+        raise SynthesisError(f"modal_residualize: A must be stable, max Re(eig) = {ev.real.max():.3g}")
+    mags = np.sort(np.abs(ev))
+    lo, hi = (mags[order - 1] if order else 0.0), mags[order]
+    if hi - lo <= 1e-9 * hi:
+        raise SynthesisError(f"modal_residualize: order {order} splits modes of equal modulus "
+                             f"|λ| = {hi:.6g} (a complex pair); use order {order - 1} or {order + 1}")
+    thr = 0.5 * (lo + hi)
+    (As, Bs, Cs), (Af, Bf, Cf) = _decoupled_split(A, B, C, lambda lam: abs(lam) < thr)
+    dc = Cf @ np.linalg.solve(Af, Bf)               # fast part's DC gain is -dc
+    error = float(hinf_norm(Af, Bf, Cf, dc))        # ‖C_f (sI - A_f)^-1 B_f + C_f A_f^-1 B_f‖∞
+    return As, Bs, Cs, D - dc, error
 
 
 def _psd_sqrt_factor(W):
@@ -125,7 +174,7 @@ def balanced_reduce(A, B, C, D, order, method="truncate"):
     -------
     (Ar, Br, Cr, Dr, hsv) : reduced matrices and all Hankel singular values.
     """
-    if method not in METHODS:
+    if method not in METHODS[:2]:
         raise LPVError(f"method must be one of {METHODS}, got method={method!r}")
     A, B, C, D = (np.asarray(x, float) for x in (A, B, C, D))
     n = A.shape[0]
@@ -178,8 +227,9 @@ class ReducedController:
     hsv : ndarray
         Hankel singular values of the stable part.
     error_bound : float
-        ``2 Σ`` of the discarded Hankel singular values: bound on ‖K - K_r‖∞ of
-        the LTI parts (scheduling channels included).
+        Bound on ‖K - K_r‖∞ of the LTI parts (scheduling channels included):
+        ``2 Σ`` of the discarded Hankel singular values for the balanced methods, the
+        exact error for ``"modal"``.
     method : str
     """
 
@@ -202,8 +252,9 @@ def reduce_controller(K: LFTSystem, order, method="truncate", stable_tol=1e-8):
         Scheduled controller ``Fu(K, Θ)`` (scheduling blocks, no uncertainty).
     order : int
         Target number of states, ``n_unstable <= order <= K.nstates``.
-    method : {"truncate", "residualize"}
-        Balanced truncation or balanced residualisation of the stable part.
+    method : {"truncate", "residualize", "modal"}
+        Balanced truncation or balanced residualisation of the stable part, or
+        residualisation of its fastest modes (:func:`modal_residualize`).
     stable_tol : float
         See :func:`stable_antistable_split`.
 
@@ -235,12 +286,16 @@ def reduce_controller(K: LFTSystem, order, method="truncate", stable_tol=1e-8):
         ev = np.linalg.eigvals(Au)
         raise SynthesisError(f"reduce_controller: order={order} is below the {nu} unstable/marginal "
                              f"modes of K, kept exactly (eigenvalues {np.round(ev, 4).tolist()})")
-    Ar, Br, Cr, Dr, hsv = balanced_reduce(As, Bs, Cs, K.D, order - nu, method)
+    kept = order - nu
+    if method == "modal":
+        Ar, Br, Cr, Dr, bound = modal_residualize(As, Bs, Cs, K.D, kept)
+        hsv = hankel_singular_values(As, Bs, Cs)
+    else:
+        Ar, Br, Cr, Dr, hsv = balanced_reduce(As, Bs, Cs, K.D, kept, method)
+        bound = float(2.0 * np.sum(hsv[kept:]))
     A2 = sla.block_diag(Ar, Au)
     B2 = np.vstack([Br, Bu])
     C2 = np.hstack([Cr, Cu])
-    kept = order - nu
-    bound = float(2.0 * np.sum(hsv[kept:]))
     red = LFTSystem(A2, B2, C2, Dr, K.blocks, K.inputs, K.outputs,
                     [f"xr{k}" for k in range(order)], K.dt)
     return ReducedController(controller=red, order_before=n, order_after=order, n_unstable=nu,
