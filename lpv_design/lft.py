@@ -30,6 +30,7 @@ from dataclasses import dataclass, field, replace
 from itertools import product
 
 import numpy as np
+import scipy.linalg as sla
 
 from lpv_design.errors import WellPosednessError
 
@@ -539,6 +540,28 @@ def _blockdiag(mats, rows, cols):
     return out
 
 
+def _well_posed_inverse(W, what):
+    """``W⁻¹``, or WellPosednessError when ``W`` is singular whatever the signal scaling.
+
+    Well-posedness does not depend on the units of the loop signals, so ``W`` is first
+    balanced by a diagonal similarity ``T⁻¹ W T`` (LAPACK gebal, powers of two: exact). A
+    series connection, ``W`` unit triangular with large off-diagonal gains, is then well
+    conditioned, while a truly singular loop stays singular.
+    """
+    nz = W.shape[0]
+    if nz == 0:
+        return np.zeros((0, 0))
+    if not np.all(np.isfinite(W)):
+        raise WellPosednessError(f"interconnection is not well posed: {what} has non-finite "
+                                 f"entries")
+    Wb, (t, _) = sla.matrix_balance(W, permute=False, separate=True)
+    cond = np.linalg.cond(Wb)
+    if not np.isfinite(cond) or cond > ILL_POSED_COND:
+        raise WellPosednessError(f"interconnection is not well posed: {what} = {cond:.3g} "
+                                 f"(after diagonal balancing)")
+    return (t[:, None] * np.linalg.inv(Wb)) / t[None, :]
+
+
 def _interconnect(A, B, C, D, E, F, H, J=None):
     """Close ``v = E z + F r`` around ``z = C x + D v``; outputs ``y = H z + J r``.
 
@@ -547,10 +570,7 @@ def _interconnect(A, B, C, D, E, F, H, J=None):
     """
     nz = D.shape[0]
     W = np.eye(nz) - D @ E
-    cond = np.linalg.cond(W) if nz else 1.0
-    if not np.isfinite(cond) or cond > ILL_POSED_COND:
-        raise WellPosednessError(f"interconnection is not well posed: cond(I - D E) = {cond:.3g}")
-    S = np.linalg.solve(W, np.eye(nz)) if nz else np.zeros((0, 0))
+    S = _well_posed_inverse(W, "cond(I - D E)")
     SC, SDF = S @ C, S @ D @ F
     A2 = A + B @ E @ SC
     B2 = B @ F + B @ E @ SDF

@@ -10,6 +10,7 @@ from lpv_design.lft import Block, LFTSystem
 from lpv_design.synthesis.dfit import fit_scaling
 from lpv_design.synthesis.dkd import (common_dscales, dkd, mu_on_grid, performance_block,
                                       scale_plant, theta_grid)
+from lpv_design.synthesis.dkd_io import recorded_scalings
 from lpv_design.synthesis.mu import frequency_response, mu_sweep
 from lpv_design.synthesis.plant import GeneralizedPlant, open_uncertainty
 
@@ -166,6 +167,10 @@ def test_cli_dkd_and_reduce_on_plant_file(tmp_path, capsys):
     k = read_lft(kf)
     assert k.kind == "controller" and k.lft.nstates == out["order"]
     assert k.meta["mu_peak"] == pytest.approx(min(out["mu_history"]))
+    # the file records the best controller's D-scalings, which rebuild its scaled plant
+    best_fits = out["iterations"][out["best_iteration"] - 1]["fit_orders"]
+    rec = recorded_scalings(k.meta, str(kf), ["unc"])
+    assert {b: f.order for b, f in rec.items()} == best_fits
     # reduce to the plant order (1 state) and report mu before/after
     rf = tmp_path / "kr.yaml"
     rc = main(["reduce", "--controller", str(kf), "--order", "1", "--out", str(rf),
@@ -213,3 +218,54 @@ def test_shrink_envelope_same_frozen_models():
     assert s.block("mach").physical(1.0) == pytest.approx(0.7)
     with pytest.raises(LPVError, match="envelope-fraction"):
         shrink_envelope(m, 0.0)
+
+
+def test_recorded_scalings_round_trip_and_refusals():
+    from lpv_design.errors import ModelFileError
+    from lpv_design.synthesis.dfit import DFit
+
+    f = _fit(2)
+    rec = recorded_scalings({"d_scalings": {"unc": f.as_dict()}}, "k.yaml", ["unc"])
+    g = rec["unc"]
+    assert g.order == 2 and np.allclose(g(W), f(W), rtol=1e-12)
+    # the scaled plant rebuilt from the file equals the one from the fit
+    gp = tiny_plant()
+    a = open_uncertainty(scale_plant(gp, {"unc": f}).ordered()).close({"th": 0.4}, normalised=True)
+    b = open_uncertainty(scale_plant(gp, rec).ordered()).close({"th": 0.4}, normalised=True)
+    Fa, Fb = frequency_response(a, W), frequency_response(b, W)
+    assert np.abs(Fa - Fb).max() <= 1e-9 * np.abs(Fa).max()
+    assert recorded_scalings({}, "k.yaml", ["unc"]) == {}
+    with pytest.raises(ModelFileError, match=r"d_scalings.other: the design plant has no"):
+        recorded_scalings({"d_scalings": {"other": f.as_dict()}}, "k.yaml", ["unc"])
+    with pytest.raises(ModelFileError, match=r"d_scalings.unc: expected"):
+        recorded_scalings({"d_scalings": {"unc": [1, 2]}}, "k.yaml", ["unc"])
+    with pytest.raises(ModelFileError, match=r"minimum phase; zero 0.5"):
+        DFit.from_polynomials([1.0, -0.5], [1.0, 2.0], "d_scalings.unc")
+    with pytest.raises(ModelFileError, match="biproper"):
+        DFit.from_polynomials([1.0], [1.0, 2.0], "d_scalings.unc")
+    with pytest.raises(ModelFileError, match="finite"):
+        DFit.from_polynomials([1.0, float("nan")], [1.0, 2.0], "d_scalings.unc")
+
+
+def test_analyze_certificate_uses_the_recorded_scaled_plant():
+    """With recorded D-scalings analyze certifies Fl(P_s, K); the certified gamma bounds the
+    frozen H-infinity norms of that scaled loop (computed independently, point by point)."""
+    from lpv_design.commands.analyze import _rate_certificate
+    from lpv_design.synthesis.dkd import closed_loop_open
+    from lpv_design.synthesis.riccati import hinf_norm
+
+    gp = tiny_plant()
+    fits = {"unc": _fit(1)}
+    K = _static_controller(gp)
+    short = {"t_end": 1.0, "dt": 0.01, "n_random": 0}       # the simulated gain is not tested here
+    scaled = _rate_certificate(gp, {"th": 0.5}, K, 3, fits, **short)
+    plain = _rate_certificate(gp, {"th": 0.5}, K, 3, {}, **short)
+    assert scaled["scaled_plant"] and not plain["scaled_plant"]
+    assert scaled["d_scalings"]["unc"]["den"] == pytest.approx(list(fits["unc"].den))
+    cl = closed_loop_open(scale_plant(gp, fits), K)
+    frozen = 0.0
+    for th in np.linspace(-1, 1, 9):
+        f = cl.close({"th": float(th)}, normalised=True)
+        frozen = max(frozen, hinf_norm(f.A, f.B, f.C, f.D))
+    assert scaled["gamma"] >= frozen * (1 - 1e-3)
+    assert scaled["gamma"] != pytest.approx(plain["gamma"], rel=1e-3)

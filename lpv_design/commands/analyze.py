@@ -96,7 +96,7 @@ def run(args):
     from lpv_design.bank import is_bank_file
     from lpv_design.commands.problem_options import recorded_sources
     from lpv_design.problems.problem_file import analysis_points, check_points
-    from lpv_design.synthesis.dkd_io import read_controller, say
+    from lpv_design.synthesis.dkd_io import read_controller, recorded_scalings, say
 
     check_options(args)
     t0 = time.perf_counter()
@@ -153,7 +153,9 @@ def run(args):
                              blk)
         mu_eval = mu_evaluation(len(points), f"the {len(points)} analysis points of "
                                 f"{prob.name} (the hq grid)", omegas, src.weights.source)
-    certified = _rate_certificate(plant, src.rate_bounds, K, args.certify_grid)
+    certified = _rate_certificate(plant, src.rate_bounds, K, args.certify_grid,
+                                  recorded_scalings(cf.meta, args.controller,
+                                                    [b.name for b in plant.uncertainty_blocks]))
     figures = _step_grid_figure(args.figures, pts)
     return {"hq": hq, "envelope_fraction": src.envelope_fraction,
             "certified_rate_bounded": certified,
@@ -193,8 +195,17 @@ def _level_counts(hq):
     return counts
 
 
-def _rate_certificate(plant, rate_bounds, K, design_grid):
-    """Rate-bounded certificate of Fl(design plant, K) for ``rate_bounds`` (None: no certificate)."""
+def _rate_certificate(plant, rate_bounds, K, design_grid, scalings, **options):
+    """Rate-bounded certificate of ``K`` for ``rate_bounds`` (None: no certificate).
+
+    With the D-scalings the controller file records (``scalings``, from its D-K-D), the
+    loop certified is ``Fl(P_s, K)`` on the scaled plant: γ < 1 there certifies robust
+    performance for every parameter trajectory within the rates (the time-varying
+    counterpart of μ < 1). Without them it is the design loop ``Fl(P, K)`` with the
+    uncertainty channels as performance channels. ``options`` go to
+    :func:`~lpv_design.synthesis.rate_design.certify_controller`.
+    """
+    from lpv_design.synthesis.dkd import scale_plant
     from lpv_design.synthesis.dkd_io import say
     from lpv_design.synthesis.rate_basis import parse_rate_bounds
     from lpv_design.synthesis.rate_design import certify_controller
@@ -202,10 +213,15 @@ def _rate_certificate(plant, rate_bounds, K, design_grid):
     if not rate_bounds:
         return None
     rates = parse_rate_bounds(rate_bounds, plant.scheduling_blocks)
-    say("analyze", f"rate-bounded certificate for {rates.as_dict()}")
-    cert = certify_controller(plant, K, rates, design_grid=design_grid,
-                              progress=lambda m: say("analyze", m))
-    return {"rate_bounds": rates.as_dict(), **cert}
+    loop = ("the D-scaled design plant (scalings " + ", ".join(
+        f"{b}: order {f.order}" for b, f in scalings.items()) + ")") if scalings else \
+        "the design plant (uncertainty channels as performance channels)"
+    say("analyze", f"rate-bounded certificate for {rates.as_dict()} on {loop}")
+    cert = certify_controller(scale_plant(plant, scalings) if scalings else plant, K, rates,
+                              design_grid=design_grid, progress=lambda m: say("analyze", m),
+                              **options)
+    return {"rate_bounds": rates.as_dict(), "scaled_plant": bool(scalings),
+            "d_scalings": {b: f.as_dict() for b, f in scalings.items()}, **cert}
 
 
 def _misses(points, hq):

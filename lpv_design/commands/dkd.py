@@ -77,6 +77,8 @@ def run(args):
             "best_iteration": res.best, "fit_orders": best.fit_orders,
             "mu_history": summary["mu_history"], "gamma_history": summary["gamma_history"],
             "stop_reason": res.stop_reason}
+    if best.fits:       # the scaled plant of the best controller, for later certificates
+        meta["d_scalings"] = {name: fit.as_dict() for name, fit in best.fits.items()}
     K = res.controller
     certified = None
     if rates is not None:

@@ -33,7 +33,7 @@ from typing import Any, Sequence
 import numpy as np
 from scipy.optimize import least_squares
 
-from lpv_design.errors import DataError, SynthesisError
+from lpv_design.errors import DataError, ModelFileError, SynthesisError
 from lpv_design.synthesis.mu import as_blocks
 
 __all__ = ["DFit", "fit_magnitude", "fit_scaling", "fit_mu_scalings", "block_scalings"]
@@ -92,6 +92,37 @@ class DFit:
         import control
 
         return control.tf2ss(self.den, self.num) if self.order > 0 else control.ss([], [], [], [[1.0 / self.gain]])
+
+    def as_dict(self) -> dict:
+        """``{"num": [...], "den": [...]}`` (highest power first): how files record a fit."""
+        return {"num": [float(c) for c in self.num], "den": [float(c) for c in self.den]}
+
+    @classmethod
+    def from_polynomials(cls, num, den, where="scaling"):
+        """The fit ``num / den`` read back from a file (:meth:`as_dict`).
+
+        Raises
+        ------
+        ModelFileError
+            Coefficients that are not finite, orders that differ, or a pole or zero with
+            ``Re >= 0`` (a D-scaling must be stable and minimum phase); ``where`` names it.
+        """
+        num, den = (np.atleast_1d(np.asarray(c, dtype=float)) for c in (num, den))
+        if num.ndim != 1 or den.ndim != 1 or not (np.all(np.isfinite(num)) and
+                                                  np.all(np.isfinite(den))):
+            raise ModelFileError(f"{where}: num and den must be finite coefficient lists, got "
+                           f"num={num.tolist()}, den={den.tolist()}")
+        if len(num) != len(den) or num[0] == 0 or den[0] == 0:
+            raise ModelFileError(f"{where}: a D-scaling is biproper (num and den of equal degree, "
+                           f"nonzero leading terms), got num={num.tolist()}, den={den.tolist()}")
+        zeros, poles = np.roots(num), np.roots(den)
+        for what, r in (("zero", zeros), ("pole", poles)):
+            if r.size and r.real.max() >= 0:
+                raise ModelFileError(f"{where}: a D-scaling must be stable and minimum phase; {what} "
+                               f"{r[np.argmax(r.real)]:.6g} has Re >= 0")
+        nan = float("nan")
+        return cls(order=len(den) - 1, num=num, den=den, zeros=zeros, poles=poles,
+                   max_err_db=nan, rms_err_db=nan, omega=np.zeros(0), magnitude=np.zeros(0))
 
     @property
     def gain(self) -> float:

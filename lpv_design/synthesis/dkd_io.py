@@ -8,6 +8,8 @@
   ``elevator_rad`` table becomes ``elevator_cmd`` (the runtime adds it to the
   controller's elevator deviation); other plant-side entries are dropped.
 * :func:`read_controller`: a ``kind: controller`` file with only scheduling blocks.
+* :func:`recorded_scalings`: the D-scalings a D-K-D controller file records
+  (``meta.d_scalings``), so a reduced controller is certified on the same scaled plant.
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import sys
 
 from lpv_design.errors import LPVError, ModelFileError
 
-__all__ = ["controller_trim", "read_controller", "say", "shrink_envelope", "box_envelope",
+__all__ = ["controller_trim", "read_controller", "recorded_scalings", "say", "shrink_envelope", "box_envelope",
            "parse_envelope_box", "apply_envelope", "match_envelope", "check_dkd_arguments"]
 
 #: plant-side trim names that map onto a controller output (F-16 elevator)
@@ -283,3 +285,44 @@ def read_controller(path):
         raise ModelFileError(f"{path}: blocks: a controller has scheduling blocks only, got "
                              f"uncertainty blocks {bad}")
     return f
+
+
+def recorded_scalings(meta, path, blocks):
+    """The D-scalings ``meta.d_scalings`` of a controller file, as ``{block: DFit}``.
+
+    Parameters
+    ----------
+    meta : dict
+        The controller file's meta.
+    path : str
+        The file (for messages).
+    blocks : iterable of str
+        The design plant's uncertainty blocks.
+
+    Returns
+    -------
+    dict
+        Empty when the file records none (not a D-K-D controller, or L_Δ = I).
+
+    Raises
+    ------
+    ModelFileError
+        A malformed entry, or a block the plant does not have; the message names it.
+    """
+    from lpv_design.synthesis.dfit import DFit
+
+    raw = (meta or {}).get("d_scalings") or {}
+    if not isinstance(raw, dict):
+        raise ModelFileError(f"{path}: meta.d_scalings must be a mapping block -> "
+                             f"{{num, den}}, got {type(raw).__name__}")
+    known = set(blocks)
+    out = {}
+    for name, entry in raw.items():
+        where = f"{path}: meta.d_scalings.{name}"
+        if name not in known:
+            raise ModelFileError(f"{where}: the design plant has no uncertainty block {name!r} "
+                                 f"(it has {sorted(known)})")
+        if not isinstance(entry, dict) or set(entry) != {"num", "den"}:
+            raise ModelFileError(f"{where}: expected {{num: [...], den: [...]}}, got {entry!r}")
+        out[name] = DFit.from_polynomials(entry["num"], entry["den"], where)
+    return out
