@@ -196,3 +196,16 @@ def test_reduction_removes_duplicated_realisation():
     red, report = nd_kalman_reduce(twice)
     assert report.before == {"states": 4, "mach": 2}
     assert report.after == {"states": 2, "mach": 1}
+
+
+def test_series_with_large_gains_is_well_posed_and_exact():
+    """A series connection has no algebraic loop: large static gains on both sides must not
+    be refused as ill posed (I - D E is unit triangular), and the result is the product."""
+    g = 1e7
+    a = from_matrix([[g, 1.0], [0.0, g]], inputs=["u1", "u2"], outputs=["y1", "y2"])
+    b = from_matrix([[1.0, -g], [g, 2.0]], inputs=["y1", "y2"], outputs=["z1", "z2"])
+    ab = series(a, b)
+    assert np.allclose(ab.D, b.D @ a.D, rtol=1e-12)
+    # a truly singular loop is still refused: u = r + y, y = u (I - D E = 0)
+    with pytest.raises(WellPosednessError, match="not well posed"):
+        feedback(from_matrix([[1.0]], inputs=["u"], outputs=["y"]), sign=1.0)
