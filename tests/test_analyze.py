@@ -149,10 +149,12 @@ def test_cli_analyze_mu_is_the_grid_mu(tmp_path, capsys):
     kf = tmp_path / "pi.yaml"
     write_lft(kf, pi_controller(), kind="controller", name="pi")
     rc = main(["analyze", "--controller", str(kf), "--omega-points", "12", "--t-end", "3",
-               "--check-grid", "0", "--json"])
+               "--check-grid", "0", "--rate-bounds", "mach=0.1,altitude=250", "--no-certify",
+               "--json"])
     assert rc in (0, None)
     out, err = capsys.readouterr()
     out = json.loads(out)
+    assert out["certified_rate_bounded"] is None          # --no-certify wins over the bounds
     assert "analyze" in err and "25/25" in err
     src = sources_from_problem("f16-paper")
     plant = src.plant()

@@ -65,10 +65,14 @@ def configure(parser):
                              "a bank file)")
     parser.add_argument("--no-mu", action="store_true", help="skip the μ evaluation")
     parser.add_argument("--rate-bounds", metavar="NAME=NU,...",
-                        help="also certify the closed loop (design plant, uncertainty as "
-                             "performance channels) for these rate bounds, e.g. "
-                             "mach=0.1,altitude=250 (docs/synthesis.md); default: the rate "
-                             "bounds in the controller's meta, if any")
+                        help="also certify the closed loop for these rate bounds, e.g. "
+                             "mach=0.1,altitude=250 (docs/synthesis.md), on the D-scaled plant "
+                             "the controller's meta records (a D-K-D controller: robust "
+                             "performance), else on the design plant with the uncertainty as "
+                             "performance channels; default: the rate bounds in the "
+                             "controller's meta, if any")
+    parser.add_argument("--no-certify", action="store_true",
+                        help="skip the rate-bounded certificate (minutes)")
     parser.add_argument("--certify-grid", type=int, default=5,
                         help="with rate bounds: design-grid size n (the SDP uses 2(n-1)+1 points "
                              "per parameter; default 5)")
@@ -153,9 +157,9 @@ def run(args):
                              blk)
         mu_eval = mu_evaluation(len(points), f"the {len(points)} analysis points of "
                                 f"{prob.name} (the hq grid)", omegas, src.weights.source)
-    certified = _rate_certificate(plant, src.rate_bounds, K, args.certify_grid,
-                                  recorded_scalings(cf.meta, args.controller,
-                                                    [b.name for b in plant.uncertainty_blocks]))
+    certified = None if args.no_certify else _rate_certificate(
+        plant, src.rate_bounds, K, args.certify_grid,
+        recorded_scalings(cf.meta, args.controller, [b.name for b in plant.uncertainty_blocks]))
     figures = _step_grid_figure(args.figures, pts)
     return {"hq": hq, "envelope_fraction": src.envelope_fraction,
             "certified_rate_bounded": certified,
