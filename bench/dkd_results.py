@@ -1,7 +1,8 @@
 """The F-16 D-K-D results of docs/dkd.md, measured by running the commands (generated doc).
 
-Each case runs ``lpv-design dkd``, then ``reduce`` to 7 states (8 for the rate-bounded case,
-whose 7-state reduction is unstable) and ``analyze`` (5 × 5 grid, 9 × 9 check grid, μ), in
+Each case runs ``lpv-design dkd``, then ``reduce`` to 7 states (the rate-bounded case by
+``--method modal``: its balanced 7-state reduction is unstable) and ``analyze`` (5 × 5 grid,
+9 × 9 check grid, μ; no rate-bounded certificate, which takes minutes), in
 this process, and writes one row of docs/dkd_results.md: the μ history, the reduced
 controller's μ, the handling-quality level counts, the steady-state gain range and the
 wall times. ``python bench/dkd_results.py`` runs the quick cases (minutes);
@@ -34,7 +35,8 @@ QUICK = (
 )
 RATE_BOUNDED = (
     ("tracking weights (f16-envelope problem), full envelope, rate-bounded K-step",
-     ["--problem", "f16-envelope", "--iterations", "2", "--no-certify"], ["--order", "8"]),
+     ["--problem", "f16-envelope", "--iterations", "2", "--no-certify"],
+     ["--order", "7", "--method", "modal"]),
 )
 
 
@@ -55,7 +57,7 @@ def run_case(label, dkd_opts, reduce_opts, work):
     _, d = _cli(["dkd", *dkd_opts, "--out", k])
     t1 = time.perf_counter()
     _, r = _cli(["reduce", "--controller", k, *reduce_opts, "--out", kr])
-    _, a = _cli(["analyze", "--controller", kr])
+    _, a = _cli(["analyze", "--controller", kr, "--no-certify"])
     t2 = time.perf_counter()
     q_ss = [h["q_ss"] for h in a["hq"] if h.get("q_ss") is not None]
     check = a["check_grid"]

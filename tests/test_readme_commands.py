@@ -161,15 +161,21 @@ def _bank(res, cwd):
 
 
 def _reduce(res, cwd):
-    order, = quoted(r"It reduces to (\d+) states with μ unchanged")
+    order, mu = quoted(r"Residualising its fastest modes \(`--method modal`\) gives (\d+) states "
+                       r"with μ ([\d.]+)")
     assert not check_result("reduce", res) and res["order"] == int(order)
-    assert res["mu_peak_after"] == pytest.approx(res["mu_peak_before"], rel=5e-3)
+    assert res["method"] == "modal" and agrees(res["mu_peak_after"], mu)
 
 
 def _analyze(res, cwd):
-    n1, n, = quoted(r"and (\d+)/(\d+) Level 1 on the linear paper loops")
+    n1, n, c1, c = quoted(r"(\d+)/(\d+) Level 1 on the linear paper loops \((\d+)/(\d+) on the "
+                          r"9 × 9 check grid\)")
+    cert, = quoted(r"rate-bounded certificate on its D-scaled plant: γ ([\d.]+)")
     assert not check_result("analyze", res, F16) and len(res["hq"]) == int(n)
     assert res["level_counts"]["1"] == int(n1)
+    assert res["check_grid"]["level_counts"]["1"] == int(c1) and len(res["check_grid"]["hq"]) == int(c)
+    assert res["certified_rate_bounded"]["scaled_plant"]
+    assert agrees(res["certified_rate_bounded"]["gamma"], cert)
     assert (cwd / "figs" / "step_grid.png").exists()
 
 
@@ -200,9 +206,10 @@ RUNS = {
         ("slow", _dkd_mine),
     "lpv-design bank --problem f16-paper --weights params/f16_weights_dkd.yaml --patches 2x2 "
     "--hq-tune --workers 2 --out bank --json": ("slow", _bank),
-    "lpv-design reduce --controller k.yaml --order 10 --out k10.yaml --json": ("slow", _reduce),
-    "lpv-design analyze --controller k10.yaml --figures figs --json": ("slow", _analyze),
-    "lpv-design montecarlo --controller k10.yaml --runs 200 --seed 1 --workers 2 --json":
+    "lpv-design reduce --controller k.yaml --order 7 --method modal --out k7.yaml --json":
+        ("slow", _reduce),
+    "lpv-design analyze --controller k7.yaml --figures figs --json": ("slow", _analyze),
+    "lpv-design montecarlo --controller k7.yaml --runs 200 --seed 1 --workers 2 --json":
         ("slow", _montecarlo),
     "lpv-design validate --model build/demo/validation_model.yaml --bag build/demo/flight_bag "
     "--json": ("test_demo", None),

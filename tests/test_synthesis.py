@@ -291,6 +291,12 @@ def test_weights_file_default_loads():
     (lambda d: d.update(noise_gain=-1), "noise_gain: expected a finite number > 0"),
     (lambda d: d.update(rate_limit="70"), "unknown field"),
     (lambda d: d.update(format="other"), "format: expected"),
+    (lambda d: d.update(noise_weight={"num": [0.05, 0.01], "den": [1.0, 2.0]}),
+     "noise_gain and noise_weight both given"),
+    (lambda d: (d.pop("noise_gain"), d.update(noise_weight={"num": [0.01], "den": [1.0, 2.0]})),
+     "noise_weight: must be biproper"),
+    (lambda d: (d.pop("noise_gain"), d.update(noise_weight={"num": [1.0, 1.0], "den": [1.0, -2.0]})),
+     "noise_weight.den: weight must be stable"),
 ])
 def test_weights_file_malformed(tmp_path, edit, match):
     import yaml
@@ -311,6 +317,28 @@ def test_weights_file_not_yaml(tmp_path):
         load_weights(p)
     with pytest.raises(ModelFileError, match="cannot read"):
         load_weights(tmp_path / "missing.yaml")
+
+
+def test_shaped_noise_weight_reaches_the_measured_pitch_rate(tmp_path):
+    """noise_weight Wn(s) replaces the constant noise_gain: sensor_noise -> pitch_rate is Wn."""
+    import yaml
+    from lpv_design.problems import f16_pitch as fp
+    from lpv_design.synthesis.pitch_rate_plant import design_plant, load_weights
+    data = yaml.safe_load(F16_WEIGHTS.read_text())
+    data.pop("noise_gain")
+    data["noise_weight"] = {"num": [0.05, 0.005], "den": [1.0, 5.0]}      # 0.1 % DC, 5 % HF
+    p = tmp_path / "w.yaml"
+    p.write_text(yaml.safe_dump(data))
+    w = load_weights(p)
+    assert w.noise_gain == pytest.approx(0.05)
+    gp = design_plant(fp.paper_lpv_model(), w)
+    sys = gp.lft.evaluate({"mach": 0.6, "altitude": 15000 * fp.FT, "input_unc": 0.0})
+    ins = [x.name for x in gp.lft.inputs]
+    outs = [x.name for x in gp.lft.outputs]
+    for wf in (0.0, 0.3, 5.0, 300.0):
+        s = 1j * wf
+        want = (0.05 * s + 0.005) / (s + 5.0)
+        assert np.isclose(sys(s)[outs.index("pitch_rate"), ins.index("sensor_noise")], want)
 
 
 # ----------------------------------------------------------------------------- F-16 plant

@@ -59,6 +59,12 @@ class Weights:
     noise_gain: float
     rate_limit_deg_s: float
     source: str = "<memory>"
+    noise_weight: tuple | None = None
+
+    @property
+    def noise_tf(self):
+        """Wn(s) as (num, den): ``noise_weight``, or the constant ``noise_gain``."""
+        return self.noise_weight or ((self.noise_gain,), (1.0,))
 
     @property
     def rate_weight(self):
@@ -131,10 +137,21 @@ def load_weights(path) -> Weights:
             f"weight different uncertainty channels, so neither converts into the other")
     if data.get("format") != FORMAT and data.get("format") not in LEGACY_FORMATS:
         raise ModelFileError(f"{path}: format: expected {FORMAT!r}, got {data.get('format')!r}")
-    known = set(_TF_FIELDS) | set(_SCALAR_FIELDS) | {"format"}
+    known = set(_TF_FIELDS) | set(_SCALAR_FIELDS) | {"format", "noise_weight"}
     extra = sorted(set(data) - known)
     if extra:
         raise ModelFileError(f"{path}: unknown field(s) {extra}; expected {sorted(known)}")
+    noise = None
+    if "noise_weight" in data:
+        if "noise_gain" in data:
+            raise ModelFileError(f"{path}: noise_gain and noise_weight both given; give one "
+                                 f"(noise_gain is a constant Wn)")
+        noise = _tf(path, "noise_weight", data["noise_weight"])
+        if len(noise[0]) != len(noise[1]) or noise[0][0] == 0.0:
+            raise ModelFileError(f"{path}: noise_weight: must be biproper (num and den of equal "
+                                 f"degree): a sensor-noise weight that vanishes at high "
+                                 f"frequency makes the H-infinity problem singular")
+        data = {**data, "noise_gain": abs(noise[0][0] / noise[1][0])}
     for f in _TF_FIELDS + _SCALAR_FIELDS:
         if f not in data:
             raise ModelFileError(f"{path}: {f}: missing")
@@ -145,7 +162,7 @@ def load_weights(path) -> Weights:
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not np.isfinite(v) or v <= 0:
             raise ModelFileError(f"{path}: {f}: expected a finite number > 0, got {v!r}")
         scal[f] = float(v)
-    return Weights(**tfs, **scal, source=str(path))
+    return Weights(**tfs, **scal, source=str(path), noise_weight=noise)
 
 
 def tf_lft(num, den, inp, out, prefix):
@@ -211,8 +228,7 @@ def design_plant(model: LFTSystem, weights: Weights, control: str = "elevator",
     wp = tf_lft(*w.performance_weight, "track_raw", "tracking_error", "wp")
     wc = from_matrix([[w.rate_weight]], inputs=["elevator_rate"],
                      outputs=[Signal("elevator_rate_weighted", "1")])
-    wn = from_matrix([[w.noise_gain]], inputs=[Signal("sensor_noise", "1")],
-                     outputs=[Signal("noise_q", "rad/s")])
+    wn = tf_lft(*w.noise_tf, Signal("sensor_noise", "1"), Signal("noise_q", "rad/s"), "wn")
     meas = from_matrix([[1.0]], inputs=["meas_in"], outputs=[Signal("pitch_rate", "rad/s")])
     wr = from_matrix([[w.command_gain]], inputs=[Signal("pitch_rate_cmd_ref", "1")],
                      outputs=[Signal("r", "rad/s")])
