@@ -307,7 +307,31 @@ def test_hl20_problem_one_parameter_and_altitude_table():
     assert vt({"mach": 0.45}) == pytest.approx(true_airspeed_m_s(0.45, 2000.0 + 25000.0 * 0.15))
 
 
+def test_hl20_robust_problem_keeps_real_delta_and_reduces():
+    """hl20-robust: the physical blocks stay real Δ; keeping only q removes the Mach
+    repetitions and Δ channels q does not see, with the frozen response unchanged."""
+    from lpv_design.problems.problem_file import GENERATORS
+    from lpv_design.synthesis.mu import frequency_response
+
+    src = sources_from_problem("hl20-robust")
+    m = src.model
+    assert {b.name: (b.kind, b.size) for b in m.blocks} == {
+        "mach": ("scheduling", 9), "xcg": ("real_scalar", 1), "zcg": ("real_scalar", 1),
+        "iyy": ("real_scalar", 1), "mass": ("real_scalar", 1), "cl": ("real_scalar", 3),
+        "cd": ("real_scalar", 2), "cm": ("real_scalar", 1)}
+    full = GENERATORS["hl20"](fit_order=3, uncertainty=True, states=["q", "alpha"])
+    vals = {"mach": 0.45, "xcg": 0.7, "zcg": -0.4, "iyy": 0.3, "mass": -0.9, "cl": 0.5,
+            "cd": -0.2, "cm": 1.0}
+    w = np.logspace(-2, 2, 9)
+    a = full.select(outputs=["q"]).close(vals)
+    b = m.close(vals)
+    Fa = frequency_response((a.A, a.B, a.C, a.D), w)
+    Fb = frequency_response((b.A, b.B, b.C, b.D), w)
+    assert np.abs(Fa - Fb).max() <= 1e-9 * np.abs(Fa).max()
+
+
 @pytest.mark.parametrize("options,needle", [("{fit_order: 9}", "fit_order"),
+                                            ("{outputs: [q, beta]}", "outputs"),
                                             ("{states: [q, beta]}", "states"),
                                             ("{uncertainty: 1}", "uncertainty"),
                                             ("{colour: red}", "model.options")])

@@ -36,6 +36,9 @@ def configure(parser):
     parser.add_argument("--max-fit-order", type=int, default=2, help="default 2")
     parser.add_argument("--fit-tol-db", type=float, default=1.0, help="fit tolerance, dB")
     parser.add_argument("--delta", type=float, default=0.03, help="LPV synthesis back-off")
+    parser.add_argument("--retry-damped", action="store_true",
+                        help="when the synthesis fails numerically on every fit order, also "
+                             "try half the D-step (log d / 2); recorded in the retries")
     from lpv_design.commands.synth import add_rate_bound_arguments
 
     add_rate_bound_arguments(parser)
@@ -68,7 +71,7 @@ def run(args):
               fit_tol_db=args.fit_tol_db, delta=args.delta, rates=rates,
               rate_options={"grid": args.design_grid, "basis_degree": args.basis_degree,
                             "fit_degree": args.fit_degree, "method": args.rate_synthesis},
-              progress=True)
+              damped_retry=args.retry_damped, progress=True)
     summary = res.summary()
     best = res.best_iteration
     meta = {"created_by": "lpv-design " + " ".join(sys.argv[1:]), **source,

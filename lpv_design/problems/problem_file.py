@@ -54,13 +54,15 @@ def _f16_paper(**options):
     return paper_lpv_model()
 
 
-def _hl20(fit_order=3, uncertainty=True, states=None):
+def _hl20(fit_order=3, uncertainty=True, states=None, outputs=None):
     """HL-20 LFT-LPV model scheduled on Mach (docs/hl20.md).
 
     ``fit_order``: polynomial order of the Mach fit; ``uncertainty``: keep the physical
     uncertainty blocks (False: nominal, Δ = 0); ``states``: state names to keep (the others
     are truncated: their coupling into the kept states is dropped, e.g. the slow phugoid
-    and range states for a short-period design model).
+    and range states for a short-period design model); ``outputs``: output names to keep,
+    after which the LFT is n-D Kalman reduced (:func:`lpv_design.reduce.nd_kalman_reduce`:
+    Mach repetitions and Δ channels that no kept output sees are removed, ``Fu`` unchanged).
     """
     from lpv_design.lft import LFTSystem
     from lpv_design.problems.hl20_longitudinal import fit_lpv
@@ -82,6 +84,14 @@ def _hl20(fit_order=3, uncertainty=True, states=None):
         k = [m.states.index(x) for x in states]
         m = LFTSystem(m.A[np.ix_(k, k)], m.B[k], m.C[:, k], m.D, m.blocks, m.inputs, m.outputs,
                       list(states), m.dt)
+    if outputs is not None:
+        from lpv_design.reduce import nd_kalman_reduce
+
+        names = [s.name for s in m.outputs]
+        if not isinstance(outputs, list) or not outputs or any(x not in names for x in outputs):
+            raise ModelFileError(f"model.options.outputs: expected a non-empty list of the "
+                                 f"model's outputs {names}, got {outputs!r}")
+        m = nd_kalman_reduce(m.select(outputs=list(outputs)))[0]
     return m
 
 

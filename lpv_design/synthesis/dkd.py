@@ -39,12 +39,14 @@ from lpv_design.progress import progress_bar
 from lpv_design.synthesis.dfit import fit_scaling
 from lpv_design.synthesis.lpv_hinf import lpv_hinf
 from lpv_design.synthesis.mu import MuResult, frequency_response, mu_bounds, mu_sweep
+from lpv_design.synthesis.mu_repeated import (has_repeated_real, sampled_lower_bound,
+                                              split_repeated_real)
 from lpv_design.synthesis.plant import (GeneralizedPlant, closed_loop, controller_lft,
                                         open_uncertainty)
 from lpv_design.synthesis.rate_design import rate_bounded_design
 
 __all__ = ["DKDIteration", "DKDResult", "GridMu", "dkd", "scale_plant", "mu_on_grid",
-           "theta_grid", "default_omegas", "performance_block"]
+           "theta_grid", "default_omegas", "performance_block", "analysis_blocks"]
 
 
 def default_omegas(n=73, lo=-2.0, hi=4.0):
@@ -75,8 +77,8 @@ def scale_plant(plant: GeneralizedPlant, fits: Mapping[str, Any]) -> Generalized
     :class:`lpv_design.synthesis.dfit.DFit`, stable and minimum phase), the
     block's output channels ``z_b`` (read by Δ_b) become ``h_b(s) z_b`` and its
     input channels ``w_b`` (driven by Δ_b) are fed through ``h_b(s)^-1``.
-    For scalar and full blocks with scalar D this leaves every ``Fu(P, Δ)``
-    unchanged; it adds ``(n_out_b + n_in_b) * order_b`` states.
+    For scalar blocks (repeated ones get ``h_b(s) I``, which commutes with
+    ``δ I``) and full blocks this leaves every ``Fu(P, Δ)`` unchanged; it adds ``(n_out_b + n_in_b) * order_b`` states.
 
     Parameters
     ----------
@@ -212,6 +214,30 @@ class GridMu:
         return float(self.peaks_upper[self.centre]) if self.centre is not None else float("nan")
 
 
+def analysis_blocks(plant: GeneralizedPlant):
+    """The μ structure of the robust-performance analysis and whether it was split.
+
+    The plant's uncertainty blocks plus the full complex performance block. A
+    repeated real scalar ``δ I_r`` is split into ``r`` independent real scalars
+    (:func:`lpv_design.synthesis.mu_repeated.split_repeated_real`): the split set
+    contains the repeated one, so the upper bound stays an upper bound (ab13md's
+    mixed real/complex D-G bound instead of minutes-long LMIs per frequency);
+    the lower bound is then computed on the true structure by
+    :func:`lpv_design.synthesis.mu_repeated.sampled_lower_bound` at the worst
+    grid point's peak only (the other points report the trivial lower bound 0).
+
+    Returns
+    -------
+    blocks : list of block specs
+    split : bool
+        True when some repeated real scalar was split.
+    """
+    unc = list(plant.uncertainty_blocks) + [performance_block(plant)]
+    if not has_repeated_real(unc):
+        return unc, False
+    return list(split_repeated_real(unc)[0]), True
+
+
 def closed_loop_open(plant: GeneralizedPlant, controller: LFTSystem):
     """``Fl(P, K)`` with the Δ channels as leading physical channels (blocks = scheduling)."""
     return open_uncertainty(closed_loop(plant, controller))
@@ -222,7 +248,8 @@ def mu_on_grid(plant: GeneralizedPlant, controller: LFTSystem, omegas=None, n_gr
     """Robust-performance μ of ``Fl(P, K)`` at frozen scheduling points.
 
     Structure: the plant's uncertainty blocks (in block order) plus a full
-    complex performance block ``n_d x n_e``. Every frozen closed loop must be
+    complex performance block ``n_d x n_e`` (repeated real scalars split for the
+    upper bound, see :func:`analysis_blocks`). Every frozen closed loop must be
     stable for μ to mean anything; unstable points get ``inf``.
 
     Parameters
@@ -255,9 +282,10 @@ def mu_on_grid(plant: GeneralizedPlant, controller: LFTSystem, omegas=None, n_gr
     if pts.shape[1] != len(names):
         raise LPVError(f"points must have {len(names)} columns ({list(names)}), got shape "
                        f"{pts.shape}")
-    unc = [b for b in plant.uncertainty_blocks]
-    blocks = unc + [performance_block(plant)]
-    results, pu, pl, stab, resp, pinf_u = [], [], [], [], [], []
+    unc_blocks = list(plant.uncertainty_blocks)
+    blocks, repeated = analysis_blocks(plant)
+    sweep_lower = lower and not repeated
+    results, pu, pl, stab, resp, pinf_u, peak_matrix = [], [], [], [], [], [], []
     for th in pts:
         f = cl.close({nm: float(v) for nm, v in zip(names, th)}, normalised=True) if names else cl
         ev = np.linalg.eigvals(f.A) if f.nstates else np.zeros(0)
@@ -267,23 +295,32 @@ def mu_on_grid(plant: GeneralizedPlant, controller: LFTSystem, omegas=None, n_gr
             pinf_u.append(np.inf)
             pu.append(np.inf)
             pl.append(np.inf)
+            peak_matrix.append(None)
             stab.append(False)
             if bar is not None:
                 bar.update(1)
             continue
         F = frequency_response((f.A, f.B, f.C, f.D), w)
-        r = mu_sweep(F, w, blocks, lower=lower)
+        r = mu_sweep(F, w, blocks, lower=sweep_lower)
         # omega -> infinity: the closed loop's feed-through (not on any finite grid)
-        pinf = mu_bounds(f.D, blocks, lower=lower)
+        pinf = mu_bounds(f.D, blocks, lower=sweep_lower)
         results.append(r)
         resp.append(F)
         pinf_u.append(pinf.upper)
         pu.append(max(r.peak_upper, pinf.upper))
-        pl.append(max(r.peak_lower, pinf.lower))
+        # with split repeated blocks the lower bound is computed below (worst point only)
+        pl.append(0.0 if repeated else max(r.peak_lower, pinf.lower))
+        peak_matrix.append(f.D if pinf.upper > r.peak_upper else F[int(np.argmax(r.upper))])
         stab.append(True)
         if bar is not None:
             bar.update(1)
     pu, pl, stab = np.array(pu), np.array(pl), np.array(stab)
+    if lower and repeated and stab.any():
+        # lower bound on the true (repeated) structure at the worst point's peak; the
+        # other points keep the trivial lower bound 0
+        j = int(np.argmax(pu))
+        pl[j] = sampled_lower_bound(peak_matrix[j], unc_blocks + [performance_block(plant)],
+                                    pu[j])[0]
     centre = None
     for i, th in enumerate(pts):
         if np.allclose(th, 0.0):
@@ -413,7 +450,9 @@ def common_dscales(gmu: GridMu, plant: GeneralizedPlant, span=8.0):
     (performance block ``D = 1``). ``β`` is convex in ``x`` (log-convexity of
     the scaled singular value, Sezginer & Overton 1990) and a max of convex
     functions: one block -> bounded scalar minimisation, several -> Nelder-Mead,
-    both started at the worst point's μ scalings. ``β >= max_j μ_j`` (it is the
+    both started at the worst point's μ scalings. A repeated scalar block gets
+    one scalar ``d`` (``D = d I``, which commutes with ``δ I``): conservative
+    against a full ``D`` matrix, and real-ness (``G``) is not used in the D step. ``β >= max_j μ_j`` (it is the
     common-D, G = 0 bound), which is checked.
 
     Returns
@@ -428,10 +467,14 @@ def common_dscales(gmu: GridMu, plant: GeneralizedPlant, span=8.0):
     if env is None:
         raise SynthesisError("common_dscales: some frozen closed loop is unstable; no D-scales")
     unc = list(plant.uncertainty_blocks)
+    # the μ structure's blocks of each uncertainty block (several when a repeated real
+    # scalar was split for the analysis); a repeated block gets one scalar D (D = d I)
+    owner = (split_repeated_real(unc + [performance_block(plant)])[1]
+             if len(env.blocks) != len(unc) + 1 else tuple(range(len(unc) + 1)))
     for i, b in enumerate(unc):
-        if not env.blocks[i].scalar_d:
+        if b.kind != "real_scalar" and not env.blocks[owner.index(i)].scalar_d:
             raise SynthesisError(f"D-scale fit: block {b.name!r} ({b.kind}, size {b.size}) has a "
-                                 "matrix D scaling; only scalar-D blocks (size-1 scalars, full "
+                                 "matrix D scaling; only scalar-D blocks (scalars, full "
                                  "blocks) are fitted")
     nb = len(unc)
     outs = [b.n_out for b in unc]
@@ -457,7 +500,9 @@ def common_dscales(gmu: GridMu, plant: GeneralizedPlant, span=8.0):
     D = np.zeros((nw, nb))
     B = np.zeros(nw)
     for k in range(nw):
-        x0 = np.log(np.array([abs(complex(env.d[k][i].reshape(-1)[0])) for i in range(nb)]))
+        x0 = np.array([np.mean([np.log(abs(complex(env.d[k][j].reshape(-1)[0])))
+                                for j in range(len(owner)) if owner[j] == i])
+                       for i in range(nb)])
         x0 = np.where(np.isfinite(x0), x0, 0.0)
         if nb == 1:
             r = minimize_scalar(lambda t: beta(np.array([t]), k), bounds=(x0[0] - span, x0[0] + span),
@@ -480,30 +525,33 @@ def common_dscales(gmu: GridMu, plant: GeneralizedPlant, span=8.0):
 
 
 def fit_dscales(gmu: GridMu, plant: GeneralizedPlant, order=None, max_order=2, tol_db=1.0,
-                weighted=True):
+                weighted=True, damping=1.0, data=None):
     """Fit ``L_Δ(s)`` for each scalar-D uncertainty block (docs/method.md §3 step 6).
 
     Data: the common D of :func:`common_dscales` (normalised by the performance
-    block, i.e. "M_Δ normalised by m_e"). Fit weights: the common-D bound β(ω)
+    block, i.e. "M_Δ normalised by m_e"), raised to the power ``damping``
+    (1: the D-step; 0.5: half the step in log d, a retry when the synthesis fails
+    numerically on the full step). Fit weights: the common-D bound β(ω)
     relative to its peak (frequencies that matter most), if ``weighted``.
+    ``data``: a previous ``(d, beta)`` of :func:`common_dscales` for the same ``gmu``.
 
     Returns
     -------
     (dict block name -> DFit, ndarray d (nw, n_unc), ndarray beta (nw,))
     """
-    D, B = common_dscales(gmu, plant)
+    D, B = common_dscales(gmu, plant) if data is None else data
     w = gmu.envelope.omega
     out = {}
     for i, b in enumerate(plant.uncertainty_blocks):
         wts = B / B.max() if weighted else None
-        out[b.name] = fit_scaling(w, D[:, i], order=order, tol_db=tol_db, max_order=max_order,
+        out[b.name] = fit_scaling(w, D[:, i] ** damping, order=order, tol_db=tol_db, max_order=max_order,
                                   weights=wts, require_tol=False)
     return out, D, B
 
 
 def dkd(plant: GeneralizedPlant, iterations=4, omegas=None, n_grid=3, fit_order=None,
         max_fit_order=2, fit_tol_db=1.0, delta=0.03, stop_rtol=1e-3, synth_kwargs=None,
-        rates=None, rate_options=None,
+        rates=None, rate_options=None, damped_retry=False,
         progress: bool | Callable | None = None) -> DKDResult:
     """D-K-D iteration (docs/method.md §3) on a generalised plant with uncertainty blocks.
 
@@ -534,6 +582,9 @@ def dkd(plant: GeneralizedPlant, iterations=4, omegas=None, n_grid=3, fit_order=
         arbitrarily fast one.
     rate_options : dict, optional
         ``grid``, ``basis_degree``, ``fit_degree`` for the rate-bounded K-step.
+    damped_retry : bool
+        When the synthesis fails numerically for every fit order, also try the
+        half D-step (:func:`fit_dscales` with ``damping=0.5``; recorded in ``retries``).
     progress : bool or callable(str), optional
         True: progress bar on stderr; callable: receives status lines.
 
@@ -615,11 +666,15 @@ def dkd(plant: GeneralizedPlant, iterations=4, omegas=None, n_grid=3, fit_order=
                     f"{prev:.6g} before")
             break
         if it < iterations:
-            fits, _, _ = fit_dscales(gmu, plant, order=fit_order, max_order=max_fit_order,
+            fits, D, B = fit_dscales(gmu, plant, order=fit_order, max_order=max_fit_order,
                                      tol_db=fit_tol_db)
             # lower-order alternatives, used only if the synthesis fails numerically (recorded)
-            refits = [fit_dscales(gmu, plant, order=o, max_order=o, tol_db=fit_tol_db)[0]
+            refits = [fit_dscales(gmu, plant, order=o, max_order=o, tol_db=fit_tol_db,
+                                  data=(D, B))[0]
                       for o in range(max(f.order for f in fits.values()) - 1, -1, -1)]
+            if damped_retry:
+                refits.append(fit_dscales(gmu, plant, order=fit_order, max_order=max_fit_order,
+                                          tol_db=fit_tol_db, damping=0.5, data=(D, B))[0])
         _finish(it_rec, t0, t2)
     best = int(np.argmin([h.mu_upper for h in history])) + 1
     if bar is not None:
