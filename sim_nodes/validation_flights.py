@@ -207,7 +207,7 @@ def _pct(x):
 
 
 def markdown(matrix, power):
-    """The two tables of docs/validation.md."""
+    """The two tables of docs/validation.md (the matrix only when ``power`` is None)."""
     flights = [f for f in FLIGHTS if any(r["flight"] == f.id for r in matrix)]
     lines = ["| model | bound | expected | " + " | ".join(
         f"flight {f.id}: gamma_max (complex relax.)" for f in flights) + " |",
@@ -221,6 +221,8 @@ def markdown(matrix, power):
             cells.append(f"{mark}{r['gamma_max']:.3f}{mark} ({r['gamma_complex']:.3f})")
         lines.append(f"| {row[1]} | {row[5]:g} | {'invalidated' if row[6] else 'not invalidated'}"
                      f" | " + " | ".join(cells) + " |")
+    if power is None:
+        return "\n".join(lines)
     lines += ["", "| noise std, rad/s | bound | " + " | ".join(
         f"{L:g} s: over / under (true gamma)" for L in POWER_LENGTHS) + " |",
         "|---|---|" + "---|" * len(POWER_LENGTHS)]
@@ -245,12 +247,14 @@ def main(argv=None):
                                              "(docs/validation.md)")
     ap.add_argument("--controller", required=True, help="controller flown (lpv-lft/1 or bank)")
     ap.add_argument("--out", default="build/validation_matrix")
+    ap.add_argument("--no-power", action="store_true",
+                    help="the matrix only (the detection-power table takes ~10x longer)")
     args = ap.parse_args(argv)
     out = Path(args.out)
     t0 = time.perf_counter()
     bags = {f: record(f, args.controller, out) for f in FLIGHTS}
     matrix = run_matrix(bags, out)
-    power = power_table(args.controller, out)
+    power = None if args.no_power else power_table(args.controller, out)
     (out / "tables.json").write_text(json.dumps({"matrix": matrix, "power": power,
                                                  "flights": [f.label() for f in FLIGHTS]},
                                                 indent=1))

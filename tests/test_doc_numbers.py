@@ -5,12 +5,16 @@ numbers and compares every quoted number with the value computed here: they must
 the precision quoted (half a unit of the last digit written). A doc edited to another
 number, or code that changes the figure, fails the check. Covered here: docs/handling.md,
 f16_model.md, method.md, lft.md, problems.md, hl20.md (trims, fits, closure),
-synthesis.md (the default and spec designs, slow; the rate-bounded table against the
-README's checked figures), mu.md (slow), rate_bounded_curve.md (slow, against its
-generator), bank.md (tuned table against README.md), nodes.md (parameter tables) and
-README.md's highlights. Elsewhere: README.md's command figures in
+synthesis.md (the default and spec designs, one-parameter and old-weights γ, the bench's
+load-independent figures: slow; the rate-bounded table against the README's checked
+figures), mu.md (slow), rate_bounded_curve.md (slow, against its generator), bank.md
+(against the generated docs/bank_results.md, and README.md's bank sentence), validation.md
+(against the generated docs/validation_demo.md; the matrix and detection-power tables'
+format and verdicts), nodes.md (parameter tables; the bench tables' rows and the figures the
+text derives from them) and README.md's highlights. Elsewhere: README.md's command figures in
 tests/test_readme_commands.py, docs/dkd_results.md in tests/test_dkd_results_doc.py, the
-validation cases' γ in tests/test_validation_cases.py.
+validation cases' γ in tests/test_validation_cases.py. The policy (checked, generated, or a
+dated load-dependent measurement): docs/architecture.md "Numbers in README and docs".
 """
 
 from __future__ import annotations
@@ -220,6 +224,23 @@ def test_lft_paper_model_order_and_accuracy():
     check("lft.md", rf"{N} : {N} vs {N} : {N}\)", [m2[0], m2[2], m2h[0], m2h[2]])
 
 
+def test_lft_delta_h_rank_of_the_delta_m_minimal_realisation():
+    """docs/lft.md: the δM-minimal realisation (left factoring: z1 = the two varying rows of
+    the δM coefficient, z2 = the q̇ row of the δM² one) and the δh coefficient of the 5 × 3
+    map from the inputs to [y; z1; z2] (y: the two varying rows)."""
+    from lpv_design.problems import f16_pitch
+
+    c = f16_pitch.normalised_coefficients(f16_pitch.PAPER_POLYNOMIALS)
+    f1, f2 = c[(1, 0)][:2], c[(2, 0)][:2]
+    r, = quoted("lft.md", r"needs `rank \[\[F1, F2\], \[F2, 0\]\] = (\d)` repetitions")
+    assert np.linalg.matrix_rank(np.block([[f1, f2], [f2, np.zeros_like(f2)]])) == int(r)
+    assert np.count_nonzero(np.abs(c[(2, 0)]).sum(axis=1)) == 1      # only the q̇ row has δM²
+    h = np.vstack([c[(0, 1)][:2], c[(1, 1)][:2], c[(2, 1)][1:2]])
+    sv = np.linalg.svd(h, compute_uv=False)
+    check("lft.md", rf"whose δh coefficient has rank (\d) \(singular values {N}, {N}, {N}\)",
+          [np.linalg.matrix_rank(h), *sv])
+
+
 # ------------------------------------------------------------------ docs/problems.md
 def test_problems_table_is_the_shipped_files():
     """docs/problems.md: weights, rate bounds and HL-20 options of the shipped problems, the
@@ -358,6 +379,97 @@ def test_synthesis_f16_paper_design(tmp_path):
     assert an["stable_everywhere"] and an_spec["mu_peak"] == float("inf")
 
 
+def _one_parameter_gammas(weights_file=None):
+    """γ_opt (δ = 0.1, direct SDP) of the f16-paper plant scheduled on Mach only (altitude
+    closed at its centre), on altitude only, on neither (frozen at the centre) and on both."""
+    from lpv_design.problems.design_sources import sources_from_problem
+    from lpv_design.synthesis.lpv_hinf import lpv_hinf
+    from lpv_design.synthesis.plant import GeneralizedPlant
+
+    plant = sources_from_problem("f16-paper", weights_file=weights_file).plant()
+    out = {}
+    for key, closed in (("mach", {"altitude"}), ("altitude", {"mach"}),
+                        ("frozen", {"mach", "altitude"}), ("both", set())):
+        lft = plant.lft.close({b.name: b.center for b in plant.scheduling_blocks
+                               if b.name in closed}) if closed else plant.lft
+        p = GeneralizedPlant(lft, plant.exogenous_inputs, plant.control_inputs,
+                             plant.performance_outputs, plant.measured_outputs)
+        out[key] = lpv_hinf(p.plant_data(), delta=0.1, method="sdp").gamma_opt
+    return out
+
+
+@pytest.mark.slow
+def test_synthesis_scheduling_cost_and_the_old_weights(tmp_path):
+    """docs/synthesis.md "Why the envelope γ is large" and the weak-Wp paragraph: γ_opt with one
+    scheduling parameter, today's and the earlier weights (Wp (0.1 s + 0.2)/(s + 0.02)), the
+    old weights' spec design and its frozen loops; the ‖Ω‖_F bound (≈ 5 min)."""
+    from lpv_design.errors import SynthesisError
+    from lpv_design.problems.design_sources import sources_from_problem
+    from lpv_design.synthesis.lpv_hinf import lpv_hinf
+
+    new = _one_parameter_gammas()
+    text = (ROOT / "params" / "f16_weights.yaml").read_text()
+    num, den = quoted("synthesis.md", r"weak Wp `\(([\d.]+) s \+ [\d.]+\)/\(s \+ ([\d.]+)\)`")
+    old_file = tmp_path / "old_weights.yaml"
+    old_file.write_text(re.sub(r"(?m)^performance_weight: .*$", "performance_weight: {num: "
+                               "[0.1, 0.2], den: [1.0, 0.02]}", text))
+    assert (num, den) == ("0.1", "0.02")
+    old = _one_parameter_gammas(str(old_file))
+    check("synthesis.md", r"the frozen LTI design reaches ([\d.]+) at the centre; scheduling on "
+          r"Mach alone \(altitude frozen\) gives ([\d.]+), on altitude alone ([\d.]+), on both "
+          r"([\d.]+) \(old weights: ([\d.]+) / ([\d.]+) / ([\d.]+)\)",
+          [new["frozen"], new["mach"], new["altitude"], new["both"], old["mach"],
+           old["altitude"], old["both"]])
+    spec, kspec = _synth(tmp_path, "--weights", str(old_file), "--normalization", "spec")
+    an = _cli(["analyze", "--controller", str(kspec), "--omega-points", "80", "--check-grid", "0"])
+    unstable = sum(not p["stable"] for p in an["hq"])
+    check("synthesis.md", r"gives envelope γ_opt ([\d.]+) and spec γ_opt ([\d.]+), and that spec "
+          r"controller is unstable at (\d+) of the (\d+) points",
+          [old["both"], spec["gamma_opt"], unstable, len(an["hq"])])
+    assert an["mu_peak"] == float("inf")
+    pd = sources_from_problem("f16-paper").plant().plant_data()
+    lo, hi = quoted("synthesis.md", r"hard ‖Ω‖_F bound \(`omega_bound`\) of (\d+) or (\d+) is "
+                    r"infeasible")
+    for bound in (float(lo), float(hi)):
+        with pytest.raises(SynthesisError, match="controller LMI infeasible"):
+            lpv_hinf(pd, delta=0.1, method="sdp", omega_bound=bound)
+    check("synthesis.md", r"the minimised ‖Ω‖_F without it is ([\d.]+e\d)",
+          [lpv_hinf(pd, delta=0.1, method="sdp").omega_norm])
+
+
+@pytest.mark.slow
+def test_synthesis_bench_figures():
+    """docs/synthesis.md and README.md: the load-independent figures of bench/synthesis.py
+    (the reliability counts of ours vs slycot hinfsyn, the worst γ_opt error, slycot's centre γ,
+    direct SDP vs bisection γ and solve counts); its timings are printed (≈ 3 min)."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bench_synthesis",
+                                                  ROOT / "bench" / "synthesis.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    f16, lti = bench.f16_rows(), bench.lti_reliability_rows()
+    for r in f16 + lti:
+        print(f"{r['what']} | {r['ours']:.4g} | {r['baseline']:.4g} | {r['ratio']:.4g}")
+    bad, worst = lti[0], lti[1]
+    check("synthesis.md", r"returned γ\(1\+1e-3\) in \*\*(\d+)/20\*\* cases; slycot/python-control "
+          r"`hinfsyn` in \*\*(\d+)/20\*\*", [bad["ours"], bad["baseline"]])
+    check("synthesis.md", r"worst \|γ_opt/γ_Riccati − 1\| ours ([\d.e-]+)\.", [worst["ours"]])
+    check("synthesis.md", r"own controller in (\d+)/20, ours in (\d+)/20 \(the counts",
+          [bad["baseline"], bad["ours"]])
+    readme = re.sub(r"\s+", " ", (ROOT / "README.md").read_text())
+    m = re.search(r"violated its returned γ in (\d+) of 20 seeded random 4-state problems, ours "
+                  r"in (\d+) of 20", readme)
+    assert m and (int(m[1]), int(m[2])) == (bad["baseline"], bad["ours"]), m
+    gam = float(re.search(r"slycot centre LTI gam ([\d.]+)", f16[1]["what"]).group(1))
+    check("synthesis.md", r"slycot solves one LTI problem, γ = ([\d.]+),", [gam])
+    n_sdp, n_bis = re.search(r"direct SDP \((\d+) solves\) vs bisection \((\d+) feasibility",
+                             f16[2]["what"]).groups()
+    check("synthesis.md", r"γ_opt by the direct SDP \((\d+) solves\) versus bisection \((\d+) "
+          r"feasibility SDPs\): ([\d.]+) vs ([\d.]+) \(slow test\)",
+          [int(n_sdp), int(n_bis), f16[3]["ours"], f16[3]["baseline"]])
+
+
 # ------------------------------------------------------------------ docs/mu.md
 @pytest.mark.slow
 def test_mu_random_structures_agreement_and_gaps():
@@ -402,6 +514,151 @@ def test_mu_lmi_against_ab13md_on_20_structures():
           r"within 1e-3; in the other one \(the (\d+)th\) the LMI is ([\d.e-]+) \*lower\*",
           [np.abs(rel[co]).max(), worse, within, np.argmin(rel) + 1, -rel.min()])
     assert within == 19 and rel.size == 20
+
+
+@pytest.mark.slow
+def test_mu_repeated_real_block_vs_split():
+    """docs/mu.md: repeated real scalar (r=2) + 1x2 full block on 20 random matrices of
+    default_rng(6): how much the full-D/G LMI lowers the bound against splitting the real
+    block into 1x1 blocks (ab13md) (≈ 45 s)."""
+    from test_mu import cplx
+
+    from lpv_design.synthesis.mu import mu_bounds
+
+    rng = np.random.default_rng(6)
+    blocks = [("real_scalar", 2), ("complex_full", (1, 2))]
+    split = [("real_scalar", 1), ("real_scalar", 1), ("complex_full", (1, 2))]
+    gain = []
+    for _ in range(20):
+        M = cplx(rng, 4, 3)
+        pt, ps = mu_bounds(M, blocks), mu_bounds(M, split)
+        assert pt.method == "lmi" and ps.method == "ab13md"
+        gain.append(100 * (1 - pt.upper / ps.upper))
+    check("mu.md", r"20 random 4x3 matrices \(`default_rng\(6\)`.*?by median ([\d.]+) % "
+          r"\(max ([\d.]+) %\)", [np.median(gain), max(gain)])
+
+
+# ------------------------------------------------------------------ docs/validation.md
+def test_validation_demo_flight_figures_are_the_generated_ones():
+    """docs/validation.md "Why the design model fails": its tables and figures are those of
+    docs/validation_demo.md (written by bench/demo_validation.py from a full demo's recording)."""
+    import math
+
+    gen = (DOCS / "validation_demo.md").read_text()
+    doc = (DOCS / "validation.md").read_text()
+    tables = [ln for ln in gen.splitlines() if ln.startswith(("| design model (", "| plant's own",
+                                                              "| k |", "| γ_max |"))]
+    assert len(tables) == 5
+    missing = [ln for ln in tables if ln not in doc.splitlines()]
+    assert not missing, f"docs/validation.md lacks the generated rows {missing}"
+    g = re.sub(r"\s+", " ", gen)
+    mach, alt = (float(v) for v in re.search(r"mean M ([\d.]+) / (\d+) m", g).groups())
+    hyp, live = re.search(r"not invalidated, γ_max ([\d.]+) at [\d.]+ rad/s; live validator "
+                          r"OK, γ_max ([\d.]+)\.", g).groups()
+    frf = {}
+    for label in ("design model vs linearisation", "linearisation at M 0.6 / 4572 m vs"):
+        row = next(ln for ln in gen.splitlines() if ln.startswith(f"| {label}"))
+        frf[label] = [tuple(float(x) for x in c) for c in
+                      re.findall(r"([-+][\d.]+) % / ([-+][\d.]+)°", row)]
+    freqs = [float(f) for f in next(ln for ln in gen.splitlines()
+                                    if ln.startswith("| f, Hz |")).strip("|").split("|")[1:]]
+    d = dict(zip(freqs, frf["design model vs linearisation"]))
+    p = dict(zip(freqs, frf["linearisation at M 0.6 / 4572 m vs"]))
+    check("validation.md", r"40 s, mean M ([\d.]+) / (\d+) m\)", [mach, alt])
+    check("validation.md", rf"it has \+{N} % gain and \+{N}° phase at 0\.4 Hz \({N} % and "
+          rf"\+{N}° at 0\.2 Hz; from 1 Hz up about \+(\d) % and < (\d)°\)",
+          [*d[0.4], *d[0.2], 6, 1])
+    assert all(abs(gain - 6) < 1 and abs(ph) < 1 for f, (gain, ph) in d.items() if f >= 1)
+    check("validation.md", r"admits up to ±([\d.]+)° \(asin 0\.2\)",
+          [math.degrees(math.asin(0.2))])
+    gamma_point = re.search(r"\| plant's own linearisation \(7 states\) at M 0\.6 / 4572 m \| "
+                            r"0\.1 \| \*\*([\d.]+)\*\*", gen).group(1)
+    check("validation.md", r"the ([\d.]+) Mach / (\d+) m offset between the flight's mean and "
+          r"the frozen point gives ([\d.]+) % / ([\d.]+)° at 0\.4 Hz, enough for γ ([\d.]+) with",
+          [0.6 - mach, alt - 4572.0, *p[0.4], float(gamma_point)])
+    check("validation.md", r"not invalidated, γ_max ([\d.]+)\*\* at 2\.51 rad/s; live validator "
+          r"OK, γ ([\d.]+)\.", [float(hyp), float(live)])
+
+
+def test_validation_matrix_table_is_the_generator_format():
+    """docs/validation.md: the matrix table has the rows of validation_cases.MATRIX (labels,
+    bounds, expectations) in the generator's format (sim_nodes.validation_flights.markdown),
+    every verdict is the expected one, and the figures of the text below it; the flights'
+    amplitude × length and the multisine's attitude offset."""
+    from lpv_design.problems.validation_cases import MATRIX
+    from sim_nodes.profiles import make_profile
+    from sim_nodes.validation_flights import (FLIGHTS, FREQS, POWER_AMPLITUDE, POWER_LENGTHS,
+                                              POWER_NOISE)
+
+    text = (DOCS / "validation.md").read_text()
+    head = ("| model | bound | expected | " + " | ".join(
+        f"flight {f.id}: gamma_max (complex relax.)" for f in FLIGHTS) + " |")
+    lines = text.splitlines()
+    k = lines.index(head)
+    rows = lines[k + 2:k + 2 + len(MATRIX)]
+    cell = r"(\*\*)?([\d.]+)(\*\*)? \(([\d.]+)\)"
+    ratio = []
+    for row, ln in zip(MATRIX, rows):
+        m = re.fullmatch(rf"\| {re.escape(row[1])} \| {row[5]:g} \| (not invalidated|invalidated)"
+                         rf" \| {cell} \| {cell} \| {cell} \|", ln)
+        assert m, (row, ln)
+        assert (m[1] == "invalidated") == row[6], ln
+        g = m.groups()[1:]
+        for i in range(len(FLIGHTS)):
+            bold, gam, _, gc = g[4 * i:4 * i + 4]
+            assert (bold == "**") == row[6] == (float(gam) > 1), ln
+            if row[0].startswith(("delay", "wsp")):
+                ratio.append(float(gam) / float(gc))
+    check("validation.md", r"their gain-and-phase errors are ([\d.]+)–([\d.]+)× further from the "
+          r"real set", [min(ratio), max(ratio)])
+    floor_over, floor_under = 100 * (1 / 0.9 - 1), 100 * (1 - 1 / 1.1)
+    check("validation.md", r"the set itself reaches \+([\d.]+) % / −([\d.]+) % \(1/\(1 ∓ 0\.1\)\)",
+          [floor_over, floor_under])
+    head = ("| noise std, rad/s | bound | " + " | ".join(
+        f"{L:g} s: over / under (true gamma)" for L in POWER_LENGTHS) + " |")
+    k = lines.index(head)
+    power = lines[k + 2:k + 2 + 2 * len(POWER_NOISE)]
+    for i, ln in enumerate(power):
+        noise, bound = POWER_NOISE[i // 2], (0.0, 0.1)[i % 2]
+        m = re.fullmatch(rf"\| {noise:g} \| {bound:g} \| " + " \\| ".join(
+            [r"(\d+) % / (\d+) % \(([\d.]+)\)"] * len(POWER_LENGTHS)) + r" \|", ln)
+        assert m, ln
+        v = [float(x) for x in m.groups()]
+        assert all(g < 1 for g in v[2::3]), ln                  # the true model passes
+        if bound:                                               # the set's own floors
+            assert min(v[0::3]) >= round(floor_over) and min(v[1::3]) >= round(floor_under), ln
+    p = make_profile("multisine", 1.0, 0.0, 1e6, FREQS)
+    t = np.arange(0.0, 5.0, 1e-3)                   # one period
+    attitude = np.cumsum([p(x) for x in t]) * 1e-3
+    most = max([f.amplitude * f.duration_s for f in FLIGHTS]
+               + [POWER_AMPLITUDE * max(POWER_LENGTHS)])
+    check("validation.md", r"mean offset \(([\d.]+) rad per rad/s of amplitude for these (\d+) "
+          r"lines\).*?keep amplitude × length ≤ ([\d.]+) rad",
+          [attitude.mean(), len(FREQS), most])
+
+
+@pytest.mark.slow
+def test_mu_bench_system_mixed_sweep():
+    """docs/mu.md: on bench/mu.py's system with the mixed structure (real 1x1 + 2x3 full), the
+    largest relative gap of our sweep (at its μ peak) and warm- vs cold-started ab13md (≈ 20 s)."""
+    import importlib.util
+
+    from lpv_design.synthesis.mu import frequency_response, mu_sweep
+
+    spec = importlib.util.spec_from_file_location("bench_mu", ROOT / "bench" / "mu.py")
+    bench = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(bench)
+    w = np.logspace(-2, 3, bench.NW)
+    F = frequency_response(bench.representative_system(), w)
+    res = mu_sweep(F, w, [("real_scalar", 1), ("complex_full", (2, 3))], warm_start=True,
+                   lower=True)
+    assert np.argmax(res.relative_gap) == np.argmax(res.upper)        # "at its μ peak"
+    check("mu.md", r"\(up to (\d+) % on `bench/mu\.py`'s mixed structure",
+          [100 * res.relative_gap.max()])
+    cold, _ = bench._bare_ab13md(F, warm=False, itype0=1)
+    warm, _ = bench._bare_ab13md(F, warm=True, itype0=1)
+    check("mu.md", r"on `bench/mu\.py`'s mixed sweep by up to (\d+) % at one frequency",
+          [100 * np.max(np.abs(warm - cold) / cold)])
 
 
 # ------------------------------------------------------------------ docs/nodes.md
@@ -485,6 +742,64 @@ def test_node_parameter_tables_are_the_declared_defaults_and_ranges():
         rclpy.try_shutdown(context=ctx)
 
 
+def test_nodes_bank_step_cost_table_is_bench_output():
+    """docs/nodes.md "Step cost": the rows of bench/bank.py's output (labels), each ratio
+    ours / baseline within the rounding of the µs written (timings themselves are dated,
+    not checked: docs/architecture.md "Numbers in README and docs")."""
+    text = (DOCS / "nodes.md").read_text()
+    sec = text[text.index("Step cost (`python bench/bank.py"):]
+    rows = re.findall(r"^\| (.+?) \| (\d+) µs \| (\d+) µs \| ([\d.]+) \|$", sec, flags=re.M)[:6]
+    labels = [r"bank step, one patch \([\d/]+ states\) vs single controller: median",
+              r"bank step, one patch: p99", r"bank step in the overlap, standby warm-up: median",
+              r"bank step in the overlap, warm_start=False: median",
+              r"switching sample \(\d+ switches\): median", r"switching sample: max"]
+    assert len(rows) == len(labels)
+    for pat, (what, ours, base, ratio) in zip(labels, rows):
+        assert re.fullmatch(pat, what), what
+        o, b = float(ours), float(base)
+        lo, hi = (o - 0.5) / (b + 0.5), (o + 0.5) / (b - 0.5)
+        assert lo - 0.005 <= float(ratio) <= hi + 0.005, (what, ours, base, ratio)
+    src = (ROOT / "bench" / "bank.py").read_text()
+    for label in ("one patch: p99", "standby warm-up: median", "warm_start=False: median",
+                  "switching sample: max"):
+        assert label in src, label
+
+
+def test_nodes_dds_table_and_the_text_about_it():
+    """docs/nodes.md "Measured (`python bench/distributed.py` ...)": the figures the text
+    derives from the table are its cells (the table itself is a dated realtime measurement)."""
+    text = re.sub(r"[ \t]+", " ", (DOCS / "nodes.md").read_text())
+    rows = re.findall(r"^\| (\d+)(?: ± \d+ ms)? \| (\d+) % \| (\d+) \| ([\d.]+) ms \| ([\d.]+) ms "
+                      r"\| ([\d.]+) % \|$", text, flags=re.M)
+    assert len(rows) == 12
+    t = {(int(d), int(p)): (float(med), float(miss)) for d, p, _, med, _, miss in rows}
+    over = [med - 2 * d for (d, _), (med, _) in t.items()]
+    check("nodes.md", r"median latency ≈ 2 × delay \+ ([\d.]+)–([\d.]+) ms", [min(over), max(over)])
+    check("nodes.md", r"1 − \(1 − p\)² = ([\d.]+) / ([\d.]+) / (\d+) % for p = 1 / 5 / 20 %, "
+          r"measured ([\d.]+) / ([\d.]+) / ([\d.]+) % at 0 ms",
+          [100 * (1 - (1 - p) ** 2) for p in (0.01, 0.05, 0.2)]
+          + [t[(0, p)][1] for p in (1, 5, 20)])
+    check("nodes.md", r"best-effort readers \(an older sample after a newer one\): ([\d.]+)–"
+          r"([\d.]+) % missed at 0 % loss", [t[(5, 0)][1], t[(20, 0)][1]])
+
+
+def test_nodes_fast_path_table_and_readme():
+    """docs/nodes.md "handling qualities of the flown loop" (bench/fast_path.py's rows) and what
+    README.md says about it: the largest t1 / Δt changes, overall and for the D-K-D designs."""
+    text = (DOCS / "nodes.md").read_text()
+    sec = text[text.index("handling qualities of the flown loop**"):]
+    rows = re.findall(r"^\| (.+?) \| [\d /]+ Hz \| [\d. /]+ % \| ([\d. /]+) % \| ([\d. /]+) % \|$",
+                      sec, flags=re.M)[:3]
+    assert len(rows) == 3
+    worst = {name: max(float(v) for c in cells for v in c.split(" / ")) for name, *cells in rows}
+    dkd = max(v for k, v in worst.items() if "demo" in k)
+    readme = re.sub(r"\s+", " ", (ROOT / "README.md").read_text())
+    m = re.search(r"within (\d+) % of the exact hold in the measured loops \(≤ ([\d.]+) % for the "
+                  r"D-K-D designs", readme)
+    assert m, "README.md: the fast-path sentence is reworded"
+    assert max(worst.values()) <= float(m[1]) and dkd <= float(m[2])
+
+
 # ------------------------------------------------------------------ docs/hl20.md
 def test_hl20_trim_table():
     """docs/hl20.md: the trims along the reference glide and their nominal poles."""
@@ -547,27 +862,148 @@ def test_readme_highlights():
 
 
 # ------------------------------------------------------------------ docs/bank.md
-def test_bank_tuned_table_agrees_with_readme():
-    """docs/bank.md's HQ-tuned table (the paper rows re-measured on 2026-12-17 with the README's
-    bank commands; the slow tests/test_readme_commands.py re-runs the 2x2 and checks its μ) and
-    what README.md and the text below the table say about it."""
-    text = (DOCS / "bank.md").read_text()
-    rows = {name: cells for name, cells in re.findall(
-        r"^\| (paper 2x2|paper 3x3|nonlinear-fit 2x2|nonlinear-fit 3x3)(?: \([\d-]+\))? \|(.+)\|$",
-        text, flags=re.M)}
-    assert len(rows) == 4
-    mu = {n: [float(v) for v in re.findall(r"\d\.\d+", c.split(" | ")[3])] for n, c in rows.items()}
-    level1 = {n: int(re.search(r"\*\*(\d+) / \d+ / \d+\*\*", c).group(1)) for n, c in rows.items()}
+def bank_results():
+    """docs/bank_results.md (bench/bank_results.py) as ``{case label: {"summary": [cells],
+    "patches": {name: [cells]}, "misses": [(mach, altitude_m, [criteria])]}}``."""
+    text = (DOCS / "bank_results.md").read_text()
+    out = {}
+    for ln in text.splitlines():
+        if ln.startswith("| ") and "`lpv-design bank " in ln:
+            cells = [c.strip() for c in ln.strip("|").split(" | ")]
+            out[cells[0]] = {"summary": cells, "patches": {}, "misses": []}
+    for label, body in re.findall(r"^## (.+?)\n(.*?)(?=^## |\Z)", text, flags=re.M | re.S):
+        for ln in body.splitlines():
+            if re.match(r"\| m\d_h\d \|", ln):
+                cells = [c.strip() for c in ln.strip("|").split(" | ")]
+                out[label]["patches"][cells[0]] = cells
+        miss = re.search(r"^analyze misses: (.*)\.$", body, flags=re.M).group(1)
+        for m in re.finditer(r"M ([\d.]+) / (\d+) m: Level \d, ([^;]+)", miss):
+            out[label]["misses"].append((float(m[1]), float(m[2]),
+                                         re.findall(r"(\w+_s|dq2_dq1) [\d.]+ vs", m[3])))
+    return out
+
+
+def test_bank_results_doc_is_the_generator_format():
+    """docs/bank_results.md has only bench/bank_results.py's cases, their commands, and one
+    patch table per case with the patches of its split."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location("bank_results", ROOT / "bench" /
+                                                  "bank_results.py")
+    gen = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(gen)
+    res = bank_results()
+    by_label = {v[0]: (k, v) for k, v in gen.CASES.items()}
+    assert res and set(res) <= set(by_label)
+    for label, r in res.items():
+        _, (_, model, opts, nine) = by_label[label]
+        cmd = " ".join([*(["--problem", "f16-paper"] if model == "paper" else
+                          ["--model", "nl.yaml"]), *gen.W, *gen.COMMON, *opts])
+        assert r["summary"][1] == f"`lpv-design bank {cmd}`", label
+        nm, nh = (int(v) for v in opts[opts.index("--patches") + 1].split("x"))
+        assert sorted(r["patches"]) == [f"m{i}_h{j}" for i in range(nm) for j in range(nh)]
+        assert (r["summary"][5] != "–") == nine, label
+
+
+def _floats(cell):
+    return [float(v) for v in re.findall(r"\d+\.\d+", cell)]
+
+
+def test_bank_untuned_figures_are_the_generated_ones():
+    """docs/bank.md "Measured": the untuned 2x2 figures are docs/bank_results.md's, and the
+    single-controller figure is docs/dkd_results.md's."""
+    r = bank_results()["paper model, 2x2, untuned"]
+    names = ("m0_h0", "m0_h1", "m1_h0", "m1_h1")
+    mu = [float(r["patches"][n][6]) for n in names]
+    gam = [float(r["patches"][n][3]) for n in names]
+    assert all(r["patches"][n][4].endswith("→ 7 (" + r["patches"][n][4].split("(")[1])
+               for n in names)
+    peak, = _floats(r["summary"][3].split("(")[0])
+    where = re.search(r"\((m\d_h\d), M ([\d.]+) / (\d+) m\)", r["summary"][3]).groups()
+    levels = [int(v) for v in r["summary"][4].split(" / ")]
+    text = re.sub(r"\s+", " ", (DOCS / "bank.md").read_text())
+    m = re.search(r"\*\*Untuned 2x2, 7 states\*\* \(paper model\): patch μ ([\d.]+), ([\d.]+), "
+                  r"([\d.]+), ([\d.]+) \(m0_h0, m0_h1, m1_h0, m1_h1\), every γ < 1 \(largest "
+                  r"([\d.]+)\)\. On the full 5×5 grid \(`analyze`, each point with its selected "
+                  r"patch\) the μ peak is ([\d.]+) \((m\d_h\d), M ([\d.]+) / (\d+) m\), Level 1 / 2 "
+                  r"/ 3 = (\d+) / (\d+) / (\d+), all 25 frozen loops stable", text)
+    assert m, "docs/bank.md: the untuned 2x2 sentence is reworded (update this check)"
+    g = m.groups()
+    assert all(agrees(w, v) for w, v in zip(g[:6], [*mu, max(gam), peak])), (g, mu, gam, peak)
+    assert max(gam) < 1 and r["summary"][6] == "all"
+    assert g[6] == where[0] and agrees(g[7], float(where[1])) and agrees(g[8], float(where[2]))
+    assert [int(v) for v in g[9:12]] == levels
+    t1 = {(M, h) for M, h, c in r["misses"] if "t1_s" in c}
+    dt = {(M, h) for M, h, c in r["misses"] if "delta_t_s" in c}
+    m = re.search(r"t1 over at M ([\d.]+) from (\d+) m up \(and at M ([\d.]+) / (\d+) m\) and Δt "
+                  r"too long at h ≥ (\d+) m", text)
+    assert m, "docs/bank.md: the untuned 2x2 misses are reworded"
+    M0, h0, M1, h1, hdt = (float(v) for v in m.groups())
+    assert t1 == {(M0, h) for h in (3048.0, 4572.0, 6096.0, 7620.0) if h >= h0} | {(M1, h1)}
+    assert min(h for _, h in dt) == hdt and all(h >= hdt for _, h in dt)
+    assert {c for *_, cs in r["misses"] for c in cs} <= {"t1_s", "delta_t_s"}
+    single = re.search(r"team weights.*?\| [\d.]+ → [\d.]+ → ([\d.]+) \|",
+                       (DOCS / "dkd_results.md").read_text()).group(1)
+    check("bank.md", r"stalls far above μ 1 \(docs/dkd_results\.md: ([\d.]+) with",
+          [float(single)])
+
+
+#: bench/bank_results.py case label -> how docs/bank.md names the tuned bank
+TUNED = {"paper model, 2x2, HQ-tuned (the README's command)": "Paper 2x2, tuned",
+         "paper model, 3x3, HQ-tuned": "Paper 3x3, tuned",
+         "paper model, 2x2, HQ-tuned at 7 and 8 states": "Paper 2x2, tuned at 7 and 8 states",
+         "nonlinear-fit model, 2x2, HQ-tuned": "Nonlinear-fit 2x2, tuned",
+         "nonlinear-fit model, 3x3, HQ-tuned": "Nonlinear-fit 3x3, tuned"}
+
+
+def test_bank_tuned_figures_are_the_generated_ones():
+    """docs/bank.md "HQ tuning, measured" and README.md's bank sentence: every tuned bank
+    quoted is a case of docs/bank_results.md, with its Level counts, kept gains, patch μ,
+    analyze μ and time; a tuned bank the README quotes is there too."""
+    res = bank_results()
+    text = re.sub(r"\s+", " ", (DOCS / "bank.md").read_text())
+    quoted_banks = re.findall(r"\*\*((?:Paper|Nonlinear-fit) [^*]*tuned[^*]*)\*\*", text)
+    assert set(quoted_banks) <= set(TUNED.values()), quoted_banks
+    for label, title in TUNED.items():
+        if title not in quoted_banks:
+            continue
+        assert label in res, f"docs/bank.md quotes {title!r}, docs/bank_results.md lacks it"
+        r = res[label]
+        m = re.search(re.escape(f"**{title}**") + r"[^:]*: 5×5 Level 1 / 2 / 3 = (\d+) / (\d+) / "
+                      r"(\d+), 9×9 (\d+) / (\d+) / (\d+), all loops stable; kept g ([\d., ]+) "
+                      r"\(([\w, ]+)\); patch μ at g·Wp ≤ ([\d.]+); analyze μ peak ([\d.]+) "
+                      r"\(nominal Wp\); `bank` (\d+) s", text)
+        assert m, f"docs/bank.md: no sentence for {title!r} in the checked format"
+        g = m.groups()
+        assert " / ".join(g[0:3]) == r["summary"][4] and " / ".join(g[3:6]) == r["summary"][5]
+        assert r["summary"][6] == "all"
+        names = g[7].split(", ")
+        assert sorted(names) == sorted(r["patches"])
+        assert [float(v) for v in g[6].split(", ")] == [float(r["patches"][n][5]) for n in names]
+        assert agrees(g[8], float(r["summary"][2])) and agrees(g[9], _floats(r["summary"][3])[0])
+        assert g[10] == r["summary"][7]
+        assert float(r["summary"][2]) < 1
+    tuned = [res[k] for k in TUNED if k in res]
+    check("bank.md", r"The tuned μ is for g·Wp \(up to ([\d.]+) in docs/bank_results\.md\)",
+          [max(float(r["summary"][2]) for r in tuned)])
+    r33 = res["paper model, 3x3, HQ-tuned"]
+    designs = sum(len(re.findall(r"g [\d.]+: ", c[7])) for c in r33["patches"].values())
+    check("bank.md", r"the tuned paper 3x3 bank: (\d+) designs for (\d+) patches; `bank` (\d+) s",
+          [designs, len(r33["patches"]), float(r33["summary"][7])])
     readme = re.sub(r"\s+", " ", (ROOT / "README.md").read_text())
-    m = re.search(r"HQ-tuned with 7 states: 2 × 2 patches give μ ≤ ([\d.]+) and Level 1 at "
-                  r"(\d+) of the 25 grid points, 3 × 3 give μ ≤ ([\d.]+) and Level 1 at (\d+)",
-                  readme)
+    m = re.search(r"HQ-tuned with 7 states: 2 × 2 patches give μ ≤ ([\d.]+) and Level 1 at (\d+) "
+                  r"of the 25 grid points(?:, 3 × 3 give μ ≤ ([\d.]+) and Level 1 at (\d+))?", readme)
     assert m, "README.md no longer states the tuned banks' μ and Level 1 counts"
-    mu22, n22, mu33, n33 = m.groups()
-    assert agrees(mu22, max(mu["paper 2x2"])) and agrees(mu33, max(mu["paper 3x3"]))
-    assert (int(n22), int(n33)) == (level1["paper 2x2"], level1["paper 3x3"])
-    check("bank.md", r"has every patch μ < 1 \(max ([\d.]+) over", [max(max(v) for v in mu.values())])
-    assert max(max(v) for v in mu.values()) < 1
+    for (mu, n1), title in ((m.groups()[:2], "Paper 2x2, tuned"),
+                            (m.groups()[2:], "Paper 3x3, tuned")):
+        if mu is None:
+            continue
+        label = next(k for k, v in TUNED.items() if v == title)
+        if label not in res and title == "Paper 2x2, tuned":
+            continue          # the slow tests/test_readme_commands.py runs it (_bank)
+        assert label in res, f"README.md quotes the {title} bank, docs/bank_results.md lacks it"
+        assert agrees(mu, float(res[label]["summary"][2]))
+        assert int(n1) == int(res[label]["summary"][4].split(" / ")[0])
 
 
 def test_hl20_fit_table_and_closure():
