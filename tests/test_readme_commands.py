@@ -122,6 +122,14 @@ def _model_hl20(res, cwd):
     assert agrees(res["eig_max_rel_error"]["off_grid"], off)
 
 
+def _dkd_hl20(res, cwd):
+    # robust HL-20 design: two iterations, the mixed-μ lower bound below the upper bound
+    assert 1 <= len(res["mu_history"]) <= 2
+    assert all(lo <= up * (1 + 1e-9) for lo, up in zip(res["mu_lower_history"],
+                                                       res["mu_history"]))
+    assert (cwd / "k_hl20.yaml").is_file()
+
+
 def _synth(res, cwd):
     assert not check_result("synth", res) and res["status"] == "optimal"
     assert res["verified"]["passed"]
@@ -197,6 +205,8 @@ RUNS = {
     "lpv-design simulate f16 --duration 10 --elevator-step-deg -1 --json": ("default", _simulate),
     "lpv-design model f16-nonlinear --out m_nl.yaml --json": ("slow", _model_f16_nonlinear),
     "lpv-design model hl20 --fit-order 3 --out hl20.yaml --json": ("slow", _model_hl20),
+    "lpv-design dkd --problem hl20-robust --iterations 2 --omega-points 37 --fit-order 0 "
+    "--retry-damped --out k_hl20.yaml --json": ("slow", _dkd_hl20),
     "lpv-design synth --problem f16-paper --out k.yaml --json": ("slow", _synth),
     "lpv-design synth --problem f16-paper --rate-bounds mach=0.1,altitude=250 --rate-synthesis "
     "joint --design-grid 5 --basis-degree 2 --out k_rb.yaml --json": ("slow", _synth_rate_bounded),
