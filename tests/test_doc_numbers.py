@@ -797,7 +797,7 @@ def test_nodes_fast_path_table_and_readme():
     m = re.search(r"within (\d+) % of the exact hold in the measured loops \(≤ ([\d.]+) % for the "
                   r"D-K-D designs", readme)
     assert m, "README.md: the fast-path sentence is reworded"
-    assert max(worst.values()) <= float(m[1]) and dkd <= float(m[2])
+    assert max(worst.values()) <= float(m[1]) and agrees(m[2], dkd) and dkd <= float(m[2])
 
 
 # ------------------------------------------------------------------ docs/hl20.md
