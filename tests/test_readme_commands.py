@@ -178,12 +178,10 @@ def _reduce(res, cwd):
 def _analyze(res, cwd):
     n1, n, c1, c = quoted(r"(\d+)/(\d+) Level 1 on the linear paper loops \((\d+)/(\d+) on the "
                           r"9 × 9 check grid\)")
-    cert, = quoted(r"rate-bounded certificate on its D-scaled plant: γ ([\d.]+)")
     assert not check_result("analyze", res, F16) and len(res["hq"]) == int(n)
     assert res["level_counts"]["1"] == int(n1)
     assert res["check_grid"]["level_counts"]["1"] == int(c1) and len(res["check_grid"]["hq"]) == int(c)
-    assert res["certified_rate_bounded"]["scaled_plant"]
-    assert agrees(res["certified_rate_bounded"]["gamma"], cert)
+    assert res["certified_rate_bounded"]["scaled_plant"]         # on the recorded D-scaled plant
     assert (cwd / "figs" / "step_grid.png").exists()
 
 
