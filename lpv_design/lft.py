@@ -546,7 +546,8 @@ def _well_posed_inverse(W, what):
     Well-posedness does not depend on the units of the loop signals, so ``W`` is first
     balanced by a diagonal similarity ``T⁻¹ W T`` (LAPACK gebal, powers of two: exact). A
     series connection, ``W`` unit triangular with large off-diagonal gains, is then well
-    conditioned, while a truly singular loop stays singular.
+    conditioned, while a truly singular loop stays singular. A ``W`` that is well
+    conditioned as it is gets inverted directly (the arithmetic of the unbalanced solve).
     """
     nz = W.shape[0]
     if nz == 0:
@@ -554,12 +555,14 @@ def _well_posed_inverse(W, what):
     if not np.all(np.isfinite(W)):
         raise WellPosednessError(f"interconnection is not well posed: {what} has non-finite "
                                  f"entries")
+    if np.linalg.cond(W) <= ILL_POSED_COND:
+        return np.linalg.solve(W, np.eye(nz))
     Wb, (t, _) = sla.matrix_balance(W, permute=False, separate=True)
     cond = np.linalg.cond(Wb)
     if not np.isfinite(cond) or cond > ILL_POSED_COND:
         raise WellPosednessError(f"interconnection is not well posed: {what} = {cond:.3g} "
                                  f"(after diagonal balancing)")
-    return (t[:, None] * np.linalg.inv(Wb)) / t[None, :]
+    return (t[:, None] * np.linalg.solve(Wb, np.eye(nz))) / t[None, :]
 
 
 def _interconnect(A, B, C, D, E, F, H, J=None):
