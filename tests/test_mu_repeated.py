@@ -11,6 +11,7 @@ from lpv_design.synthesis.mu import frequency_response, mu_bounds
 from lpv_design.synthesis.mu_repeated import (has_repeated_real, sampled_lower_bound,
                                               split_repeated_real)
 from lpv_design.synthesis.plant import GeneralizedPlant, open_uncertainty
+from test_dkd import _static_controller
 
 W = np.logspace(-2, 3, 30)
 
@@ -108,13 +109,6 @@ def test_scaled_plant_repeated_block_pointwise():
         expect[:, 0:2, :] *= h[:, None, None]      # p's output rows (z_p) times h
         expect[:, :, 0:2] /= h[:, None, None]      # p's input columns (w_p) divided by h
         assert np.abs(FS - expect).max() <= 1e-9 * max(1.0, np.abs(expect).max())
-
-
-def _static_controller(gp, k=-2.0):
-    D = np.zeros((2, 2))
-    D[1, 1] = k
-    return LFTSystem(np.zeros((0, 0)), np.zeros((0, 2)), np.zeros((2, 0)), D,
-                     (gp.scheduling_blocks[0],), ["y"], ["u"])
 
 
 def test_mu_on_grid_repeated_real_against_lmi():
