@@ -21,7 +21,7 @@ from pathlib import Path
 
 import numpy as np
 
-from lpv_design.commands.result_schema import condition, mu_evaluation
+from lpv_design.commands.result_schema import condition, level_counts, mu_evaluation
 from lpv_design.errors import LPVError
 from lpv_design.problems.problem_file import airspeed_function
 from lpv_design.sweep import run_tasks
@@ -142,7 +142,7 @@ def run(args):
         cpts = [p for p, _ in checked]
         chq = [p.as_dict() for p in cpts]
         check = {"points_per_axis": n_check, "hq": chq,
-                 "level_counts": _level_counts(chq), "misses": _misses(cpts, chq),
+                 "level_counts": level_counts(chq), "misses": _misses(cpts, chq),
                  "stable_everywhere": all(p.stable for p in cpts)}
         say("analyze", f"off-grid check: {check['level_counts']['1']}/{len(chq)} points "
             f"Level 1 on the {n_check}-per-axis check grid")
@@ -166,7 +166,7 @@ def run(args):
             "envelope_box": _box(src.envelope_box, blk),
             "mu_peak": mu_peak, "mu_peak_at": mu_where, "mu_evaluation": mu_eval,
             "stable_everywhere": stable, "level1_everywhere": not misses,
-            "level_counts": _level_counts(hq), "misses": misses, "check_grid": check,
+            "level_counts": level_counts(hq), "misses": misses, "check_grid": check,
             "controller_file": args.controller, "controller_order": K.nstates,
             "files": {"figures": figures}, "sources": src.record(),
             "total_time_s": time.perf_counter() - t0}
@@ -190,13 +190,6 @@ def _frozen_point(job):
     if omegas is None:
         return hq, None
     return hq, float(mu_on_grid(plant, K, omegas, points=np.array([theta])).peaks_upper[0])
-
-
-def _level_counts(hq):
-    """Points per handling-quality level (``"none"``: not rated)."""
-    counts = {str(lv): sum(1 for d in hq if d.get("level") == lv) for lv in (1, 2, 3)}
-    counts["none"] = sum(1 for d in hq if d.get("level") is None)
-    return counts
 
 
 def _rate_certificate(plant, rate_bounds, K, design_grid, scalings, **options):
@@ -306,7 +299,7 @@ def _run_bank(args, t0):
         mu_eval = mu_evaluation(len(pts), f"the {len(pts)} analysis points of "
                                 f"{src.problem.name}, each with the patch serving it",
                                 default_omegas(args.omega_points), src.weights.source)
-    counts = _level_counts(hq)
+    counts = level_counts(hq)
     return {"hq": hq, "patches": [p.name for p in bank.patches],
             "mu_peak": mu_peak, "mu_peak_at": mu_where, "mu_per_patch": per_patch,
             "mu_evaluation": mu_eval, "stable_everywhere": stable,

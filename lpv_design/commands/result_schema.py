@@ -28,7 +28,8 @@ from __future__ import annotations
 import re
 from dataclasses import dataclass
 
-__all__ = ["SCHEMA", "Field", "fields", "check_result", "schema_markdown", "UNIT_SUFFIX",
+__all__ = ["level_counts", "SCHEMA", "Field", "fields", "check_result", "schema_markdown",
+           "UNIT_SUFFIX",
            "RULES", "mu_evaluation", "frozen_grid", "condition"]
 
 #: unit -> required key suffix
@@ -314,6 +315,29 @@ total_time_s  float  s  wall time
 files  dict  -  files written
 files.figures  list  -  step_grid.png (--figures)
 """ + _SOURCES,
+    "screen": """
+points  list  -  every point of the problem's analysis grid, in grid order
+points[].<condition>  float  -  flight condition
+points[].gamma  float  -  achieved H∞ norm of the best constant-D scaled pointwise loop
+points[].d  float  -  that scaling of the uncertainty channels
+points[].stable  bool  -  the pointwise loop r -> q is stable
+points[].q_ss?  float  -  steady-state pitch-rate gain r -> q; absent when unrated
+points[].steady_error?  float  -  1 - q_ss
+points[].t1_s  float|null  s  t1 of the pointwise loop's step
+points[].dq2_dq1  float|null  -  second over first pitch-rate peak
+points[].delta_t_s  float|null  s  Δt
+points[].level  int|null  -  handling-quality level 1..3 (null: not rated)
+points[].error?  str  -  why the point is not rated
+gamma_max  float  -  largest pointwise γ
+gamma_max_at  dict  -  where
+gamma_max_at.<condition>  float  -  condition
+gamma_min  float  -  smallest pointwise γ
+level_counts  dict  -  pointwise loops per level
+level_counts.<name>  int  -  "1", "2", "3", "none"
+level1_everywhere  bool  -  every pointwise loop Level 1
+steady_error_max  float  -  largest |1 - q_ss| of the rated loops
+total_time_s  float  s  wall time
+""" + _SOURCES,
     "montecarlo": "\nseed  int  -  the sweep's seed (run i draws from default_rng([seed, i]))\n"
                   "runs  list  -  every run, in run order\nruns[].run  int  -  run index i\n"
                   + re.sub(r"(?m)^(?=\S)", "runs[].", _HQ) + """
@@ -494,6 +518,13 @@ def mu_evaluation(points, grid, omegas, weights):
     return {"points": int(points), "grid": grid, "omega_points": int(w.size),
             "omega_min_rad_s": float(w.min()), "omega_max_rad_s": float(w.max()),
             "weights": None if weights is None else str(weights)}
+
+
+def level_counts(hq):
+    """Points per handling-quality level of ``hq[]`` entries (``"none"``: not rated)."""
+    counts = {str(lv): sum(1 for d in hq if d.get("level") == lv) for lv in (1, 2, 3)}
+    counts["none"] = sum(1 for d in hq if d.get("level") is None)
+    return counts
 
 
 def condition(point, blocks):
