@@ -210,3 +210,39 @@ def test_reduce_controller_modal_keeps_structure_and_unstable_modes():
     F = frequency_response((K.A, K.B, K.C, K.D), W)
     Fr = frequency_response((Kr.A, Kr.B, Kr.C, Kr.D), W)
     assert np.linalg.norm(F - Fr, 2, axis=(1, 2)).max() <= rep.error_bound * (1 + 1e-5)
+
+
+def test_residualize_above_then_balanced_is_the_two_steps_and_its_bound_holds():
+    rng = np.random.default_rng(33)
+    slow = [-0.3, -1.0 + 2.0j, -4.0, -12.0, -30.0]
+    fast = [-2500.0, -800.0 + 300.0j]
+    A, B, C, D = _two_time_scale(rng, slow, fast, m=3, p=2)
+    blocks = (Block.scheduling("mach", 0.6, 0.2),)
+    D[:1, :1] *= 0.1
+    K = LFTSystem(A, B, C, D, blocks, ["r", "q"], ["u"])
+    rep = reduce_controller(K, 4, "truncate", residualize_above=100.0)
+    assert rep.n_fast_residualized == 3 and rep.residualize_above == 100.0
+    # the same two steps by hand
+    A1, B1, C1, D1, e1 = modal_residualize(A, B, C, D, 6)
+    A2, B2, C2, D2, hsv = balanced_reduce(A1, B1, C1, D1, 4, "truncate")
+    Kr = rep.controller
+    w = np.logspace(-3, 5, 2000)
+    assert np.allclose(frequency_response((Kr.A, Kr.B, Kr.C, Kr.D), w),
+                       frequency_response((A2, B2, C2, D2), w), rtol=1e-7, atol=1e-9)
+    assert rep.error_bound == pytest.approx(e1 + 2 * hsv[4:].sum(), rel=1e-12)
+    F = frequency_response((A, B, C, D), w)
+    Fr = frequency_response((Kr.A, Kr.B, Kr.C, Kr.D), w)
+    assert np.linalg.norm(F - Fr, 2, axis=(1, 2)).max() <= rep.error_bound * (1 + 1e-6)
+    # the slow modes decide what balancing keeps: 4 of the 6 slow states
+    assert np.abs(np.linalg.eigvals(Kr.A)).max() < 100.0
+
+
+def test_residualize_above_refusals_name_the_value():
+    rng = np.random.default_rng(34)
+    A, B, C, D = _two_time_scale(rng, [-1.0, -5.0], [-3000.0])
+    K = LFTSystem(A, B, C, D, (Block.scheduling("mach", 0.6, 0.2),), ["q"], ["u"])
+    with pytest.raises(LPVError, match=r"order=3 exceeds the 2 states left after residualising "
+                                       r"the 1 modes faster than 100 rad/s"):
+        reduce_controller(K, 3, "truncate", residualize_above=100.0)
+    with pytest.raises(LPVError, match="residualize_above must be a positive number"):
+        reduce_controller(K, 2, "truncate", residualize_above=-1.0)

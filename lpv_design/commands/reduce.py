@@ -37,6 +37,10 @@ def configure(parser):
                              "the DC gain), or modal: residualise the fastest modes (keeps the DC "
                              "gain; for controllers whose fastest poles are far beyond the loop "
                              "bandwidth)")
+    parser.add_argument("--residualize-above", type=float, default=None, metavar="RAD_S",
+                        help="first residualise every stable mode faster than RAD_S rad/s "
+                             "(modal), then reduce what is left by --method (for a few very "
+                             "fast, high-gain modes that mislead the balancing)")
     src = parser.add_mutually_exclusive_group()
     add_problem_option(src, help_extra="; default: the problem the controller file records")
     src.add_argument("--plant", metavar="FILE",
@@ -82,7 +86,8 @@ def run(args):
         raise LPVError(f"--omega-points={args.omega_points} must be >= 8")
     cf = read_controller(args.controller)
     K = cf.lft
-    rep = reduce_controller(K, args.order, args.method)
+    rep = reduce_controller(K, args.order, args.method,
+                            residualize_above=args.residualize_above)
     if args.plant:
         plant, source, _, _ = load_design(args)
     else:
@@ -102,6 +107,8 @@ def run(args):
                  "reduced_from": {"file": args.controller, "order": K.nstates,
                                   "mu_peak": before.peak_upper},
                  "reduction": {"method": args.method, "hsv": rep.hsv.tolist(),
+                               "residualize_above_rad_s": rep.residualize_above,
+                               "n_fast_residualized": rep.n_fast_residualized,
                                "error_bound": rep.error_bound, "n_unstable_kept": rep.n_unstable},
                  "mu_peak": after.peak_upper, "mu_grid_points": int(len(after.points)),
                  "mu_sources": source})
@@ -115,6 +122,8 @@ def run(args):
            "gamma_frozen_before": gb, "gamma_frozen_after": ga,
            "error_bound": rep.error_bound, "hsv": rep.hsv.tolist(),
            "n_unstable_kept": rep.n_unstable, "method": args.method,
+           "residualize_above_rad_s": rep.residualize_above,
+           "n_fast_residualized": rep.n_fast_residualized,
            "trim_kept": cf.trim is not None,
            "mu_evaluation": mu_evaluation(len(after.points), frozen_grid(args.grid), w,
                                           source.get("weights")),

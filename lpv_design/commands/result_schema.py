@@ -272,6 +272,8 @@ error_bound  float  -  bound on ‖K - K_r‖∞: 2 Σ tail Hankel singular valu
 hsv  list  -  Hankel singular values
 n_unstable_kept  int  -  unstable/marginal states kept
 method  str  -  residualize, truncate or modal
+residualize_above_rad_s  float|null  rad/s  --residualize-above (null: not given)
+n_fast_residualized  int  -  stable modes faster than that, residualised before --method
 trim_kept  bool  -  trim schedule kept
 robust_performance  bool  -  μ peak after < 1
 total_time_s  float  s  wall time

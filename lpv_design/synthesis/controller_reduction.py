@@ -229,8 +229,13 @@ class ReducedController:
     error_bound : float
         Bound on ‖K - K_r‖∞ of the LTI parts (scheduling channels included):
         ``2 Σ`` of the discarded Hankel singular values for the balanced methods, the
-        exact error for ``"modal"``.
+        exact error for ``"modal"``; plus the exact error of the first step when
+        ``residualize_above`` removed fast modes first.
     method : str
+    residualize_above : float or None
+        rad/s; stable modes faster than this were residualised before ``method``.
+    n_fast_residualized : int
+        How many.
     """
 
     controller: LFTSystem
@@ -240,10 +245,13 @@ class ReducedController:
     hsv: np.ndarray
     error_bound: float
     method: str
+    residualize_above: float | None = None
+    n_fast_residualized: int = 0
     extra: dict = field(default_factory=dict)
 
 
-def reduce_controller(K: LFTSystem, order, method="truncate", stable_tol=1e-8):
+def reduce_controller(K: LFTSystem, order, method="truncate", stable_tol=1e-8,
+                      residualize_above=None):
     """Reduce the LTI part of a scheduled controller to ``order`` states.
 
     Parameters
@@ -257,6 +265,11 @@ def reduce_controller(K: LFTSystem, order, method="truncate", stable_tol=1e-8):
         residualisation of its fastest modes (:func:`modal_residualize`).
     stable_tol : float
         See :func:`stable_antistable_split`.
+    residualize_above : float, optional
+        rad/s. First residualise every stable mode with ``|λ|`` above it
+        (:func:`modal_residualize`), then reduce what is left by ``method``. For
+        controllers whose few very fast, high-gain modes dominate the Hankel singular
+        values, so that balancing alone misjudges the rest.
 
     Returns
     -------
@@ -287,16 +300,30 @@ def reduce_controller(K: LFTSystem, order, method="truncate", stable_tol=1e-8):
         raise SynthesisError(f"reduce_controller: order={order} is below the {nu} unstable/marginal "
                              f"modes of K, kept exactly (eigenvalues {np.round(ev, 4).tolist()})")
     kept = order - nu
+    Ds, first_error, n_fast = K.D, 0.0, 0
+    if residualize_above is not None:
+        if not (np.isfinite(residualize_above) and residualize_above > 0):
+            raise LPVError(f"residualize_above must be a positive number of rad/s, got "
+                           f"{residualize_above!r}")
+        n_slow = int(np.sum(np.abs(np.linalg.eigvals(As)) <= residualize_above))
+        n_fast = As.shape[0] - n_slow
+        if kept > n_slow:
+            raise LPVError(f"order={order} exceeds the {n_slow + nu} states left after "
+                           f"residualising the {n_fast} modes faster than "
+                           f"{residualize_above:g} rad/s")
+        As, Bs, Cs, Ds, first_error = modal_residualize(As, Bs, Cs, Ds, n_slow)
     if method == "modal":
-        Ar, Br, Cr, Dr, bound = modal_residualize(As, Bs, Cs, K.D, kept)
+        Ar, Br, Cr, Dr, bound = modal_residualize(As, Bs, Cs, Ds, kept)
         hsv = hankel_singular_values(As, Bs, Cs)
     else:
-        Ar, Br, Cr, Dr, hsv = balanced_reduce(As, Bs, Cs, K.D, kept, method)
+        Ar, Br, Cr, Dr, hsv = balanced_reduce(As, Bs, Cs, Ds, kept, method)
         bound = float(2.0 * np.sum(hsv[kept:]))
+    bound += first_error
     A2 = sla.block_diag(Ar, Au)
     B2 = np.vstack([Br, Bu])
     C2 = np.hstack([Cr, Cu])
     red = LFTSystem(A2, B2, C2, Dr, K.blocks, K.inputs, K.outputs,
                     [f"xr{k}" for k in range(order)], K.dt)
     return ReducedController(controller=red, order_before=n, order_after=order, n_unstable=nu,
-                             hsv=hsv, error_bound=bound, method=method)
+                             hsv=hsv, error_bound=bound, method=method,
+                             residualize_above=residualize_above, n_fast_residualized=n_fast)
