@@ -29,7 +29,10 @@ discretised once, so each sample only closes ``Theta`` on small matrices:
   Chebyshev-Lobatto nodes (exact for polynomials of that degree) and
   evaluated in cosine form (``T_k(t) = cos(k arccos t)``, products of cosines
   as sums), so a sample costs ``arccos`` of theta, one small phase product,
-  one ``cos`` and one vector-matrix product -- no solve, no Python loop.
+  one ``cos`` and one vector-matrix product -- no solve, no Python loop. The
+  result is one ``(n + 3) x (n + 3)`` matrix holding the numerators and both
+  determinants (:func:`augmented`): the runtime's state update and output are
+  then a single product with ``[x; u; 1]``.
 
 :func:`check_fast_path` compares the fast path against the exact zero-order
 hold on a 6-point-per-axis theta grid of the envelope (frequency responses,
@@ -50,7 +53,8 @@ from lpv_design.discretize import fitted_step, fitted_weights, zoh
 from lpv_design.errors import WellPosednessError
 from lpv_design.lft import ILL_POSED_COND
 
-__all__ = ["DiscreteLFT", "AccuracyCheck", "check_fast_path", "RESPONSE_TOLERANCE"]
+__all__ = ["DiscreteLFT", "AccuracyCheck", "check_fast_path", "augmented", "scaled",
+           "RESPONSE_TOLERANCE"]
 
 #: largest relative frequency-response difference to the exact zero-order hold (any
 #: theta of the check grid, any input channel, 1e-3..0.5 x Nyquist) for the fast path
@@ -170,10 +174,11 @@ class DiscreteLFT:
     # ------------------------------------------------------------ interpolation
     def _fit(self):
         n = self.n
+        m = n + 3
         nodes = [np.cos(np.pi * np.arange(r + 1) / r) if r else np.zeros(1)
                  for r in self.degrees]
         shape = tuple(len(x) for x in nodes)
-        F = np.empty(shape + ((n + 1) * (n + 2) + 2,))
+        F = np.zeros(shape + (m, m))
         for idx in product(*(range(s) for s in shape)):
             theta = [nodes[i][j] for i, j in enumerate(idx)]
             try:
@@ -181,20 +186,26 @@ class DiscreteLFT:
             except WellPosednessError as exc:
                 raise WellPosednessError(f"discrete LFT at theta={np.round(theta, 6).tolist()}: "
                                          f"{exc}") from None
-            # numerators: det x closed matrix (state rows with the state LFT's det)
-            F[idx][:-2] = np.vstack([M[:n] * d_state, M[n:] * d_out]).ravel()
-            F[idx][-2:] = (d_state, d_out)
-        coef = F
+            F[idx] = augmented(M, d_state, d_out)
+        coef = F.reshape(shape + (m * m,))
         for axis, x in enumerate(nodes):
             V = np.polynomial.chebyshev.chebvander(x, len(x) - 1)
             coef = np.moveaxis(np.tensordot(np.linalg.inv(V), coef, axes=(1, axis)), 0, axis)
-        self._coef = np.ascontiguousarray(coef.reshape(-1, F.shape[-1]))
-        self._shape = (n + 1, n + 2)
+        self._coef = np.ascontiguousarray(coef.reshape(-1, m * m))
+        self._shape = (m, m)
         self._phase, self._coef_cos = _cosine_form(self.degrees, self._coef)
 
-    def numerators(self, theta):
-        """Unscaled closure at ``theta`` (each in ``[-1, 1]``): ``(N, s_state, s_out)`` with ``[[Phi, Gamma]] =
-        s_state N[:n]`` and ``[[C, D]] = s_out N[n:]`` (``s = 1 / det(I - D_bb Theta)``).
+    def numerators(self, theta, out=None):
+        """Augmented closure at ``theta`` (each in ``[-1, 1]``), flattened (row major): the
+        ``(n + 3) x (n + 3)`` matrix of :func:`augmented` with ``[[Phi, Gamma]]`` times
+        ``det_state = det(I - D_bb Theta)`` of the state-update LFT and ``[[C, D]]`` times
+        ``det_out`` of the output LFT, the determinants in its last column.
+
+        Parameters
+        ----------
+        theta : sequence of float
+        out : ndarray, optional
+            C-contiguous float buffer of ``(n + 3)^2`` entries written in place (returned).
 
         Raises
         ------
@@ -204,20 +215,44 @@ class DiscreteLFT:
         """
         # cosine form of the Chebyshev sum: four numpy calls, no Python loop (theta is in
         # [-1, 1]: the runtime clamps it); ndarray.dot: a third of matmul's call overhead
-        v = np.cos(self._phase.dot(np.arccos(theta))).dot(self._coef_cos)
-        d_state, d_out = v.item(-2), v.item(-1)
+        v = np.cos(self._phase.dot(np.arccos(theta))).dot(self._coef_cos, out=out)
+        m = self.n + 3
+        d_state, d_out = v.item(m * m - m - 1), v.item(m * m - 1)
         if not (d_state > MIN_DET and d_out > MIN_DET):
             raise WellPosednessError(f"I - D_bb Theta is singular at theta={list(theta)} "
                                      f"(determinants {d_state:.3e}, {d_out:.3e})")
-        return v[:-2].reshape(self._shape), 1.0 / d_state, 1.0 / d_out
+        return v
 
     def matrices(self, theta):
         """``[[Phi, Gamma], [C, D]]`` (``(n + 1) x (n + 2)``) at ``theta`` from the
         interpolated closure (raises like :meth:`numerators`)."""
-        N, s_state, s_out = self.numerators(theta)
-        N[:self.n] *= s_state               # N is a view of a fresh product
-        N[self.n] *= s_out
-        return N
+        return scaled(self.numerators(theta).reshape(self._shape), self.n)
+
+
+def augmented(M, d_state=1.0, d_out=1.0):
+    """The runtime's per-theta matrix: ``[[Phi, Gamma], [C, D]]`` (``M``, ``(n + 1) x (n +
+    2)``) as ``(n + 3) x (n + 3)``::
+
+        [[d_state Phi, d_state Gamma, 0      ],
+         [d_out C,     d_out D,       0      ],
+         [0,           0,             d_state],
+         [0,           0,             d_out  ]]
+
+    so that one product with ``[x; u; 1]`` gives the unscaled next state and output and
+    the two scalings (:func:`scaled` undoes it).
+    """
+    n = M.shape[0] - 1
+    A = np.zeros((n + 3, n + 3))
+    A[:n, :n + 2] = M[:n] * d_state
+    A[n, :n + 2] = M[n] * d_out
+    A[n + 1, n + 2] = d_state
+    A[n + 2, n + 2] = d_out
+    return A
+
+
+def scaled(N, n):
+    """``[[Phi, Gamma], [C, D]]`` from an :func:`augmented` matrix ``N`` of ``n`` states."""
+    return np.vstack([N[:n, :n + 2] / N[n + 1, n + 2], N[n:n + 1, :n + 2] / N[n + 2, n + 2]])
 
 
 @dataclass(frozen=True)

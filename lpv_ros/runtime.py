@@ -24,7 +24,7 @@ Per sample ``k`` (period ``dt``) :meth:`ControllerRuntime.step` does:
      exact for frozen ``theta`` and inputs held over the sample (~1 ms);
    * ``"auto"`` (default): the fast path (:mod:`lpv_ros.fast_path`): a
      discrete-time LFT precomputed at load, closed at ``theta`` by an
-     interpolated rational formula (~10 us), with weights fitted to the
+     interpolated rational formula (tens of us), with weights fitted to the
      zero-order hold over the envelope; it is used only when
      :func:`lpv_ros.fast_path.check_fast_path` passes at load, otherwise the
      exact path runs and ``discretisation_note`` says why.
@@ -62,6 +62,7 @@ fail-safe hold and on hot reload (:meth:`ControllerRuntime.reloaded`).
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -69,13 +70,14 @@ from typing import NamedTuple
 
 import numpy as np
 import scipy.linalg
+from scipy.linalg.blas import dger
 
 from lpv_design.errors import LPVError, ModelFileError, WellPosednessError
 from lpv_design.io import LFTFile, read_lft
 from lpv_design.discretize import zoh
 from lpv_design.lft import ILL_POSED_COND
 from lpv_design.units import DEG, block_si_factors
-from lpv_ros.fast_path import DiscreteLFT, check_fast_path
+from lpv_ros.fast_path import DiscreteLFT, augmented, check_fast_path, scaled
 
 #: physical input names of a pitch-rate controller file, and its output
 INPUT_NAMES = ("pitch_rate_cmd", "pitch_rate")
@@ -175,29 +177,32 @@ class TrimSchedule:
 
     def __call__(self, point):
         """Interpolated value at ``point`` (mapping block name -> physical value), rad."""
-        table = self._table
+        cell = []
         for axis, name in zip(self._axes, self.parameters):
             x = float(point[name])
             n = len(axis)
             if n == 1:
-                table = table[0]
-                continue
-            if x <= axis[0]:
-                i, w = 0, 0.0
+                cell.append((0, 0.0))
+            elif x <= axis[0]:
+                cell.append((0, 0.0))
             elif x >= axis[-1]:
-                i, w = n - 2, 1.0
+                cell.append((n - 2, 1.0))
             else:
                 i = bisect.bisect_right(axis, x) - 1
-                w = (x - axis[i]) / (axis[i + 1] - axis[i])
-            table = _lerp(table[i], table[i + 1], w)
-        return float(table)
+                cell.append((i, (x - axis[i]) / (axis[i + 1] - axis[i])))
+        return float(_multilinear(self._table, cell))
 
 
-def _lerp(a, b, w):
-    """``(1 - w) a + w b`` for numbers or equally nested lists of numbers."""
-    if isinstance(a, list):
-        return [_lerp(x, y, w) for x, y in zip(a, b)]
-    return (1.0 - w) * a + w * b
+def _multilinear(table, cell):
+    """Multilinear interpolation of a nested list ``table`` in the cell ``[(i, w), ...]``
+    (index and weight per axis, outermost first): only the cell's corners are read."""
+    if not cell:
+        return table
+    (i, w), rest = cell[0], cell[1:]
+    low = _multilinear(table[i], rest)
+    if w == 0.0:
+        return low
+    return (1.0 - w) * low + w * _multilinear(table[i + 1], rest)
 
 
 @dataclass(frozen=True, eq=False)
@@ -321,17 +326,19 @@ def block_point(names, factors, sched):
     ValueError
         A block without a value in ``sched`` or a value that is not finite (names it).
     """
-    point = {}
-    for name, f in zip(names, factors):
-        try:
-            v = float(sched[name])
-        except KeyError:
-            raise ValueError(f"no value for scheduling block {name!r} (got "
-                             f"{sorted(sched)})") from None
-        if not math.isfinite(v):
-            raise ValueError(f"scheduling value {name}={v!r} is not finite")
-        point[name] = v * f
-    return point
+    return {name: _si_value(sched, name) * f for name, f in zip(names, factors)}
+
+
+def _si_value(sched, name):
+    """``float(sched[name])``, finite (raises like :func:`block_point`)."""
+    try:
+        v = float(sched[name])
+    except KeyError:
+        raise ValueError(f"no value for scheduling block {name!r} (got "
+                         f"{sorted(sched)})") from None
+    if not math.isfinite(v):
+        raise ValueError(f"scheduling value {name}={v!r} is not finite")
+    return v
 
 
 def frozen_matrices(ctrl: LoadedController, theta):
@@ -401,19 +408,31 @@ def antiwindup_riccati(Phi, C, r=1.0):
 def riccati_step(P, Phi, c, r):
     """One step of the Kalman filter's Riccati recursion on ``(Phi, c)`` (``Q = I``, ``R = r``).
 
-    ``L = Phi P c / (c' P c + r)``, ``P+ = Phi P Phi' + I - (c' P c + r) L L'``; at the
-    stabilising solution of :func:`antiwindup_riccati` ``P+ = P`` and ``L`` is its gain.
+    ``L = Phi P c / (c' P c + r)``, ``P+ = Phi P Phi' + I - (c' P c + r) L L'``, computed
+    as ``Phi (P - P c c' P / (c' P c + r)) Phi' + I`` (the same in exact arithmetic, fewer
+    products) and symmetrised; at the stabilising solution of :func:`antiwindup_riccati`
+    ``P+ = P`` and ``L`` is its gain.
 
     Returns
     -------
     L : (n,) ndarray
     P_next : (n, n) ndarray
     """
-    PC = P @ c
-    S = float(c @ PC) + r
-    L = (Phi @ PC) / S
-    P = Phi @ P @ Phi.T + np.eye(P.shape[0]) - S * np.outer(L, L)
-    return L, 0.5 * (P + P.T)
+    PC = P.dot(c)
+    S = float(c.dot(PC)) + r
+    X = Phi.dot(dger(-1.0 / S, PC, PC, a=P)).dot(Phi.T)      # dger: P - PC PC' / S
+    P_next = X + X.T
+    P_next *= 0.5
+    P_next += _identity(P.shape[0])
+    return Phi.dot(PC) / S, P_next
+
+
+@functools.lru_cache(maxsize=8)
+def _identity(n):
+    """Read-only ``n x n`` identity (shared)."""
+    eye = np.eye(n)
+    eye.setflags(write=False)
+    return eye
 
 
 class ControllerRuntime:
@@ -474,20 +493,36 @@ class ControllerRuntime:
         self.theta_tolerance = float(theta_tolerance)
         self.antiwindup = bool(antiwindup)
         self.aw_r = float(aw_r)
-        self.x = np.zeros(self.ctrl.nstates)
+        n = self.ctrl.nstates
+        self._n = n
+        # per-sample buffers: [x; u; 1] (the state lives in it), the product, the matrix
+        self._xu = np.zeros(n + 3)
+        self._xu[-1] = 1.0
+        self._x = self._xu[:n]
+        self._out = np.empty(n + 3)
+        self._out_x = self._out[:n]
+        self._N_flat = np.empty((n + 3) ** 2)
+        self._N = self._N_flat.reshape(n + 3, n + 3)
         self.last_elevator = None     # total deflection of the previous sample, rad
         self.last_inputs = (0.0, 0.0)
         self.last_theta = tuple(0.0 for _ in self.ctrl.blocks)
         self._cache_theta = None
-        self._cache_M = None          # (N, s_state, s_out) at _cache_theta: _matrix
+        self._cache_M = None          # augmented matrix at _cache_theta: _matrix
         self._kalman_P = None         # Riccati recursion of the output conditioning
         self.recomputations = 0
         self._names = self.ctrl.scheduling_names
-        self._sched = tuple((b.name, b.center, b.half_range) for b in self.ctrl.blocks)
-        self._n = self.ctrl.nstates
-        self._xu = np.zeros(self._n + 2)
-        self._ones = np.ones(self._n + 1)
+        self._sched = tuple((b.name, f, b.center, b.half_range)
+                            for b, f in zip(self.ctrl.blocks, self.ctrl.si_factors))
         self._select_discretisation(discretisation)
+
+    @property
+    def x(self):
+        """Controller state (a copy; assign to change it)."""
+        return self._x.copy()
+
+    @x.setter
+    def x(self, value):
+        self._x[:] = value
 
     @property
     def fast_lft(self):
@@ -546,10 +581,9 @@ class ControllerRuntime:
         ValueError
             A block without a value, or a value that is not finite.
         """
-        point = block_point(self._names, self.ctrl.si_factors, sched)
-        theta, clamped = [], False
-        for name, center, half_range in self._sched:
-            t = (point[name] - center) / half_range
+        theta, point, clamped = [], {}, False
+        for name, factor, center, half_range in self._sched:
+            t = (_si_value(sched, name) * factor - center) / half_range
             if t > 1.0 or t < -1.0:
                 clamped = True
                 t = 1.0 if t > 1.0 else -1.0
@@ -566,15 +600,15 @@ class ControllerRuntime:
 
         Returns the matrices and whether they were recomputed.
         """
-        (N, s_state, s_out), recomputed = self._matrix(theta)
+        N, recomputed = self._matrix(theta)
         n = self._n
-        M = np.vstack([N[:n] * s_state, N[n:] * s_out])
+        M = scaled(N, n)
         return (M[:n, :n], M[:n, n:], M[n:, :n], M[n:, n:]), recomputed
 
     def _matrix(self, theta):
-        """``(N, s_state, s_out)`` at ``theta`` (cached) and whether it was recomputed:
-        ``[[Phi, Gamma]] = s_state N[:n]``, ``[[C, D]] = s_out N[n:]`` (the fast path's
-        determinant scaling is applied to the product in :meth:`step`, not to ``N``)."""
+        """The :func:`~lpv_ros.fast_path.augmented` matrix at ``theta`` (cached) and whether
+        it was recomputed (the fast path's determinant scaling is applied to the product in
+        :meth:`step`, not to the matrix)."""
         cached = self._cache_theta
         if cached is not None:
             if theta == cached:
@@ -583,34 +617,38 @@ class ControllerRuntime:
                     (abs(a - b) for a, b in zip(theta, cached)), default=0.0) \
                     <= self.theta_tolerance:
                 return self._cache_M, False
+        self._cache_theta = None          # the fast path overwrites the cached buffer
         if self._fast is not None:
-            M = self._fast.numerators(theta)
+            self._fast.numerators(theta, out=self._N_flat)
+            M = self._N
         else:
             A, B, C, D = frozen_matrices(self.ctrl, theta)
             Phi, Gam = zoh(A, B, self.dt) if self.ctrl.dt is None else (A, B)
-            M = (np.block([[Phi, Gam], [C, D]]), 1.0, 1.0)
+            M = augmented(np.block([[Phi, Gam], [C, D]]))
         self._cache_M = M
         self._cache_theta = tuple(theta)
         self.recomputations += 1
         return M, True
 
-    def _conditioning_gain(self, Phi, C):
+    def _conditioning_gain(self, Phi, c):
         """Gain ``L`` of one conditioning step on the applied output (anti-windup in
-        :meth:`step`, standby tracking in :meth:`track`): the Riccati recursion, started at
-        the stabilising Riccati solution at the current theta."""
+        :meth:`step`, standby tracking in :meth:`track`; ``c`` the output row ``C``): the
+        Riccati recursion, started at the stabilising Riccati solution at the current
+        theta."""
         P = self._kalman_P
         if P is None:
-            P, _ = antiwindup_riccati(Phi, C, self.aw_r)
-        L, self._kalman_P = riccati_step(P, Phi, C[0], self.aw_r)
+            P, _ = antiwindup_riccati(Phi, c[None, :], self.aw_r)
+        L, self._kalman_P = riccati_step(P, Phi, c, self.aw_r)
         return L
 
     # ------------------------------------------------------------ stepping
     def _limit(self, total):
         mag, rate = self.limits.magnitude, self.limits.rate
         out = min(max(total, -mag), mag)
-        if self.last_elevator is not None and math.isfinite(rate):
+        last = self.last_elevator
+        if last is not None and rate != math.inf:
             step = rate * self.dt
-            out = min(max(out, self.last_elevator - step), self.last_elevator + step)
+            out = min(max(out, last - step), last + step)
         return out
 
     def step(self, sched, pitch_rate_cmd, pitch_rate):
@@ -631,38 +669,38 @@ class ControllerRuntime:
             raise ValueError(f"controller inputs must be finite, got pitch_rate_cmd="
                              f"{pitch_rate_cmd!r}, pitch_rate={pitch_rate!r}")
         theta, clamped, point = self.schedule(sched)
-        (N, s_state, s_out), recomputed = self._matrix(theta)
+        N, recomputed = self._matrix(theta)
         n = self._n
-        xu = self._xu
-        xu[:n] = self.x
+        xu = self._xu                      # [x; u; 1], x = the state
         xu[n] = r
         xu[n + 1] = q
-        out = N.dot(xu)                    # [x+; delta] (unscaled) in one product
-        delta_lin = out.item(n) * s_out
-        trim = self.trim_at(point)
+        # [det_state x+; det_out delta; det_state; det_out] in one product
+        out = N.dot(xu, out=self._out).tolist()
+        if not math.isfinite(sum(out)):
+            # finite but absurd inputs (e.g. q = 1e308 rad/s) overflow the linear part:
+            # reject the sample, keep the state (the node then holds trim and says so)
+            raise ValueError(f"controller output/state not finite for pitch_rate_cmd="
+                             f"{pitch_rate_cmd!r}, pitch_rate={pitch_rate!r}")
+        d_state, d_out = out[n + 1], out[n + 2]
+        delta_lin = out[n] / d_out
+        trim = 0.0 if self.ctrl.trim is None else self.ctrl.trim(point)
         unlimited = trim + delta_lin
         total = self._limit(unlimited)
         # limited = the limiter changed the command (not "total - trim != delta_lin", which
         # rounding makes true on most samples and ran the anti-windup update for nothing)
         limited = total != unlimited
         delta = total - trim if limited else delta_lin
-        if not math.isfinite(out.dot(self._ones)):
-            # finite but absurd inputs (e.g. q = 1e308 rad/s) overflow the linear part:
-            # reject the sample, keep the state (the node then holds trim and says so)
-            raise ValueError(f"controller output/state not finite for pitch_rate_cmd="
-                             f"{pitch_rate_cmd!r}, pitch_rate={pitch_rate!r}")
-        x_next = out[:n]                   # a view of the fresh product: scaled in place
-        x_next *= s_state
         if limited and self.antiwindup and n:
-            x_next = x_next + self._conditioning_gain(N[:n, :n] * s_state, N[n:, :n] * s_out) \
-                * (delta - delta_lin)
-        self.x = x_next
+            gain = self._conditioning_gain(N[:n, :n] / d_state, N[n, :n] / d_out)
+        else:
+            gain = None
+        np.divide(self._out_x, d_state, out=self._x)       # x+
+        if gain is not None:
+            self._x += gain * (delta - delta_lin)
         self.last_elevator = total
         self.last_inputs = (r, q)
         self.last_theta = theta
-        return StepResult(elevator=total, delta=delta, delta_linear=delta_lin, trim=trim,
-                          theta=theta, clamped=clamped, limited=limited,
-                          recomputed=recomputed)
+        return StepResult(total, delta, delta_lin, trim, theta, clamped, limited, recomputed)
 
     def hold_trim(self, sched):
         """Fail-safe sample: command the trim (through the rate limit), freeze the state.
@@ -759,7 +797,7 @@ class ControllerRuntime:
         err = float(applied_total) - self.trim_at(point) - float(C[0] @ self.x + D[0] @ u)
         x_next = Phi @ self.x + Gam @ u
         if self.ctrl.nstates:
-            x_next = x_next + self._conditioning_gain(Phi, C) * err
+            x_next = x_next + self._conditioning_gain(Phi, C[0]) * err
         if not (math.isfinite(err) and np.all(np.isfinite(x_next))):
             raise ValueError(f"standby controller state not finite for pitch_rate_cmd="
                              f"{pitch_rate_cmd!r}, pitch_rate={pitch_rate!r}")

@@ -169,3 +169,75 @@ def test_designed_controller_fast_path_keeps_the_handling_qualities(synth_contro
     print(f"max |t1 fast/exact - 1| = {100 * t1:.4f} %, max |dt fast/exact - 1| = "
           f"{100 * dt:.4f} % over {len(rows)} loops")
     assert t1 < 0.01 and dt < 0.01
+
+
+def _reference_loop(rt, path, traj, limits):
+    """The runtime's step written out plainly (independent of its buffers and fused
+    products): theta clamped, ``[[Phi, Gamma], [C, D]]`` by direct closure of the discrete
+    LFT (solves; fast path) or the exact hold of the frozen controller, the limiter, and
+    on limited samples the textbook Kalman recursion started at scipy's DARE solution."""
+    import scipy.linalg
+
+    ctrl, dt = load_controller(path), rt.dt
+    dlft = DiscreteLFT(ctrl, dt) if rt.discretisation == "fast" else None
+    x, last, P, out = np.zeros(ctrl.nstates), None, None, []
+    for mach, alt, r, q in traj:
+        theta = [min(1.0, max(-1.0, (v * f - b.center) / b.half_range))
+                 for v, f, b in zip((mach, alt), ctrl.si_factors, ctrl.blocks)]
+        if dlft is not None:
+            M, _, _ = dlft.direct(theta)
+            n = ctrl.nstates
+            Phi, Gam, C, D = M[:n, :n], M[:n, n:], M[n:, :n], M[n:, n:]
+        else:
+            A, B, C, D = frozen_matrices(ctrl, theta)
+            Phi, Gam = zoh(A, B, dt)
+        u = np.array([r, q])
+        lin = float((C @ x + D @ u)[0])
+        total = min(max(lin, -limits.magnitude), limits.magnitude)
+        if last is not None:
+            total = min(max(total, last - limits.rate * dt), last + limits.rate * dt)
+        x_next = Phi @ x + Gam @ u
+        if total != lin:
+            if P is None:
+                P = scipy.linalg.solve_discrete_are(Phi.T, C.T, np.eye(len(x)), np.eye(1))
+            S = float((C @ P @ C.T)[0, 0]) + 1.0
+            L = (Phi @ P @ C.T / S)[:, 0]
+            P = Phi @ P @ Phi.T + np.eye(len(x)) - S * np.outer(L, L)
+            P = 0.5 * (P + P.T)
+            x_next = x_next + L * (total - lin)
+        x, last = x_next, total
+        out.append((total, lin, total != lin))
+    return out, x
+
+
+@pytest.mark.parametrize("discretisation", ["auto", "exact"])
+def test_step_is_the_plain_recursion_sample_for_sample(tmp_path, discretisation):
+    """ControllerRuntime.step (cached augmented matrix, fused products, state in the
+    product's buffer, fewer-product Riccati step) against :func:`_reference_loop`: every
+    sample's command, unlimited output and limited flag, and the final state; Mach and
+    altitude move every sample, part of the run repeats one point (the cache), and the
+    command drives the output into the 0.05 rad magnitude and 0.5 rad/s rate limits for
+    stretches (the anti-windup recursion) and out again."""
+    path = write_lft(tmp_path / "r.yaml", random_lft(0), kind="controller", name="r")
+    limits = Limits(0.05, 0.5)
+    rt = ControllerRuntime(path, 0.01, limits=limits, discretisation=discretisation)
+    assert rt.discretisation == ("fast" if discretisation == "auto" else "exact"), \
+        rt.discretisation_note
+    k = np.arange(400)
+    hold = (k > 150) & (k < 200)                        # one point: the cache
+    mach = np.where(hold, 0.62, 0.45 + 0.4 * k / 400)   # up to 0.85: clamped
+    alt = np.where(hold, 4000.0, 3000.0 + 2000.0 * np.sin(0.02 * k))
+    r = np.where((k // 60) % 2 == 1, 0.6, -0.05)
+    q = 0.02 * np.sin(0.1 * k)
+    traj = list(zip(mach, alt, r, q))
+    ref, x_ref = _reference_loop(rt, path, traj, limits)
+    got = [rt.step(fc(m, h), rr, qq) for m, h, rr, qq in traj]
+    flags = [g.limited for g in got]
+    assert flags == [f for _, _, f in ref]
+    assert 40 < sum(flags) < 360, sum(flags)          # both regimes ran
+    assert sum(g.clamped for g in got) > 10 and sum(not g.recomputed for g in got) >= 48
+    scale = max(abs(t) for t, _, _ in ref)
+    err = max(max(abs(g.elevator - t), abs(g.delta_linear - lin)) for g, (t, lin, _)
+              in zip(got, ref))
+    assert err < 1e-10 * scale, err
+    assert np.max(np.abs(rt.x - x_ref)) < 1e-9 * max(1.0, np.max(np.abs(x_ref)))
