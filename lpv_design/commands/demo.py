@@ -33,7 +33,16 @@ from lpv_design.errors import LPVError
 
 NAME = "demo"
 
-#: design configuration of the F-16 demo (see docs/dkd.md for why the envelope is reduced)
+#: the headline design: one controller for the full envelope with rate bounds (docs/dkd.md,
+#: "Rate-bounded D-K-D"), on the nonlinear-fit model; first-order D-scale fits keep the
+#: scaled plant small enough for minutes per iteration
+HEADLINE = ["--problem", "f16-envelope", "--fit-order", "1", "--no-certify"]
+#: its reduction: the modes beyond 1000 rad/s residualised, then balanced truncation
+HEADLINE_REDUCTION = ["--method", "truncate", "--residualize-above", "1000"]
+#: grid of the headline's rate-bounded certificate in `analyze` (the SDP has 2(n-1)+1 points
+#: per parameter)
+HEADLINE_CERTIFY_GRID = 3
+#: --quick: the smaller half-envelope design (arbitrarily fast parameters, docs/dkd.md)
 F16_WEIGHTS = "params/f16_weights_dkd.yaml"
 
 
@@ -41,13 +50,17 @@ def configure(parser):
     parser.add_argument("--out-dir", default="build/demo", help="where the products go")
     parser.add_argument("--problem", choices=("f16", "hl20"), default="f16")
     parser.add_argument("--quick", action="store_true",
-                        help="reduced version (fewer D-K-D iterations, coarser grids, < 2 min)")
-    parser.add_argument("--iterations", type=int, default=None,
-                        help="D-K-D iterations (default 4, quick 2)")
+                        help="reduced version for the test suite (< 3 min): the half-envelope "
+                             "design for arbitrarily fast parameters instead of the full-envelope "
+                             "rate-bounded one, coarser grids, no envelope-crossing flight")
+    parser.add_argument("--iterations", type=int, default=2, help="D-K-D iterations (default 2)")
     parser.add_argument("--order", type=int, default=7, help="reduced controller order")
-    parser.add_argument("--envelope-fraction", type=float, default=0.5,
-                        help="design envelope as a fraction of the scheduling half ranges")
-    parser.add_argument("--weights", default=None, help=f"weights file (default {F16_WEIGHTS})")
+    parser.add_argument("--envelope-fraction", type=float, default=None,
+                        help="--quick: design envelope as a fraction of the scheduling half "
+                             "ranges (default 0.5)")
+    parser.add_argument("--weights", default=None,
+                        help=f"weights file (default: the f16-envelope problem's; --quick "
+                             f"{F16_WEIGHTS})")
     parser.add_argument("--bank", default="2x1", metavar="NxM",
                         help="also design a full-envelope controller bank of NxM (Mach x "
                              "altitude) patches, verify it on the full grid and fly it over "
@@ -134,25 +147,43 @@ def write_validation_model(model_file, weights_file, path, mach=0.6, altitude_m=
 
 def _run_f16(args, out, stages):
     quick = bool(args.quick)
-    iterations = args.iterations or (2 if quick else 4)
-    weights = Path(args.weights) if args.weights else _package_file(F16_WEIGHTS)
-    frac = str(args.envelope_fraction)
+    if not quick and args.envelope_fraction is not None:
+        raise LPVError(f"--envelope-fraction={args.envelope_fraction}: applies to --quick (the "
+                       f"half-envelope design); the demo's design covers the full envelope")
     model_file = out / "f16_nonlinear_model.yaml"
     k_full = out / "controller_dkd.yaml"
     k_red = out / "controller.yaml"
-    s = {"weights": str(weights), "envelope_fraction": args.envelope_fraction}
+    grid = ["--grid", "3", "--omega-points", "41" if quick else "73"]
+    s = {}
     s["model"] = stages.run("LPV model from the nonlinear F-16", lambda: _cli(
         ["model", "f16-nonlinear", "--out", model_file]))
-    grid = ["--grid", "3", "--omega-points", "41" if quick else "73"]
+    if quick:
+        weights = Path(args.weights) if args.weights else _package_file(F16_WEIGHTS)
+        frac = 0.5 if args.envelope_fraction is None else args.envelope_fraction
+        design = ["--problem", "f16-paper", "--weights", weights, "--envelope-fraction", frac]
+        reduction, certify = [], ["--no-certify"]
+        s.update(design="half envelope, arbitrarily fast parameters", envelope_fraction=frac)
+    else:
+        from lpv_design.problems.problem_file import find_problem
+
+        weights = Path(args.weights or find_problem("f16-envelope").weights_file)
+        design = [*HEADLINE, "--weights", weights]
+        reduction, certify = HEADLINE_REDUCTION, ["--certify-grid", HEADLINE_CERTIFY_GRID]
+        s.update(design="full envelope, rate-bounded (f16-envelope problem)",
+                 envelope_fraction=1.0)
+    s["weights"] = str(weights)
     s["dkd"] = stages.run("D-K-D design", lambda: _cli(
-        ["dkd", "--problem", "f16-paper", "--model", model_file, "--weights", weights,
-         "--envelope-fraction", frac, "--iterations", iterations, "--out", k_full,
-         "--figures", out, *grid]))
+        ["dkd", *design, "--model", model_file, "--iterations", args.iterations,
+         "--out", k_full, "--figures", out, *grid]))
     s["reduce"] = stages.run("controller reduction", lambda: _cli(
-        ["reduce", "--controller", k_full, "--order", args.order, "--out", k_red, *grid]))
-    # model, weights and envelope come from the controller files' design record
-    s["analyze"] = stages.run("verification: frozen-grid HQ and mu", lambda: _cli(
-        ["analyze", "--controller", k_red, "--figures", out]))
+        ["reduce", "--controller", k_full, "--order", args.order, *reduction, "--out", k_red,
+         *grid]))
+    # model, weights, envelope and rate bounds come from the controller files' design record
+    s["analyze"] = stages.run("verification: frozen-grid HQ, mu and the rate-bounded "
+                              "certificate" if not quick else "verification: frozen-grid HQ "
+                              "and mu", lambda: _cli(
+                                  ["analyze", "--controller", k_red, "--figures", out,
+                                   *certify]))
     vmodel = write_validation_model(model_file, weights, out / "validation_model.yaml")
     s["flight"] = stages.run("flights over ROS 2 (plant, pilot, scheduler, validator)",
                              lambda: _fly(k_red, out, vmodel))
@@ -160,11 +191,29 @@ def _run_f16(args, out, stages):
         ["validate", "--model", vmodel, "--bag", out / "flight_bag",
          "--plot", out / "validation_gamma.png"]))
     (out / "validation.json").write_text(json.dumps(_plain(s["validation"]), indent=2))
+    if not quick:
+        s["envelope_flight"] = stages.run(
+            "envelope-crossing climb over ROS 2 (autopilot, scheduler, plant)",
+            lambda: _fly_envelope(k_red, out / "envelope_flight"))
     if args.bank != "none":
-        s["bank"] = _run_bank(args.bank, model_file, weights, out / "bank", stages, quick)
+        s["bank"] = _run_bank(args.bank, model_file, _package_file(F16_WEIGHTS), out / "bank",
+                              stages, quick=True)
     s["stages"] = stages.rows
     stages.run("report", lambda: _report_f16(out, s))
     return s
+
+
+def _fly_envelope(controller, out):
+    """The envelope-crossing climb (``sim_nodes.envelope_flight``, a subprocess: no rclpy in
+    lpv_design); its JSON result."""
+    cmd = [sys.executable, "-m", "sim_nodes.envelope_flight", "--controller", str(controller),
+           "--out", str(out)]
+    env = dict(os.environ, OPENBLAS_NUM_THREADS="1")
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1800, env=env)
+    if proc.returncode != 0:
+        raise LPVError("envelope flight failed: " + (proc.stderr.strip().splitlines()
+                                                     or ["?"])[-1])
+    return json.loads(proc.stdout)
 
 
 #: bank flights (Mach, altitude m): the design centre and one point in each of two other patches
@@ -271,8 +320,9 @@ def _report_f16(out, s):
              Table(["coefficient", "fit RMS"], [[k, v_] for k, v_ in
                                                  m.get("fit_rms", {}).items()])]),
         Section("D-K-D iterations", [
-            f"Weights {s['weights']}, design envelope {s['envelope_fraction']} of the "
-            f"scheduling half ranges around M 0.6 / 15000 ft. Stop: {d.get('stop_reason')}. "
+            f"Design: {s['design']}; weights {s['weights']}; envelope "
+            f"{s['envelope_fraction']} of the scheduling half ranges around M 0.6 / 15000 ft"
+            f"{_rate_text(d)}. Stop: {d.get('stop_reason')}. "
             f"μ per iteration: {mu_basis(d.get('mu_evaluation'))}."],
             [Table(["iteration", "gamma", "mu upper", "mu lower", "order"],
                    [[i + 1, g, mu, ml, it.get("controller_order")] for i, (g, mu, ml, it) in
@@ -307,12 +357,47 @@ def _report_f16(out, s):
             figures=_fig(out, "validation_gamma.png", "validation γ (smallest scaling of the "
                          "uncertainty and noise bounds that explains the data) versus "
                          "frequency [rad/s], with the unit line")),
+        *_envelope_flight_sections(s.get("envelope_flight")),
         *_bank_sections(out, s.get("bank")),
         Section("Timing", tables=[Table(["stage", "seconds"],
                                         [[x["stage"], x["time_s"]] for x in s["stages"]])]),
     ]
     write_report(out / "report.html", "F-16 gain-scheduled pitch-rate design: end-to-end demo",
                  sections, footer="Generated by lpv-design demo")
+
+
+def _rate_text(d):
+    """", rate bounds |dM/dt| <= 0.1 /s, ..." of a dkd result (empty without rate bounds)."""
+    rb = d.get("rate_bounds")
+    if not rb:
+        return ", parameters arbitrarily fast"
+    return ", rate bounds " + ", ".join(f"|d{k}/dt| <= {v:g} /s" for k, v in rb.items())
+
+
+def _envelope_flight_sections(e):
+    """Report section of the envelope-crossing climb (none when the demo skipped it)."""
+    if not e:
+        return []
+    from lpv_design.report import Section, Table, level_class
+
+    rows = [[st["t_s"], st["mach"], st["altitude_m"], st["t1_s"], st["dq2_dq1"],
+             st["delta_t_s"], round(100 * st["steady_error"], 3), st["level"]]
+            for st in e["steps"]]
+    rates = e["rates"]
+    return [Section("Envelope-crossing climb on the nonlinear F-16 over ROS 2 DDS", [
+        f"Autopilot node climbing and accelerating from M {e['start']['mach']:.3g} / "
+        f"{e['start']['altitude_m']:.0f} m to M {e['end']['mach']:.3g} / "
+        f"{e['end']['altitude_m']:.0f} m in {e['duration_s']:g} s with pitch-rate doublets, "
+        f"the one scheduled controller flying throughout. Level 1 at {e['level1_steps']} of "
+        f"{e['rated_steps']} rated steps; max |steady error| "
+        f"{100 * e['max_abs_steady_error']:.2f} %. Measured rates: max |dM/dt| "
+        f"{rates['mach']['max_abs_rate']:.3g} /s (bound {rates['mach']['bound']:g}), max "
+        f"|dh/dt| {rates['altitude']['max_abs_rate']:.3g} m/s (bound "
+        f"{rates['altitude']['bound']:g})."],
+        [Table(["t s", "Mach", "altitude m", "t1 s", "Δq2/Δq1", "Δt s", "steady error %",
+                "Level"], rows, [level_class(r[-1]) for r in rows])],
+        [(f"q, q_cmd, elevator, Mach, altitude and Level per step", Path(p))
+         for p in e["files"].get("figures", [])])]
 
 
 def _bank_sections(out, b):
@@ -404,6 +489,9 @@ def _headline(s):
             "flight_level": s["flight"]["level"],
             "validation": {"invalidated": s["validation"]["invalidated"],
                            "gamma_max": s["validation"]["gamma_max"]},
+            **({"envelope_flight": {"level1_steps": s["envelope_flight"]["level1_steps"],
+                                    "rated_steps": s["envelope_flight"]["rated_steps"]}}
+               if "envelope_flight" in s else {}),
             **({"bank": {"mu_peak": s["bank"]["design"]["mu_peak"],
                          "level_counts": s["bank"]["analyze"].get("level_counts"),
                          "flight_levels": [f["level"] for f in s["bank"]["flights"]]}}

@@ -483,6 +483,9 @@ flight_level?  int  -  f16: level of the ROS 2 flight
 validation?  dict  -  f16: offline validation
 validation.invalidated?  bool  -  verdict
 validation.gamma_max?  float  -  largest γ
+envelope_flight?  dict  -  f16 without --quick: the envelope-crossing climb
+envelope_flight.level1_steps?  int  -  rated pitch-rate steps at Level 1
+envelope_flight.rated_steps?  int  -  rated steps
 bank?  dict  -  f16 with a bank
 bank.mu_peak?  float  -  largest patch μ
 bank.level_counts?  dict  -  points per level
