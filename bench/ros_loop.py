@@ -1,6 +1,7 @@
 """Benchmark: controller runtime step cost and plant->scheduler->plant round trip over DDS.
 
-Rows ("what | ours | baseline | ratio"), all measured in this run:
+Rows ("what | ours | baseline | ratio"), all measured in this run, each measurement and
+its baseline in three alternating rounds (pooled; the shared machine's load drifts):
 
 * runtime step (``ControllerRuntime.step``, theta changing every sample), median
   and p99 in µs: the fast path (precomputed discrete LFT, the default) against
@@ -13,7 +14,13 @@ Rows ("what | ours | baseline | ratio"), all measured in this run:
   follows the command with a small error so the output stays unlimited), against
   the median/p99 of a bare rclpy echo round trip (Float64 ping -> echo node
   -> pong, same process, same executor), and against an echo of four topics
-  (the same input pattern without a controller: the executor's share).
+  (the same input pattern without a controller: the executor's share);
+* the same with the combined measurement topic: the pinger publishes one
+  std_msgs/Float64MultiArray (Mach, altitude, pitch rate by name, as plant_node's
+  ``/flight/measurement``) per sample, the scheduler (``measurement_topic``,
+  ``trigger: feedback``) computes on it with the latest pilot command
+  (published once beforehand), against the same bare echo: one message in, one
+  out, as in the echo.
 
 ``--soak``: 10 minutes of sim time at 200 Hz in lockstep (plant f16 +
 pilot + scheduler, in-process): RSS growth and dropped steps. Not part of the
@@ -206,41 +213,67 @@ def echo_round_trip(n=500, domain_id=None, topics=1):
         c.close()
 
 
-def scheduler_round_trip(path, n=500, domain_id=None):
-    """Inputs (as plant_node + pilot publish them) -> scheduler_node -> elevator command [ns]."""
+def scheduler_round_trip(path, n=500, domain_id=None, combined=False):
+    """Inputs (as plant_node + pilot publish them) -> scheduler_node -> elevator command [ns].
+
+    ``combined``: the measurement in one message per sample (``measurement_topic``,
+    ``trigger: feedback``; the pilot command is published once before the pings).
+    """
     from rclpy.parameter import Parameter
-    from std_msgs.msg import Float64
+    from std_msgs.msg import Float64, Float64MultiArray, MultiArrayDimension
 
     from sim_nodes.demo_flight import default_domain_id
     from lpv_ros.ros_common import DATA_QOS
     from lpv_ros.scheduler_node import SchedulerNode
 
-    c = _Ctx(default_domain_id(72) if domain_id is None else domain_id)
+    c = _Ctx(default_domain_id(73 if combined else 72) if domain_id is None else domain_id)
     try:
+        extra = [Parameter("measurement_topic", value="/flight/measurement"),
+                 Parameter("trigger", value="feedback")] if combined else \
+            [Parameter("trigger", value="inputs")]
         sched = c.add(SchedulerNode(context=c.ctx, parameter_overrides=[
-            Parameter("controller_file", value=str(path)), Parameter("trigger", value="inputs"),
-            Parameter("autostart", value=True), Parameter("stale_timeout_s", value=30.0)]))
+            Parameter("controller_file", value=str(path)), Parameter("autostart", value=True),
+            Parameter("stale_timeout_s", value=30.0), *extra]))
         pubs = {}
         state = {"k": 0}
+        layout = [MultiArrayDimension(label="mach,altitude,pitch_rate", size=3, stride=3)]
 
         def send(node):
             k = state["k"]
             state["k"] += 1
-            pubs["/pilot/pitch_rate_cmd"].publish(Float64(data=0.05))
-            pubs["/flight/mach"].publish(Float64(data=0.6 + 1e-4 * math.sin(k * 0.01)))
-            pubs["/flight/altitude"].publish(Float64(data=4572.0))
+            mach = 0.6 + 1e-4 * math.sin(k * 0.01)
             # the pitch rate follows the command with a small zero-mean error (a tracking
             # loop): the controller stays linear (a constant error winds it up to the
             # elevator limit, and every sample would take the anti-windup path)
-            pubs["/flight/pitch_rate"].publish(Float64(data=0.05 + 0.01 * math.sin(k * 0.05)))
+            q = 0.05 + 0.01 * math.sin(k * 0.05)
+            if combined:
+                msg = Float64MultiArray(data=[mach, 4572.0, q])
+                msg.layout.dim = layout
+                pubs["/flight/measurement"].publish(msg)
+                return
+            pubs["/pilot/pitch_rate_cmd"].publish(Float64(data=0.05))
+            pubs["/flight/mach"].publish(Float64(data=mach))
+            pubs["/flight/altitude"].publish(Float64(data=4572.0))
+            pubs["/flight/pitch_rate"].publish(Float64(data=q))
 
         pinger = c.add(_pinger(c, "/control/elevator_cmd", send))
-        for t in ("/pilot/pitch_rate_cmd", "/flight/mach", "/flight/altitude",
-                  "/flight/pitch_rate"):
-            pubs[t] = pinger.create_publisher(Float64, t, DATA_QOS)
+        topics = ("/flight/measurement",) if combined else (
+            "/flight/mach", "/flight/altitude", "/flight/pitch_rate")
+        pubs["/pilot/pitch_rate_cmd"] = pinger.create_publisher(
+            Float64, "/pilot/pitch_rate_cmd", DATA_QOS)
+        for t in topics:
+            pubs[t] = pinger.create_publisher(Float64MultiArray if combined else Float64, t,
+                                              DATA_QOS)
         c.start()
         for p in pubs.values():
             _wait_matched(p)
+        if combined:
+            pubs["/pilot/pitch_rate_cmd"].publish(Float64(data=0.05))
+            end = time.monotonic() + 10.0
+            while sched._values.get("pitch_rate_cmd") is None:
+                if time.monotonic() > end:
+                    raise TimeoutError("scheduler did not receive the pilot command")
+                time.sleep(0.01)
         for _ in range(100):       # warm-up (allocation, discovery settling)
             pinger.ping()
         out = np.array([pinger.ping() for _ in range(n)])
@@ -255,21 +288,42 @@ def scheduler_round_trip(path, n=500, domain_id=None):
         c.close()
 
 
-def rows(controller=None, n_steps=3000, n_trips=500):
+def interleaved(measures, rounds):
+    """``{key: samples}``: every measurement run ``rounds`` times, in turn, pooled per key.
+
+    The machine is shared and its load drifts over the minutes a benchmark takes; taking
+    turns gives every measurement and its baseline the same mix of it.
+    """
+    out = {k: [] for k in measures}
+    for _ in range(rounds):
+        for k, f in measures.items():
+            out[k].append(f())
+    return {k: np.concatenate(v) for k, v in out.items()}
+
+
+def rows(controller=None, n_steps=3000, n_trips=500, rounds=3):
     from lpv_ros.ros_common import blas_threads
 
     blas_threads(1)        # as the nodes run (docs/nodes.md)
     path = controller_file(controller)
-    exact, _ = runtime_step_cost(path, n_steps, "exact")
-    fast, rt = runtime_step_cost(path, n_steps, "auto")
-    exact_lim, _ = runtime_step_cost(path, n_steps // 3, "exact", limited=True)
-    fast_lim, _ = runtime_step_cost(path, n_steps, "auto", limited=True)
-    echo = echo_round_trip(n_trips)
-    trip = scheduler_round_trip(path, n_trips)
-    echo4 = echo_round_trip(n_trips, topics=4)
+    _, rt = runtime_step_cost(path, 200, "auto")
+    k, m = n_steps // rounds + 100, n_trips // rounds       # + the 100 samples dropped
+    r = interleaved({
+        "exact": lambda: runtime_step_cost(path, k, "exact")[0],
+        "fast": lambda: runtime_step_cost(path, k, "auto")[0],
+        "exact_lim": lambda: runtime_step_cost(path, k // 3 + 100, "exact", limited=True)[0],
+        "fast_lim": lambda: runtime_step_cost(path, k, "auto", limited=True)[0]}, rounds)
+    exact, fast, exact_lim, fast_lim = r["exact"], r["fast"], r["exact_lim"], r["fast_lim"]
+    r = interleaved({"echo": lambda: echo_round_trip(m),
+                     "trip": lambda: scheduler_round_trip(path, m),
+                     "echo4": lambda: echo_round_trip(m, topics=4),
+                     "trip1": lambda: scheduler_round_trip(path, m, combined=True)}, rounds)
+    echo, trip, echo4, trip1 = r["echo"], r["trip"], r["echo4"], r["trip1"]
     out = []
     step = f"runtime step, theta changing every sample, {rt.discretisation} path"
     trip_what = "round trip inputs->scheduler_node->elevator (DDS)"
+    trip1_what = ("round trip combined measurement (1 message)->scheduler_node (trigger "
+                  "feedback)->elevator (DDS)")
     for label, ours, base, base_what in (
             (step, fast, exact, "exact zero-order hold per theta (old step), same points"),
             (step + ", output limited every sample", fast_lim, exact_lim,
@@ -277,7 +331,9 @@ def rows(controller=None, n_steps=3000, n_trips=500):
             (trip_what, trip, echo, "bare rclpy echo round trip (same process, same "
                                     "executor)"),
             (trip_what, trip, echo4, "bare rclpy echo of the same 4 input topics, reply "
-                                     "after the 4th (same process, same executor)")):
+                                     "after the 4th (same process, same executor)"),
+            (trip1_what, trip1, echo, "bare rclpy echo round trip (same process, same "
+                                      "executor)")):
         for stat, i in (("median", 0), ("p99", 1)):
             o, b = _stats_us(ours)[i], _stats_us(base)[i]
             out.append({"what": f"{label}: {stat} us vs {base_what.split(' (')[0]}",

@@ -19,7 +19,11 @@ patch controllers; see docs/nodes.md):
   ``meta.scheduling.NAME.topic``, else ``/flight/NAME``:
   :mod:`lpv_ros.scheduling_topics`; converted into the block's units by the
   runtime, a unit without a known conversion fails configure), plus
-  ``/flight/pitch_rate`` [rad/s] and ``/pilot/pitch_rate_cmd`` [rad/s];
+  ``/flight/pitch_rate`` [rad/s] and ``/pilot/pitch_rate_cmd`` [rad/s]; or, with
+  ``measurement_topic`` set, one std_msgs/Float64MultiArray per sample carrying the
+  scheduling values and the pitch rate by name (``layout.dim[0].label``, as
+  plant_node's ``/flight/measurement``) in place of those topics: one message and one
+  callback per sample instead of one per value;
   publishes ``/control/elevator_cmd`` [rad] = trim + controller output;
 * fail-safes: stale input (any topic silent for ``stale_timeout_s``) -> hold
   trim + diagnostic ERROR, bumpless resume; NaN/inf sample -> rejected,
@@ -49,10 +53,10 @@ import threading
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.callback_groups import MutuallyExclusiveCallbackGroup
-from rclpy.event_handler import SubscriptionEventCallbacks
+from rclpy.event_handler import PublisherEventCallbacks, SubscriptionEventCallbacks
 from rclpy.lifecycle import Node, TransitionCallbackReturn
 from rclpy.parameter import Parameter
-from std_msgs.msg import Float64, Header
+from std_msgs.msg import Float64, Float64MultiArray, Header
 from std_srvs.srv import Trigger
 
 from lpv_design.errors import LPVError, ModelFileError
@@ -132,6 +136,12 @@ class SchedulerNode(Node):
                                      "filtered scheduling-rate estimates checked against "
                                      "the controller's meta.rate_bounds, s", read_only=True,
                                      float_range=(0.01, 100.0))
+        P["measurement_topic"] = declare(self, "measurement_topic", "", "std_msgs/"
+                                         "Float64MultiArray with every scheduling value and "
+                                         "pitch_rate (SI) named in layout.dim[0].label (comma "
+                                         "separated), e.g. plant_node's /flight/measurement; "
+                                         "replaces the scheduling and pitch-rate topics; "
+                                         "empty = one Float64 topic per value", read_only=True)
         P["input_stamp_topic"] = declare(self, "input_stamp_topic", "", "std_msgs/Header per "
                                          "output sample, stamp = DDS source time of the "
                                          "pitch-rate sample it used (loop latency at the "
@@ -149,7 +159,7 @@ class SchedulerNode(Node):
         self._timer = None
         self.counters = {"samples": 0, "failsafe_samples": 0, "stale_events": 0,
                          "clamped_samples": 0, "limited_samples": 0, "reloads": 0,
-                         "reload_failures": 0, "runtime_errors": 0}
+                         "reload_failures": 0, "runtime_errors": 0, "rejected_measurement": 0}
         self._set_inputs((), {}, {})
         self._dds_stale = {}                           # key -> DDS event (deadline/liveliness)
         self._stamp_pub = None
@@ -157,7 +167,9 @@ class SchedulerNode(Node):
         self._first_sample = True
         self.last_result = None
         self._period_flags = set()    # WARN reasons since the last diagnostics message
-        self._diag_pub = self.create_publisher(DiagnosticArray, "/diagnostics", 10)
+        self._diag_pub = self.create_publisher(
+            DiagnosticArray, "/diagnostics", 10,
+            event_callbacks=PublisherEventCallbacks(use_default_callbacks=False))
         self._diag_timer = self.create_timer(P["diagnostics_period_s"], self.publish_diagnostics)
         self._reload_srv = self.create_service(Trigger, "~/reload", self._on_reload)
         self._guard_change_state()
@@ -196,6 +208,10 @@ class SchedulerNode(Node):
         self.sched_names = tuple(names)
         self.input_keys = self.sched_names + SIGNAL_KEYS
         self._topics = {**topics, **{k: self.p[f"{k}_topic"] for k in SIGNAL_KEYS}}
+        if self.p["measurement_topic"] and names:
+            for k in self.sched_names + ("pitch_rate",):
+                self._topics[k] = self.p["measurement_topic"]
+        self._measured_index = {}                           # label -> indices or error text
         self._units = dict(units)
         self._values = dict.fromkeys(self.input_keys)       # last valid value (SI)
         self._stamps = dict.fromkeys(self.input_keys)       # node-clock ns of that value
@@ -343,24 +359,32 @@ class SchedulerNode(Node):
             self.last_error = ""
             self._set_inputs(names, topics, {b.name: (b.units, f) for b, f in
                                              zip(ctrl.blocks, ctrl.si_factors)})
+        # no DDS event handlers on the publishers (one wait-set entity each per wake-up):
+        # an incompatible reader reports it on its side
+        quiet = PublisherEventCallbacks(use_default_callbacks=False)
         self._pub = self.create_lifecycle_publisher(Float64, P["elevator_cmd_topic"],
-                                                    self._pub_qos)
+                                                    self._pub_qos, event_callbacks=quiet)
         if P["input_stamp_topic"]:
             self._stamp_pub = self.create_lifecycle_publisher(Header, P["input_stamp_topic"],
-                                                              self._pub_qos)
+                                                              self._pub_qos,
+                                                              event_callbacks=quiet)
+        by_topic = {}
         for key in self.input_keys:
-            topic = self._topics[key]
-            events = SubscriptionEventCallbacks(
-                deadline=lambda info, k=key: self._on_dds_event(k, "deadline", info),
-                liveliness=lambda info, k=key: self._on_dds_event(k, "liveliness", info),
-                incompatible_qos=lambda info, k=key: self._on_dds_event(k, "incompatible",
-                                                                        info))
+            by_topic.setdefault(self._topics[key], []).append(key)
+        for topic, keys in by_topic.items():
+            keys = tuple(keys)
+            if topic == P["measurement_topic"]:
+                msg_type, callback = Float64MultiArray, \
+                    lambda msg, info, k=keys: self._on_measurement(k, msg, info)
+            else:
+                msg_type, callback = Float64, \
+                    lambda msg, info, k=keys: self._receive(k, (msg.data,), info)
             # one callback group per topic: topics are dispatched concurrently by a
             # MultiThreadedExecutor (no wait for the next wake-up), each topic stays in order
             self._subs.append(self.create_subscription(
-                Float64, topic, lambda msg, info, k=key: self._on_input(k, msg, info),
-                self._sub_qos, callback_group=MutuallyExclusiveCallbackGroup(),
-                event_callbacks=events))
+                msg_type, topic, callback, self._sub_qos,
+                callback_group=MutuallyExclusiveCallbackGroup(),
+                event_callbacks=self._event_callbacks(keys)))
         self.state_label = "inactive"
         log.info(f"configured: {self._describe(rt)}, scheduling "
                  f"{ {n: (u, self._topics[n]) for n, (u, _) in self._units.items()} } "
@@ -410,13 +434,29 @@ class SchedulerNode(Node):
         return TransitionCallbackReturn.SUCCESS
 
     # ------------------------------------------------------------ inputs
-    def _on_dds_event(self, key, kind, info):
-        """DDS deadline missed / liveliness changed / incompatible QoS on an input topic.
+    def _event_callbacks(self, keys):
+        """DDS event callbacks of the subscription carrying ``keys``: incompatible QoS
+        always; deadline / liveliness only when ``qos_deadline_s`` /
+        ``qos_liveliness_lease_s`` request them (without, neither can make an input stale),
+        and not rclpy's default incompatible-type logger (a topic of another type delivers
+        nothing: the input goes stale and says so). Each handler is one more entity that
+        rclpy's executor adds to its wait set at every wake-up."""
+        def on(kind):
+            return lambda info: self._on_dds_event(keys, kind, info)
 
-        A missed deadline or a lost publisher (``alive_count`` 0) makes that input
-        stale at once (cleared by its next valid sample); counted per input.
+        return SubscriptionEventCallbacks(
+            deadline=on("deadline") if self.p["qos_deadline_s"] > 0 else None,
+            liveliness=on("liveliness") if self.p["qos_liveliness_lease_s"] > 0 else None,
+            incompatible_qos=on("incompatible"), use_default_callbacks=False)
+
+    def _on_dds_event(self, keys, kind, info):
+        """DDS deadline missed / liveliness changed / incompatible QoS on the input topic
+        carrying ``keys``.
+
+        A missed deadline or a lost publisher (``alive_count`` 0) makes those inputs
+        stale at once (cleared by their next valid sample); counted per input.
         """
-        topic = self._topics[key]
+        topic = self._topics[keys[0]]
         with self._lock:
             if kind == "incompatible":
                 self.last_error = (f"incompatible QoS offered on {topic} (policy "
@@ -424,42 +464,81 @@ class SchedulerNode(Node):
                 self.get_logger().error(self.last_error)
                 return
             if kind == "deadline":
-                self.counters[f"deadline_missed_{key}"] += 1
-                self._dds_stale[key] = f"DDS deadline {self.p['qos_deadline_s']} s missed"
-                self.get_logger().warn(f"{topic}: {self._dds_stale[key]} (total "
-                                       f"{info.total_count})", throttle_duration_sec=1.0)
+                counter, reason = "deadline_missed", \
+                    f"DDS deadline {self.p['qos_deadline_s']} s missed"
+                self.get_logger().warn(f"{topic}: {reason} (total {info.total_count})",
+                                       throttle_duration_sec=1.0)
             elif info.alive_count == 0 and info.not_alive_count_change > 0:
-                self.counters[f"liveliness_lost_{key}"] += 1
-                self._dds_stale[key] = "publisher liveliness lost"
+                counter, reason = "liveliness_lost", "publisher liveliness lost"
                 self.get_logger().error(f"{topic}: publisher liveliness lost (lease "
                                         f"{self.p['qos_liveliness_lease_s']} s)")
-            elif info.alive_count_change > 0:
-                self.get_logger().info(f"{topic}: publisher alive ({info.alive_count})")
-
-    def _on_input(self, key, msg, info):
-        value = float(msg.data)
-        with self._lock:
-            if not math.isfinite(value):
-                self.counters[f"rejected_{key}"] += 1
-                self._period_flags.add(f"rejected non-finite {key}")
-                self.get_logger().warn(f"rejected non-finite {key} sample {value!r} "
-                                       f"(total {self.counters[f'rejected_{key}']})",
-                                       throttle_duration_sec=1.0)
+            else:
+                if info.alive_count_change > 0:
+                    self.get_logger().info(f"{topic}: publisher alive ({info.alive_count})")
                 return
-            self._values[key] = value
-            self._stamps[key] = self.get_clock().now().nanoseconds
-            self._source_ns[key] = info["source_timestamp"]
-            self._dds_stale.pop(key, None)
-            self._fresh[key] = True
-            if key in self._units and self.rates is not None:
-                self._check_rate(key, value * self._units[key][1])
+            for key in keys:
+                self.counters[f"{counter}_{key}"] += 1
+                self._dds_stale[key] = reason
+
+    def _on_measurement(self, keys, msg, info):
+        """A combined measurement (``measurement_topic``): the values of ``keys`` picked by
+        name from ``layout.dim[0].label``; a message without one of them is rejected and
+        counted (``rejected_measurement``), WARN."""
+        dims = msg.layout.dim
+        label = dims[0].label if dims else ""
+        index = self._measured_index.get(label)
+        if index is None:
+            names = [n.strip() for n in label.split(",")]
+            missing = [k for k in keys if k not in names]
+            index = (f"no {missing} in layout.dim[0].label {label!r}" if missing
+                     else tuple(names.index(k) for k in keys))
+            if len(self._measured_index) >= 16:      # a publisher changing labels: no growth
+                self._measured_index.clear()
+            self._measured_index[label] = index
+        data = msg.data
+        if isinstance(index, str) or len(data) <= max(index):
+            with self._lock:
+                self.counters["rejected_measurement"] += 1
+                self._period_flags.add("rejected measurement")
+                self.get_logger().warn(
+                    f"rejected measurement on {self.p['measurement_topic']}: "
+                    f"{index if isinstance(index, str) else f'{len(data)} values'}",
+                    throttle_duration_sec=1.0)
+            return
+        self._receive(keys, [data[i] for i in index], info)
+
+    def _receive(self, keys, values, info):
+        """Store the input values of one message (SI) and run a control sample when it
+        completes one (``trigger``); a non-finite value is rejected, counted, WARN."""
+        with self._lock:
+            now = self.get_clock().now().nanoseconds
+            source = info["source_timestamp"]
+            feedback = False
+            for key, value in zip(keys, values):
+                value = float(value)
+                if not math.isfinite(value):
+                    self.counters[f"rejected_{key}"] += 1
+                    self._period_flags.add(f"rejected non-finite {key}")
+                    self.get_logger().warn(f"rejected non-finite {key} sample {value!r} "
+                                           f"(total {self.counters[f'rejected_{key}']})",
+                                           throttle_duration_sec=1.0)
+                    continue
+                self._values[key] = value
+                self._stamps[key] = now
+                self._source_ns[key] = source
+                self._fresh[key] = True
+                if self._dds_stale:
+                    self._dds_stale.pop(key, None)
+                if key in self._units and self.rates is not None:
+                    self._check_rate(key, value * self._units[key][1])
+                feedback = feedback or key == "pitch_rate"
             if self.state_label != "active":
                 return
             trig = self.p["trigger"]
             if ((trig == "inputs" and all(self._fresh.values()))
-                    or (trig == "feedback" and key == "pitch_rate"
+                    or (trig == "feedback" and feedback
                         and all(v is not None for v in self._values.values()))):
-                self._control_sample()
+                self._control_sample(now)
 
     def _check_rate(self, key, value):
         """Update the filtered rate of ``key`` (``value`` in the block's units); WARN beyond
@@ -487,20 +566,24 @@ class SchedulerNode(Node):
             out[b.name] = b.center / self._units[b.name][1] if v is None else v
         return out
 
-    def _stale_list(self):
-        now = self.get_clock().now().nanoseconds
+    def _stale_list(self, now=None):
+        """Inputs without a valid message for ``stale_timeout_s`` at node-clock ``now`` [ns]
+        (default: read the clock) or marked stale by a DDS event."""
+        if now is None:
+            now = self.get_clock().now().nanoseconds
         limit = self.p["stale_timeout_s"] * 1e9
         return [k for k in self.input_keys
                 if self._stamps[k] is None or now - self._stamps[k] > limit
                 or k in self._dds_stale]
 
     # ------------------------------------------------------------ control
-    def _control_sample(self):
-        """One output sample (caller holds the lock)."""
+    def _control_sample(self, now=None):
+        """One output sample (caller holds the lock; ``now``: node-clock ns of the message
+        that triggered it, default read the clock)."""
         rt = self.runtime
         if rt is None or self._pub is None:
             return
-        stale = self._stale_list()
+        stale = self._stale_list(now)
         sched = self._sched_values()
         v = self._values
         if stale:

@@ -32,5 +32,8 @@ plant_node:
     scheduling_topics: ["mach=/flight/mach", "altitude=/flight/altitude"]
     pitch_rate_topic: "/flight/pitch_rate"
     state_topic: "/flight/state"
+    # every scheduling value and pitch_rate of a sample in one Float64MultiArray (SI, named in
+    # layout.dim[0].label), for scheduler_node's measurement_topic; "" = not published
+    measurement_topic: "/flight/measurement"
     elevator_cmd_topic: "/control/elevator_cmd"
     throttle_cmd_topic: "/control/throttle_cmd"   # f16 throttle 0..1 (0.77 military, 1 full afterburner)

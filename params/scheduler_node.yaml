@@ -21,5 +21,8 @@ scheduler_node:
     # file's meta.scheduling.NAME.topic, else /flight/NAME.
     scheduling_topics: ["mach=/flight/mach", "altitude=/flight/altitude"]
     pitch_rate_topic: "/flight/pitch_rate"
+    # "/flight/measurement": read the scheduling values and the pitch rate from plant_node's
+    # one combined message per sample instead of the topics above (one callback per sample)
+    measurement_topic: ""
     pitch_rate_cmd_topic: "/pilot/pitch_rate_cmd"
     elevator_cmd_topic: "/control/elevator_cmd"

@@ -265,7 +265,11 @@ def link_cut_stats(control_events, plant_events, cut_ns, restore_ns):
     """What the link cut ``[cut_ns, restore_ns)`` did.
 
     From the controller's host: when the scheduler's /diagnostics went ERROR
-    (fail-safe) and back, its commands during the cut (they go to the trim and
+    (fail-safe) and back, whether an ERROR report during the cut named a DDS
+    deadline / liveliness event and the largest ``deadline_missed_pitch_rate`` it
+    reported (the first ERROR may come from the stale-input watchdog before the
+    DDS deadline event is dispatched: both fire after the same silence), its
+    commands during the cut (they go to the trim and
     hold it), the first change of the command after the restore (the held trim
     -> the first controlled sample: the bumpless resume) and the largest of the
     25 changes from there (the controller's own response), against the largest
@@ -278,6 +282,7 @@ def link_cut_stats(control_events, plant_events, cut_ns, restore_ns):
     err = [d for d in diags if d[0] >= cut_ns and d[1] == 2]
     first_err = err[0] if err else None
     ok_after = [d for d in diags if d[0] >= restore_ns and d[1] < 2]
+    in_cut = [d for d in err if d[0] < restore_ns + 500_000_000]
     t, v = control_events["e"][:, 0], control_events["e_value"]
     before = v[(t >= cut_ns - 2_000_000_000) & (t < cut_ns)]
     during = v[(t >= cut_ns) & (t < restore_ns)]
@@ -296,6 +301,10 @@ def link_cut_stats(control_events, plant_events, cut_ns, restore_ns):
         "error_after_ms": (first_err[0] - cut_ns) / 1e6 if first_err else float("nan"),
         "error_message": first_err[3] if first_err else "",
         "error_values": first_err[4] if first_err else {},
+        "dds_event_reported": any("DDS deadline" in d[3] or "liveliness lost" in d[3]
+                                  for d in in_cut),
+        "deadline_missed_reported": max((int(d[4].get("deadline_missed_pitch_rate", 0))
+                                         for d in in_cut), default=0),
         "ok_after_restore_ms": (ok_after[0][0] - restore_ns) / 1e6 if ok_after
         else float("nan"),
         "commands_during_cut": int(during.size),

@@ -6,9 +6,13 @@ std_msgs/Float64 per scheduling parameter (SI; the built-in models:
 ``/flight/dynamic_pressure`` [Pa]; ``model: lpv_file``: each scheduling
 block ``NAME`` of ``model_file`` on its ``scheduling_topics`` item, else the
 file's ``meta.scheduling.NAME.topic``, else ``/flight/NAME``),
-``/flight/pitch_rate`` [rad/s, sensor output] and ``/flight/state``
+``/flight/pitch_rate`` [rad/s, sensor output], ``/flight/state``
 (std_msgs/Float64MultiArray, layout :data:`sim_nodes.plant_sim.STATE_LAYOUT`,
-labelled in ``layout.dim[0].label``); subscribes ``/control/elevator_cmd``
+labelled in ``layout.dim[0].label``) and ``/flight/measurement``
+(``measurement_topic``; std_msgs/Float64MultiArray: every scheduling value and
+``pitch_rate`` of the sample, SI, named in ``layout.dim[0].label``, e.g.
+``"mach,altitude,pitch_rate"``: what scheduler_node's ``measurement_topic``
+reads in one message); subscribes ``/control/elevator_cmd``
 [rad, total deflection] and ``/control/throttle_cmd`` [throttle 0..1, f16
 only; applied from the next step on, in lockstep too; out-of-range or
 non-finite commands are rejected, counted and WARNed].
@@ -20,7 +24,8 @@ Modes (``mode``):
 ``lockstep``  one step per received command (or per ``~/step`` std_srvs/Trigger
               call, which uses the latest command): deterministic. The first
               sample (k = 0) is published by ``~/start`` or automatically once
-              ``/flight/pitch_rate`` has ``lockstep_min_subscribers`` subscribers
+              ``/flight/pitch_rate`` and ``/flight/measurement`` have
+              ``lockstep_min_subscribers`` subscribers together
               and ``/control/elevator_cmd`` a publisher, after
               ``lockstep_start_delay_s``. Commands before the start are ignored.
 
@@ -106,7 +111,8 @@ class PlantNode(Node):
                                           "the first sample once subscribers are matched", **ro)
         P["lockstep_min_subscribers"] = declare(self, "lockstep_min_subscribers", 1,
                                                 "lockstep autostart: subscribers needed on "
-                                                "the pitch-rate topic", int_range=(0, 100), **ro)
+                                                "the pitch-rate and measurement topics "
+                                                "together", int_range=(0, 100), **ro)
         P["lockstep_start_delay_s"] = declare(self, "lockstep_start_delay_s", 0.5,
                                               "lockstep autostart: wait after matching, s",
                                               float_range=(0.0, 60.0), **ro)
@@ -114,6 +120,7 @@ class PlantNode(Node):
                                  int_range=(0, 2**62))
         for key, default in (("pitch_rate_topic", "/flight/pitch_rate"),
                              ("state_topic", "/flight/state"),
+                             ("measurement_topic", "/flight/measurement"),
                              ("elevator_cmd_topic", "/control/elevator_cmd"),
                              ("throttle_cmd_topic", "/control/throttle_cmd")):
             P[key] = declare(self, key, default, f"topic name ({key[:-6]})", **ro)
@@ -173,6 +180,9 @@ class PlantNode(Node):
         self._pubs = {"pitch_rate": self.create_publisher(Float64, P["pitch_rate_topic"],
                                                           pub_qos)}
         self._state_pub = self.create_publisher(Float64MultiArray, P["state_topic"], pub_qos)
+        self._measurement_pub = self.create_publisher(
+            Float64MultiArray, P["measurement_topic"], pub_qos) if P["measurement_topic"] \
+            else None
         self._clock_pub = self.create_publisher(Clock, "/clock", pub_qos) \
             if P["publish_clock"] else None
         self._sub = self.create_subscription(
@@ -224,6 +234,13 @@ class PlantNode(Node):
                                               size=len(STATE_LAYOUT), stride=len(STATE_LAYOUT))]
         arr.data = [float(v) for v in out.state]
         self._state_pub.publish(arr)
+        if self._measurement_pub is not None:
+            names = list(out.scheduling) + ["pitch_rate"]
+            meas = Float64MultiArray()
+            meas.layout.dim = [MultiArrayDimension(label=",".join(names), size=len(names),
+                                                   stride=len(names))]
+            meas.data = [float(v) for v in out.scheduling.values()] + [float(out.pitch_rate)]
+            self._measurement_pub.publish(meas)
         self._pubs["pitch_rate"].publish(Float64(data=out.pitch_rate))
 
     def _advance(self):
@@ -297,6 +314,8 @@ class PlantNode(Node):
 
     def _autostart_check(self):
         n = self._pubs["pitch_rate"].get_subscription_count()
+        if self._measurement_pub is not None:       # a reader of either carries the sample
+            n += self._measurement_pub.get_subscription_count()
         m = self._sub.get_publisher_count() if hasattr(self._sub, "get_publisher_count") else \
             self.count_publishers(self.p["elevator_cmd_topic"])
         ok = n >= self.p["lockstep_min_subscribers"] and m >= 1
@@ -310,7 +329,8 @@ class PlantNode(Node):
             self.destroy_timer(self._timer)
             self._timer = None
             if self.start():
-                self.get_logger().info(f"lockstep started ({n} pitch-rate subscribers)")
+                self.get_logger().info(f"lockstep started ({n} pitch-rate and measurement "
+                                       f"subscribers)")
 
     def _on_step_srv(self, request, response):
         if self.p["mode"] != "lockstep":

@@ -45,17 +45,20 @@ def test_closed_loop_level1_at_m06_15000ft(synth_controller, tmp_path):
     assert data["level"] == 1, data["failed"]
 
 
-@pytest.mark.parametrize("model, mach, alt, extra", [
-    ("f16", 0.6, H15K, {"noise_std": 2e-3, "seed": 7}),
+@pytest.mark.parametrize("model, mach, alt, extra, sched_extra", [
+    ("f16", 0.6, H15K, {"noise_std": 2e-3, "seed": 7}, {}),
+    # Mach and altitude moving, read from the plant's combined /flight/measurement message
     ("f16_paper_lpv", 0.45, 2000.0, {"mach_rate": 0.02, "climb_rate": 150.0, "noise_std": 1e-3,
-                                     "seed": 3}),
+                                     "seed": 3}, {"measurement_topic": "/flight/measurement"}),
 ])
-def test_lockstep_ros_equals_offline_sample_for_sample(tmp_path, model, mach, alt, extra):
+def test_lockstep_ros_equals_offline_sample_for_sample(tmp_path, model, mach, alt, extra,
+                                                       sched_extra):
     ctrl, _ = ensure_trim_schedule(write_pi_controller(tmp_path / "pi.yaml", kp=2.0, ki=8.0),
                                    tmp_path)
     n = 300
     arr, _ = run_lockstep(ctrl, n, model=model, mach=mach, altitude_m=alt, profile="doublet",
-                          amplitude=STEP, start_s=0.5, width_s=0.8, plant_extra=extra)
+                          amplitude=STEP, start_s=0.5, width_s=0.8, plant_extra=extra,
+                          scheduler_extra=sched_extra)
     rec = simulate_closed_loop(ControllerRuntime(ctrl, 0.01),
                                PlantConfig(model=model, mach=mach, altitude_m=alt, **extra),
                                make_profile("doublet", STEP, 0.5, 0.8), n)

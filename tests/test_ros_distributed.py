@@ -75,8 +75,15 @@ def test_the_link_delays_drops_and_cuts_as_set():
         h.impair(delay_s=0.020, jitter_s=0.004, loss=0.2)
         n, d = _udp_one_way(h, 2000)
         assert abs(n / 2000 - 0.8) < 0.035, n                 # binomial sd 0.009
-        assert 0.016 <= d.min() and np.percentile(d, 99) < 0.024 + 0.01, (d.min(), d.max())
-        assert abs(np.median(d) - 0.020 - np.median(d0)) < 2e-3, np.median(d)
+        q = {p: round(float(np.percentile(d, p)), 4) for p in (0, 5, 50, 90, 95, 99, 100)}
+        # never earlier than delay - jitter (the link's own doing, load cannot shorten it);
+        # the bulk within delay + jitter + the undisturbed delay + 3 ms, the jitter really
+        # spread (uniform +-4 ms: 5-95 % spread 7.2 ms). Not the far tail: on the loaded
+        # 2-core VM a few % of datagrams wait for a CPU (a CI run: p99 > 34 ms, max 54 ms)
+        assert 0.016 <= d.min(), q
+        inside = np.mean(d <= 0.024 + np.median(d0) + 3e-3)
+        assert inside >= 0.9 and q[95] - q[5] > 0.005, (inside, q)
+        assert abs(np.median(d) - 0.020 - np.median(d0)) < 2e-3, q
         h.impair(cut=True)
         n, _ = _udp_one_way(h, 300)
         assert n == 0
@@ -108,9 +115,10 @@ def test_link_cut_holds_trim_then_recovers_bumplessly(tmp_path):
     # hold trim + ERROR during the cut, with the DDS deadline events
     assert st["error_after_ms"] < 1000.0, st
     assert "fail-safe: holding trim" in st["error_message"], st
-    assert ("DDS deadline" in st["error_message"]
-            or "liveliness lost" in st["error_message"]), st
-    assert int(st["error_values"]["deadline_missed_pitch_rate"]) >= 1, st
+    # the DDS deadline event is reported during the cut or just after (not necessarily in
+    # the first ERROR: the stale-input watchdog and the deadline fire after the same 0.2 s
+    # silence, and on a loaded machine either can be dispatched first)
+    assert st["dds_event_reported"] and st["deadline_missed_reported"] >= 1, st
     assert st["commands_during_cut"] > 0 and st["last_command_in_cut_minus_trim_rad"] == 0.0, st
     assert st["plant_command_gap_ms"] > 400.0, st           # nothing reached the plant
     plant_diag = [d for d in plant["d"] if d[2].startswith("plant_node")]

@@ -266,3 +266,56 @@ def test_plant_lockstep_step_service_is_deterministic():
                                           for _ in range(3)]
     assert q == expect
     assert t == [0.0, 0.01, 0.02, 0.03]
+
+
+def test_combined_measurement_topic_drives_the_controller_and_is_checked(ctrl):
+    """``measurement_topic``: Mach, altitude and pitch rate in one Float64MultiArray per
+    sample, picked by name (any order); the same commands as the separate topics would
+    give (the lockstep equality is test_ros_closed_loop), a NaN value rejected and counted
+    per input, a message without a needed name rejected (``rejected_measurement``, WARN),
+    and silence on it holds the trim with all three inputs stale."""
+    from std_msgs.msg import Float64MultiArray, MultiArrayDimension
+
+    from lpv_ros.ros_common import DATA_QOS
+
+    with _harness(ctrl, 17, measurement_topic="/flight/measurement") as h:
+        pub = h.recorder.create_publisher(Float64MultiArray, "/flight/measurement", DATA_QOS)
+
+        def send(label, values):
+            msg = Float64MultiArray(data=[float(v) for v in values])
+            msg.layout.dim = [MultiArrayDimension(label=label, size=len(values),
+                                                  stride=len(values))]
+            pub.publish(msg)
+
+        stop = threading.Event()
+        values = {"q": 0.0}
+
+        def feed():
+            while not stop.is_set():
+                send("pitch_rate,altitude,mach,extra", (values["q"], 4572.0, 0.6, 7.0))
+                h.publish("q_cmd", 0.02)
+                time.sleep(0.01)
+
+        t = threading.Thread(target=feed, daemon=True)
+        t.start()
+        try:
+            h.wait_for(lambda r: len(r.data["elevator"]) > 50, 20.0, "controller running")
+            d = _wait_diag(h, lambda d: d[2] == OK and d[4]["mode"] == "control",
+                           what="OK from the combined topic")
+            assert d[4]["mach_topic"] == "/flight/measurement" and d[4]["mach"] == "0.6"
+            values["q"] = math.nan
+            time.sleep(0.05)
+            values["q"] = 0.0
+            send("mach,pitch_rate", (0.6, 0.0))                  # no altitude
+            d = _wait_diag(h, lambda d: int(d[4]["rejected_pitch_rate"]) >= 1
+                           and int(d[4]["rejected_measurement"]) >= 1, what="rejections")
+            assert int(d[4]["rejected_mach"]) == 0
+            assert all(math.isfinite(v) for v in h.rec.data["elevator"])
+            assert any(x[2] == WARN and "rejected measurement" in x[3]
+                       for x in h.rec.diagnostics if x[1].startswith("scheduler_node"))
+        finally:
+            stop.set()
+            t.join(2.0)
+        d = _wait_diag(h, lambda d: d[2] == ERROR, what="ERROR when the measurement stops")
+        assert all(k in d[3] for k in ("mach", "altitude", "pitch_rate")), d[3]
+        assert "pitch_rate_cmd" in d[3]
