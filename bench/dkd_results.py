@@ -1,13 +1,14 @@
 """The F-16 D-K-D results of docs/dkd.md, measured by running the commands (generated doc).
 
-Each case runs ``lpv-design dkd``, then ``reduce`` to 7 states (the rate-bounded case by
-``--method modal``: its balanced 7-state reduction is unstable) and ``analyze`` (5 × 5 grid,
-9 × 9 check grid, μ; no rate-bounded certificate, which takes minutes), in
-this process, and writes one row of docs/dkd_results.md: the μ history, the reduced
-controller's μ, the handling-quality level counts, the steady-state gain range and the
-wall times. ``python bench/dkd_results.py`` runs the quick cases (minutes);
-``--rate-bounded`` adds the full-envelope rate-bounded D-K-D (about 20 minutes on 2 idle
-cores). docs/dkd.md quotes no D-K-D result that this file does not hold.
+Each case runs ``lpv-design dkd``, then ``reduce`` to 7 states (the rate-bounded cases
+first residualise the modes beyond 50 rad/s, then balanced residualisation: docs/dkd.md "Controller
+reduction") and ``analyze`` (5 × 5 grid, 9 × 9 check grid, μ; no rate-bounded certificate,
+which takes minutes), in this process, and writes one row of docs/dkd_results.md: the μ
+history, the reduced controller's μ, the handling-quality level counts, the steady-state gain
+range and the wall times. ``python bench/dkd_results.py`` runs the quick cases (minutes);
+``--rate-bounded`` adds the full-envelope rate-bounded D-K-D and the arbitrarily fast one on
+the same weights, with the ratio of their D-K-D times (about 20 minutes on 2 idle cores).
+docs/dkd.md quotes no D-K-D result that this file does not hold.
 """
 
 from __future__ import annotations
@@ -35,8 +36,12 @@ QUICK = (
 )
 RATE_BOUNDED = (
     ("tracking weights (f16-envelope problem), full envelope, rate-bounded K-step",
-     ["--problem", "f16-envelope", "--iterations", "2", "--no-certify"],
-     ["--order", "7", "--method", "modal"]),
+     ["--problem", "f16-envelope", "--iterations", "4", "--fit-order", "1", "--no-certify"],
+     ["--order", "7", "--method", "residualize", "--residualize-above", "50"]),
+    ("the same weights, full envelope, arbitrarily fast parameters",
+     ["--problem", "f16-paper", "--weights", "params/f16_weights_envelope.yaml",
+      "--iterations", "4", "--fit-order", "1"],
+     ["--order", "7", "--method", "residualize", "--residualize-above", "50"]),
 )
 
 
@@ -96,6 +101,13 @@ def write_doc(rows, path=DOC):
                      f"{r['order_full']} → {r['order']} | {r['mu_reduced']:.4g} | "
                      f"{_levels(r['levels'])} | {_levels(r['check_levels'])} | {q} | "
                      f"{r['times_s']['dkd']:.0f} |")
+    by = {r["label"]: r for r in rows}
+    rb, af = (by.get(label) for label, _, _ in RATE_BOUNDED)
+    if rb and af:
+        lines += ["", f"D-K-D time with rate bounds / arbitrarily fast on the same weights: "
+                      f"{rb['times_s']['dkd']:.0f} s / {af['times_s']['dkd']:.0f} s = "
+                      f"{rb['times_s']['dkd'] / af['times_s']['dkd']:.2f} (the goal for the "
+                      f"rate-bounded 4 iterations is 300 s)."]
     lines += ["", "The machine: 2 cores, shared with other jobs while measuring; times are "
               "wall-clock."]
     Path(path).write_text("\n".join(lines) + "\n")
@@ -105,7 +117,8 @@ def write_doc(rows, path=DOC):
 def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rate-bounded", action="store_true",
-                    help="also the full-envelope rate-bounded D-K-D (about 20 minutes)")
+                    help="also the full-envelope rate-bounded D-K-D and the arbitrarily fast one "
+                         "on the same weights (about 15 and 5 minutes)")
     ap.add_argument("--out", default=str(DOC), help="markdown file to write")
     args = ap.parse_args(argv)
     rows = []

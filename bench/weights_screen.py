@@ -29,12 +29,8 @@ BASE = ROOT / "params" / "f16_weights_envelope.yaml"
 #: (label, Wp (num, den), Wn (num, den)); None: the shipped file's entry
 CASES = (
     ("shipped", None, None),
-    ("session-9 weights: Wp (1.5 s + 3)/(s + 0.06), constant Wn 0.01",
-     ((1.5, 3.0), (1.0, 0.06)), ((0.01,), (1.0,))),
-    ("Wp (20 s + 10)/(s + 0.04), shaped Wn", ((20.0, 10.0), (1.0, 0.04)),
-     ((0.01, 0.0005), (1.0, 1.0))),
-    ("Wp (5 s + 25)/(s + 0.1), shaped Wn", ((5.0, 25.0), (1.0, 0.1)),
-     ((0.01, 0.0005), (1.0, 1.0))),
+    ("session-9 weights", ((1.5, 3.0), (1.0, 0.06)), ((0.01,), (1.0,))),
+    ("slow low-frequency pole", ((20.0, 10.0), (1.0, 0.04)), None),
 )
 
 

@@ -50,7 +50,13 @@ def test_achieved_norm_of_the_returned_controller_by_python_control(design):
     K = ct.ss(*r.controller)
     cl = P.lft(K, nu=B2.shape[1], ny=C2.shape[0])
     assert np.linalg.eigvals(cl.A).real.max() < 0
-    assert abs(ct.norm(cl, p="inf") - r.gamma) <= 1e-4 * r.gamma
+    # python-control's norm (slycot ab13dd) agrees to 1e-3 here; a dense frequency grid of the
+    # loop python-control built is the tighter independent check (its peak is near DC)
+    assert abs(ct.norm(cl, p="inf") - r.gamma) <= 1e-3 * r.gamma
+    w = np.r_[0.0, np.logspace(-5, 4, 3000)]
+    F = cl(1j * w)
+    peak = max(np.linalg.norm(F[:, :, k], 2) for k in range(w.size))
+    assert r.gamma * (1 - 1e-4) <= peak <= r.gamma * (1 + 1e-7)
 
 
 def test_best_scaling_is_no_worse_than_the_grid(design):

@@ -145,6 +145,13 @@ def _synth_rate_bounded(res, cwd):
     assert agrees(res["certified"]["ratio_to_gamma"], ratio)
 
 
+def _screen(res, cwd):
+    g, n1 = quoted(r"`lpv-design screen --problem f16-envelope` gives a pointwise γ of at most "
+                   r"([\d.]+) and Level 1 at (\d+) of the 25 pointwise loops")
+    assert not check_result("screen", res, F16) and len(res["points"]) == 25
+    assert agrees(res["gamma_max"], g) and res["level_counts"]["1"] == int(n1)
+
+
 def _dkd_envelope(res, cwd):
     mu0, mu1 = quoted(r"measured μ ([\d.]+) → ([\d.]+) on the full envelope")
     order, = quoted(r"one (\d+)-state controller")
@@ -169,10 +176,10 @@ def _bank(res, cwd):
 
 
 def _reduce(res, cwd):
-    order, mu = quoted(r"Residualising its fastest modes \(`--method modal`\) gives (\d+) states "
-                       r"with μ ([\d.]+)")
+    order, mu = quoted(r"`--residualize-above 50 --method residualize` gives (\d+) states with "
+                       r"μ ([\d.]+)")
     assert not check_result("reduce", res) and res["order"] == int(order)
-    assert res["method"] == "modal" and agrees(res["mu_peak_after"], mu)
+    assert res["method"] == "residualize" and agrees(res["mu_peak_after"], mu)
 
 
 def _analyze(res, cwd):
@@ -208,14 +215,15 @@ RUNS = {
     "lpv-design synth --problem f16-paper --out k.yaml --json": ("slow", _synth),
     "lpv-design synth --problem f16-paper --rate-bounds mach=0.1,altitude=250 --rate-synthesis "
     "joint --design-grid 5 --basis-degree 2 --out k_rb.yaml --json": ("slow", _synth_rate_bounded),
-    "lpv-design dkd --problem f16-envelope --iterations 2 --no-certify --out k.yaml --figures "
-    "figs --require-mu-below 1 --json": ("slow", _dkd_envelope),
+    "lpv-design screen --problem f16-envelope --json": ("slow", _screen),
+    "lpv-design dkd --problem f16-envelope --iterations 4 --fit-order 1 --no-certify --out k.yaml "
+    "--figures figs --require-mu-below 1 --json": ("slow", _dkd_envelope),
     "lpv-design dkd --problem my_aircraft.yaml --iterations 3 --out k_mine.yaml --json":
         ("slow", _dkd_mine),
     "lpv-design bank --problem f16-paper --weights params/f16_weights_dkd.yaml --patches 2x2 "
     "--hq-tune --workers 2 --out bank --json": ("slow", _bank),
-    "lpv-design reduce --controller k.yaml --order 7 --method modal --out k7.yaml --json":
-        ("slow", _reduce),
+    "lpv-design reduce --controller k.yaml --order 7 --method residualize --residualize-above 50 "
+    "--out k7.yaml --json": ("slow", _reduce),
     "lpv-design analyze --controller k7.yaml --figures figs --json": ("slow", _analyze),
     "lpv-design montecarlo --controller k7.yaml --runs 200 --seed 1 --workers 2 --json":
         ("slow", _montecarlo),

@@ -37,8 +37,9 @@ NAME = "demo"
 #: "Rate-bounded D-K-D"), on the nonlinear-fit model; first-order D-scale fits keep the
 #: scaled plant small enough for minutes per iteration
 HEADLINE = ["--problem", "f16-envelope", "--fit-order", "1", "--no-certify"]
-#: its reduction: the modes beyond 1000 rad/s residualised, then balanced truncation
-HEADLINE_REDUCTION = ["--method", "truncate", "--residualize-above", "1000"]
+#: its reduction: the modes beyond 50 rad/s (2.5 x the actuator's 20.2 rad/s) residualised,
+#: then balanced residualisation (docs/dkd.md, "Controller reduction")
+HEADLINE_REDUCTION = ["--method", "residualize", "--residualize-above", "50"]
 #: grid of the headline's rate-bounded certificate in `analyze` (the SDP has 2(n-1)+1 points
 #: per parameter)
 HEADLINE_CERTIFY_GRID = 3
