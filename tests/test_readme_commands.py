@@ -188,7 +188,10 @@ def _analyze(res, cwd):
     assert not check_result("analyze", res, F16) and len(res["hq"]) == int(n)
     assert res["level_counts"]["1"] == int(n1)
     assert res["check_grid"]["level_counts"]["1"] == int(c1) and len(res["check_grid"]["hq"]) == int(c)
-    assert res["certified_rate_bounded"]["scaled_plant"]         # on the recorded D-scaled plant
+    cert = res["certified_rate_bounded"]
+    assert cert["scaled_plant"]                                   # on the recorded D-scaled plant
+    g, g_grid = quoted(r"certified γ ([\d.]+) \(([\d.]+) on the 81 analysis points")
+    assert agrees(cert["gamma"], g) and agrees(cert["gamma_dense_grid"], g_grid)
     assert (cwd / "figs" / "step_grid.png").exists()
 
 

@@ -38,8 +38,10 @@ NAME = "demo"
 #: scaled plant small enough for minutes per iteration
 HEADLINE = ["--problem", "f16-envelope", "--fit-order", "1", "--no-certify"]
 #: its reduction: the modes beyond 50 rad/s (2.5 x the actuator's 20.2 rad/s) residualised,
-#: then balanced residualisation (docs/dkd.md, "Controller reduction")
+#: then balanced residualisation (docs/dkd.md, "Controller reduction"); the design on the
+#: nonlinear-fit model has 6 modes below 50 rad/s, so its default order is 6
 HEADLINE_REDUCTION = ["--method", "residualize", "--residualize-above", "50"]
+HEADLINE_ORDER = 6
 #: grid of the headline's rate-bounded certificate in `analyze` (the SDP has 2(n-1)+1 points
 #: per parameter)
 HEADLINE_CERTIFY_GRID = 3
@@ -55,7 +57,8 @@ def configure(parser):
                              "design for arbitrarily fast parameters instead of the full-envelope "
                              "rate-bounded one, coarser grids, no envelope-crossing flight")
     parser.add_argument("--iterations", type=int, default=2, help="D-K-D iterations (default 2)")
-    parser.add_argument("--order", type=int, default=7, help="reduced controller order")
+    parser.add_argument("--order", type=int, default=None,
+                        help=f"reduced controller order (default {HEADLINE_ORDER}, --quick 7)")
     parser.add_argument("--envelope-fraction", type=float, default=None,
                         help="--quick: design envelope as a fraction of the scheduling half "
                              "ranges (default 0.5)")
@@ -162,7 +165,7 @@ def _run_f16(args, out, stages):
         weights = Path(args.weights) if args.weights else _package_file(F16_WEIGHTS)
         frac = 0.5 if args.envelope_fraction is None else args.envelope_fraction
         design = ["--problem", "f16-paper", "--weights", weights, "--envelope-fraction", frac]
-        reduction, certify = [], ["--no-certify"]
+        reduction, certify, order = [], ["--no-certify"], args.order or 7
         s.update(design="half envelope, arbitrarily fast parameters", envelope_fraction=frac)
     else:
         from lpv_design.problems.problem_file import find_problem
@@ -170,6 +173,7 @@ def _run_f16(args, out, stages):
         weights = Path(args.weights or find_problem("f16-envelope").weights_file)
         design = [*HEADLINE, "--weights", weights]
         reduction, certify = HEADLINE_REDUCTION, ["--certify-grid", HEADLINE_CERTIFY_GRID]
+        order = args.order or HEADLINE_ORDER
         s.update(design="full envelope, rate-bounded (f16-envelope problem)",
                  envelope_fraction=1.0)
     s["weights"] = str(weights)
@@ -177,7 +181,7 @@ def _run_f16(args, out, stages):
         ["dkd", *design, "--model", model_file, "--iterations", args.iterations,
          "--out", k_full, "--figures", out, *grid]))
     s["reduce"] = stages.run("controller reduction", lambda: _cli(
-        ["reduce", "--controller", k_full, "--order", args.order, *reduction, "--out", k_red,
+        ["reduce", "--controller", k_full, "--order", order, *reduction, "--out", k_red,
          *grid]))
     # model, weights, envelope and rate bounds come from the controller files' design record
     s["analyze"] = stages.run("verification: frozen-grid HQ, mu and the rate-bounded "
