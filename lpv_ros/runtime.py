@@ -405,13 +405,15 @@ def antiwindup_riccati(Phi, C, r=1.0):
     return P, L
 
 
-def riccati_step(P, Phi, c, r):
-    """One step of the Kalman filter's Riccati recursion on ``(Phi, c)`` (``Q = I``, ``R = r``).
+def riccati_step(P, Phi, c, r, phi_scale=1.0, c_scale=1.0):
+    """One step of the Kalman filter's Riccati recursion on ``(phi_scale Phi, c_scale c)``
+    (``Q = I``, ``R = r``; the scales let the runtime pass the fast path's unscaled rows
+    and its determinant scalings as numbers instead of scaling the matrices).
 
-    ``L = Phi P c / (c' P c + r)``, ``P+ = Phi P Phi' + I - (c' P c + r) L L'``, computed
-    as ``Phi (P - P c c' P / (c' P c + r)) Phi' + I`` (the same in exact arithmetic, fewer
-    products) and symmetrised; at the stabilising solution of :func:`antiwindup_riccati`
-    ``P+ = P`` and ``L`` is its gain.
+    With ``Phi``, ``c`` the scaled ones: ``L = Phi P c / (c' P c + r)``, ``P+ = Phi P Phi'
+    + I - (c' P c + r) L L'``, computed as ``Phi (P - P c c' P / (c' P c + r)) Phi' + I``
+    (the same in exact arithmetic, fewer products) and symmetrised; at the stabilising
+    solution of :func:`antiwindup_riccati` ``P+ = P`` and ``L`` is its gain.
 
     Returns
     -------
@@ -419,12 +421,13 @@ def riccati_step(P, Phi, c, r):
     P_next : (n, n) ndarray
     """
     PC = P.dot(c)
-    S = float(c.dot(PC)) + r
-    X = Phi.dot(dger(-1.0 / S, PC, PC, a=P)).dot(Phi.T)      # dger: P - PC PC' / S
+    c2 = c_scale * c_scale
+    S = c2 * float(c.dot(PC)) + r
+    X = Phi.dot(dger(-c2 / S, PC, PC, a=P)).dot(Phi.T)      # dger: P - P c c' P / S
     P_next = X + X.T
-    P_next *= 0.5
+    P_next *= 0.5 * phi_scale * phi_scale
     P_next += _identity(P.shape[0])
-    return Phi.dot(PC) / S, P_next
+    return Phi.dot(PC) * (phi_scale * c_scale / S), P_next
 
 
 @functools.lru_cache(maxsize=8)
@@ -630,15 +633,15 @@ class ControllerRuntime:
         self.recomputations += 1
         return M, True
 
-    def _conditioning_gain(self, Phi, c):
+    def _conditioning_gain(self, Phi, c, phi_scale=1.0, c_scale=1.0):
         """Gain ``L`` of one conditioning step on the applied output (anti-windup in
-        :meth:`step`, standby tracking in :meth:`track`; ``c`` the output row ``C``): the
-        Riccati recursion, started at the stabilising Riccati solution at the current
-        theta."""
+        :meth:`step`, standby tracking in :meth:`track`; ``phi_scale Phi`` the state
+        transition, ``c_scale c`` the output row ``C``): the Riccati recursion, started at
+        the stabilising Riccati solution at the current theta."""
         P = self._kalman_P
         if P is None:
-            P, _ = antiwindup_riccati(Phi, c[None, :], self.aw_r)
-        L, self._kalman_P = riccati_step(P, Phi, c, self.aw_r)
+            P, _ = antiwindup_riccati(Phi * phi_scale, c[None, :] * c_scale, self.aw_r)
+        L, self._kalman_P = riccati_step(P, Phi, c, self.aw_r, phi_scale, c_scale)
         return L
 
     # ------------------------------------------------------------ stepping
@@ -691,7 +694,7 @@ class ControllerRuntime:
         limited = total != unlimited
         delta = total - trim if limited else delta_lin
         if limited and self.antiwindup and n:
-            gain = self._conditioning_gain(N[:n, :n] / d_state, N[n, :n] / d_out)
+            gain = self._conditioning_gain(N[:n, :n], N[n, :n], 1.0 / d_state, 1.0 / d_out)
         else:
             gain = None
         np.divide(self._out_x, d_state, out=self._x)       # x+
