@@ -4,17 +4,22 @@ Stages (each timed; products under ``--out-dir``, default build/demo/):
 
 1. LPV model fitted to trimmed linearisations of the nonlinear F-16
    (``f16_nonlinear_model.yaml``);
-2. D-K-D design on it (``controller_dkd.yaml``, ``mu_iterations.png``);
+2. one controller for the whole envelope: rate-bounded D-K-D of the ``f16-envelope``
+   problem on that model (``controller_dkd.yaml``, ``mu_iterations.png``); with
+   ``--quick`` the smaller half-envelope design for arbitrarily fast parameters;
 3. controller reduction to ``--order`` states (``controller.yaml``);
-4. verification on frozen linear closed loops: handling-quality grid and μ
-   (``step_grid.png``);
+4. verification on frozen linear closed loops: handling-quality grid, the 9 x 9 check grid
+   and μ (``step_grid.png``); ``--certify`` adds the rate-bounded certificate;
 5. flights over real ROS 2 nodes (plant, pilot, scheduler, validator; a
    subprocess, because ``lpv_design`` never imports rclpy): a pitch-rate
    step (``closed_loop.json/png``) and a multisine run recorded to the
    rosbag2 directory ``flight_bag/`` with the live validator running;
 6. offline validation of the recording against the design model
    (``validation.json``, the ``lpv-design validate --json`` object);
-7. ``report.html`` with every figure and number, and ``summary.json``.
+7. (not with ``--quick``) the envelope-crossing climb over ROS 2 (autopilot, scheduler,
+   plant; ``envelope_flight/``), every pitch-rate doublet rated;
+8. the comparison: a full-envelope controller bank (``bank/``, ``--bank none`` skips it);
+9. ``report.html`` with every figure and number, and ``summary.json``.
 
 ``--problem hl20`` instead builds the HL-20 LFT-LPV model and its figures
 and writes the report of that modelling pipeline.
@@ -57,6 +62,10 @@ def configure(parser):
                              "design for arbitrarily fast parameters instead of the full-envelope "
                              "rate-bounded one, coarser grids, no envelope-crossing flight")
     parser.add_argument("--iterations", type=int, default=2, help="D-K-D iterations (default 2)")
+    parser.add_argument("--certify", action="store_true",
+                        help="also run the rate-bounded certificate of the reduced controller "
+                             "in the verification stage (tens of minutes on 2 cores; not with "
+                             "--quick, whose design has no rate bounds)")
     parser.add_argument("--order", type=int, default=None,
                         help=f"reduced controller order (default {HEADLINE_ORDER}, --quick 7)")
     parser.add_argument("--envelope-fraction", type=float, default=None,
@@ -151,6 +160,8 @@ def write_validation_model(model_file, weights_file, path, mach=0.6, altitude_m=
 
 def _run_f16(args, out, stages):
     quick = bool(args.quick)
+    if quick and args.certify:
+        raise LPVError("--certify: the --quick design has no rate bounds to certify")
     if not quick and args.envelope_fraction is not None:
         raise LPVError(f"--envelope-fraction={args.envelope_fraction}: applies to --quick (the "
                        f"half-envelope design); the demo's design covers the full envelope")
@@ -172,7 +183,8 @@ def _run_f16(args, out, stages):
 
         weights = Path(args.weights or find_problem("f16-envelope").weights_file)
         design = [*HEADLINE, "--weights", weights]
-        reduction, certify = HEADLINE_REDUCTION, ["--certify-grid", HEADLINE_CERTIFY_GRID]
+        reduction = HEADLINE_REDUCTION
+        certify = ["--certify-grid", HEADLINE_CERTIFY_GRID] if args.certify else ["--no-certify"]
         order = args.order or HEADLINE_ORDER
         s.update(design="full envelope, rate-bounded (f16-envelope problem)",
                  envelope_fraction=1.0)
@@ -185,7 +197,7 @@ def _run_f16(args, out, stages):
          *grid]))
     # model, weights, envelope and rate bounds come from the controller files' design record
     s["analyze"] = stages.run("verification: frozen-grid HQ, mu and the rate-bounded "
-                              "certificate" if not quick else "verification: frozen-grid HQ "
+                              "certificate" if args.certify else "verification: frozen-grid HQ "
                               "and mu", lambda: _cli(
                                   ["analyze", "--controller", k_red, "--figures", out,
                                    *certify]))
