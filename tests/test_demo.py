@@ -133,3 +133,14 @@ def test_demo_report_explains_its_numbers(demo):
     assert "Steady-state error of the pitch-rate step" in text
     if "bank" in s:
         assert "<th>patch</th>" in text
+
+
+def test_rate_text_reads_the_dkd_rate_bounds():
+    """The report's design sentence from a dkd result's ``rate_bounds`` (its JSON shape)."""
+    from lpv_design.commands.demo import _rate_text
+
+    rb = {"mach": {"per_s": 0.1, "units": "1/s", "normalised_per_s": 0.5},
+          "altitude": {"per_s": 250.0, "units": "m/s", "normalised_per_s": 0.082}}
+    assert _rate_text({"rate_bounds": rb}) == (", rate bounds |dmach/dt| <= 0.1 1/s, "
+                                               "|daltitude/dt| <= 250 m/s")
+    assert _rate_text({}) == ", parameters arbitrarily fast"

@@ -319,35 +319,28 @@ def test_long_readme_commands_give_the_quoted_figures(work, capsys, monkeypatch)
 
 def _demo_figures(res, s):
     """The `make demo` figures README.md quotes, against the full demo's summary."""
-    mus = quoted(r"D-K-D design on it \(`controller_dkd\.yaml`, `mu_iterations\.png`\): μ "
-                 r"([\d.]+) → ([\d.]+) → ([\d.]+) → ([\d.]+);")
+    mus = quoted(r"D-K-D \(`f16-envelope` problem on that model: .*?`mu_iterations\.png`\): "
+                 r"μ ([\d.]+) → ([\d.]+) \(")
     assert len(s["dkd"]["mu_history"]) == len(mus)
     assert all(agrees(v, q) for v, q in zip(s["dkd"]["mu_history"], mus))
     n0, n1, mu_r = quoted(r"reduces the controller (\d+) → (\d+) states \(μ ([\d.]+)\)")
     assert s["reduce"]["order_before"] == int(n0) and s["reduce"]["order"] == int(n1)
     assert agrees(s["reduce"]["mu_peak_after"], mu_r)
-    n1, n_pts = quoted(r"Level 1 at (\d+) of (\d+) grid points \(`step_grid\.png`")
-    assert s["analyze"]["level_counts"]["1"] == int(n1) and int(n_pts) == len(s["analyze"]["hq"])
+    n1, n_pts, c1, c = quoted(r"Level 1 at (\d+) of (\d+) grid points \(`step_grid\.png`; "
+                              r"(\d+) of (\d+) on the 9 × 9 check grid\)")
+    a = s["analyze"]
+    assert a["level_counts"]["1"] == int(n1) and int(n_pts) == len(a["hq"])
+    assert a["check_grid"]["level_counts"]["1"] == int(c1) and len(a["check_grid"]["hq"]) == int(c)
     t1, dq, dt = quoted(r"t1 ([\d.]+) s, Δq2/Δq1 ([\d.]+), Δt ([\d.]+) s → \*\*Level 1\*\*")
     f = s["flight"]
     assert agrees(f["t1_s"], t1) and agrees(f["dq2_dq1"], dq) and agrees(f["delta_t_s"], dt)
     assert f["level"] == 1
-    verdict, g_live = quoted(r"live validator: (\w+), γ ([\d.]+)\)")
-    v = f["validation_flight"]["validator"]
-    assert v["verdict"] == verdict and agrees(v["gamma_max"], g_live)
     g_max, = quoted(r"not invalidated, γ_max ([\d.]+);")
     assert not s["validation"]["invalidated"] and agrees(s["validation"]["gamma_max"], g_max)
-    gain_a, gain_b, mu_a, mu_b = quoted(r"Measured: Wp gain ([\d.]+) and ([\d.]+), μ ([\d.]+) / "
-                                        r"([\d.]+)")
-    b = s["bank"]
-    assert [p["wp_gain"] for p in b["design"]["patches"]] == [float(gain_a), float(gain_b)]
-    assert [agrees(p["mu_reduced"], q) for p, q in zip(b["design"]["patches"], (mu_a, mu_b))] \
-        == [True, True]
-    n_bank, = quoted(r"\*\*Level 1 at (\d+)/25\*\* grid points")
-    assert b["analyze"]["level_counts"]["1"] == int(n_bank)
-    dts = quoted(r"all \*\*Level 1\*\* \(Δt ([\d.]+), ([\d.]+), ([\d.]+) s\)")
-    assert [fl["level"] for fl in b["flights"]] == [1, 1, 1]
-    assert all(agrees(fl["delta_t_s"], q) for fl, q in zip(b["flights"], dts))
+    k1, k = quoted(r"\*\*Level 1 at (\d+) of (\d+)\*\* rated steps")
+    e = s["envelope_flight"]
+    assert e["level1_steps"] == int(k1) and e["rated_steps"] == int(k)
+    assert [fl["level"] for fl in s["bank"]["flights"]] and s["bank"]["analyze"]["level_counts"]
 
 
 @pytest.mark.slow

@@ -384,11 +384,12 @@ def _report_f16(out, s):
 
 
 def _rate_text(d):
-    """", rate bounds |dM/dt| <= 0.1 /s, ..." of a dkd result (empty without rate bounds)."""
+    """", rate bounds |dmach/dt| <= 0.1 1/s, ..." of a dkd result's ``rate_bounds``."""
     rb = d.get("rate_bounds")
     if not rb:
         return ", parameters arbitrarily fast"
-    return ", rate bounds " + ", ".join(f"|d{k}/dt| <= {v:g} /s" for k, v in rb.items())
+    return ", rate bounds " + ", ".join(f"|d{k}/dt| <= {v['per_s']:g} {v['units']}"
+                                        for k, v in rb.items())
 
 
 def _envelope_flight_sections(e):
