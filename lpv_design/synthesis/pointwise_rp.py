@@ -103,15 +103,14 @@ def _design(mats, d, n_y, n_u):
         K, CL, _, _ = ct.hinfsyn(ct.ss(A, B, C, D), n_y, n_u)
     except SlycotError:          # no γ found, or a singular problem at this scaling
         return np.inf, None
-    cl = ct.ss(CL)
-    Acl = np.atleast_2d(np.asarray(cl.A, float))
-    if Acl.size and np.linalg.eigvals(Acl).real.max() >= 0:
+    cl, ks = ct.ss(CL), ct.ss(K)
+    loop = [np.atleast_2d(np.asarray(m, float)) for m in (cl.A, cl.B, cl.C, cl.D)]
+    kmats = tuple(np.atleast_2d(np.asarray(m, float)) for m in (ks.A, ks.B, ks.C, ks.D))
+    if not all(np.isfinite(m).all() for m in (*loop, *kmats)):
+        return np.inf, None      # the solver's controller overflowed at this scaling
+    if loop[0].size and np.linalg.eigvals(loop[0]).real.max() >= 0:
         return np.inf, None
-    g = hinf_norm(Acl, np.asarray(cl.B, float), np.asarray(cl.C, float),
-                  np.asarray(cl.D, float))
-    ks = ct.ss(K)
-    return float(g), tuple(np.atleast_2d(np.asarray(m, float)) for m in
-                           (ks.A, ks.B, ks.C, ks.D))
+    return float(hinf_norm(*loop)), kmats
 
 
 def best_pointwise_design(plant: GeneralizedPlant, point, log10_d=np.linspace(-2.0, 3.0, 11)):
