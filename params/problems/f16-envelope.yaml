@@ -1,5 +1,5 @@
 # F-16 pitch-rate problem for one controller over the whole envelope with bounded rates:
-# the tracking weights (Wp DC gain 50) and |dM/dt| <= 0.1 /s, |dh/dt| <= 250 m/s.
+# the tracking weights (Wp DC gain 320, shaped sensor noise) and |dM/dt| <= 0.1 /s, |dh/dt| <= 250 m/s.
 # lpv-problem/1 (docs/problems.md); paths are relative to this file.
 format: lpv-problem/1
 name: f16-envelope
