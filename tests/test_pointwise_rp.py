@@ -22,12 +22,7 @@ def design():
 
 
 def _scaled_parts(plant, d):
-    A, B, C, D, n_wi, n_zo = frozen_scaled_plant(plant, POINT)
-    B, C, D = B.copy(), C.copy(), D.copy()
-    B[:, :n_wi] /= d
-    D[:, :n_wi] /= d
-    C[:n_zo] *= d
-    D[:n_zo] *= d
+    A, B, C, D, _, _ = frozen_scaled_plant(plant, POINT, d)
     nu, ny = len(plant.control_inputs), len(plant.measured_outputs)
     nw, nz = B.shape[1] - nu, C.shape[0] - ny
     return A, B[:, :nw], B[:, nw:], C[:nz], C[nz:], D[:nz, :nw], D[:nz, nw:], D[nz:, :nw], \

@@ -33,7 +33,8 @@ from slycot.exceptions import SlycotError
 
 from lpv_design.errors import SynthesisError
 from lpv_design.lft import LFTSystem, Signal
-from lpv_design.synthesis.plant import GeneralizedPlant, open_uncertainty
+from lpv_design.synthesis.plant import (GeneralizedPlant, open_uncertainty,
+                                        scale_uncertainty_channels)
 from lpv_design.synthesis.riccati import hinf_norm
 
 __all__ = ["PointDesign", "frozen_scaled_plant", "best_pointwise_design", "controller_system"]
@@ -64,21 +65,30 @@ class PointDesign:
     evaluations: int
 
 
-def frozen_scaled_plant(plant: GeneralizedPlant, point):
-    """Frozen plant with uncertainty channels opened: ``(A, B, C, D, n_unc_in, n_unc_out)``.
+def _uncertainty_block(plant):
+    """The plant's one uncertainty block name (None without one); more are refused."""
+    unc = plant.uncertainty_blocks
+    if len(unc) > 1:
+        raise SynthesisError(f"pointwise screening supports one uncertainty block, got "
+                             f"{[b.name for b in unc]}")
+    return unc[0].name if unc else None
 
-    Inputs ``[uncertainty, exogenous, control]``, outputs ``[uncertainty, performance,
-    measured]``.
+
+def frozen_scaled_plant(plant: GeneralizedPlant, point, d=1.0):
+    """Frozen plant, uncertainty channels scaled by ``d`` and opened:
+    ``(A, B, C, D, n_unc_in, n_unc_out)``.
+
+    The scaling is :func:`~lpv_design.synthesis.plant.scale_uncertainty_channels`. Inputs
+    ``[uncertainty, exogenous, control]``, outputs ``[uncertainty, performance, measured]``.
 
     Raises
     ------
     SynthesisError
         When the plant has more than one uncertainty block.
     """
-    unc = plant.uncertainty_blocks
-    if len(unc) > 1:
-        raise SynthesisError(f"pointwise screening supports one uncertainty block, got "
-                             f"{[b.name for b in unc]}")
+    name = _uncertainty_block(plant)
+    if name is not None:
+        plant = scale_uncertainty_channels(plant, {name: d})
     sys_ = open_uncertainty(plant.ordered()).evaluate(dict(point))
     n_exo_in = len(plant.exogenous_inputs) + len(plant.control_inputs)
     n_exo_out = len(plant.performance_outputs) + len(plant.measured_outputs)
@@ -86,21 +96,12 @@ def frozen_scaled_plant(plant: GeneralizedPlant, point):
     return (*mats, mats[1].shape[1] - n_exo_in, mats[2].shape[0] - n_exo_out)
 
 
-def _scaled(mats, d):
-    A, B, C, D, n_wi, n_zo = mats
-    B, C, D = B.copy(), C.copy(), D.copy()
-    B[:, :n_wi] /= d
-    D[:, :n_wi] /= d
-    C[:n_zo, :] *= d
-    D[:n_zo, :] *= d
-    return A, B, C, D
-
-
-def _design(mats, d, n_y, n_u):
+def _design(plant, point, d):
     """(achieved γ, controller) of the LTI H∞ design at scaling d; (inf, None) on failure."""
-    A, B, C, D = _scaled(mats, d)
+    A, B, C, D, _, _ = frozen_scaled_plant(plant, point, d)
     try:
-        K, CL, _, _ = ct.hinfsyn(ct.ss(A, B, C, D), n_y, n_u)
+        K, CL, _, _ = ct.hinfsyn(ct.ss(A, B, C, D), len(plant.measured_outputs),
+                                 len(plant.control_inputs))
     except SlycotError:          # no γ found, or a singular problem at this scaling
         return np.inf, None
     cl, ks = ct.ss(CL), ct.ss(K)
@@ -134,12 +135,10 @@ def best_pointwise_design(plant: GeneralizedPlant, point, log10_d=np.linspace(-2
     SynthesisError
         When no scaling gives a stabilising controller.
     """
-    mats = frozen_scaled_plant(plant, point)
-    n_y, n_u = len(plant.measured_outputs), len(plant.control_inputs)
     grid = np.asarray(log10_d, float)
-    if mats[4] == 0:
+    if _uncertainty_block(plant) is None:
         grid = np.zeros(1)
-    results = [_design(mats, 10.0 ** x, n_y, n_u) for x in grid]
+    results = [_design(plant, point, 10.0 ** x) for x in grid]
     evals = len(grid)
     k = int(np.argmin([g for g, _ in results]))
     best = (results[k][0], grid[k], results[k][1])
@@ -151,7 +150,7 @@ def best_pointwise_design(plant: GeneralizedPlant, point, log10_d=np.linspace(-2
         found = {}
 
         def gamma_at(x):
-            found[x] = _design(mats, 10.0 ** x, n_y, n_u)
+            found[x] = _design(plant, point, 10.0 ** x)
             return found[x][0] if np.isfinite(found[x][0]) else 1e300
 
         minimize_scalar(gamma_at, bounds=(lo, hi), method="bounded", options={"xatol": 0.02})
