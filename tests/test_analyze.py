@@ -173,3 +173,10 @@ def test_analyze_refuses_a_bad_worker_count(capsys):
 
     assert main(["analyze", "--controller", "k.yaml", "--workers", "0"]) == 2
     assert "--workers=0 must be >= 1" in capsys.readouterr().err
+
+
+def test_analyze_refuses_a_negative_refinement_count(capsys):
+    from lpv_design.cli import main
+
+    assert main(["analyze", "--controller", "k.yaml", "--certify-refine", "-1"]) == 2
+    assert "--certify-refine=-1 must be >= 0" in capsys.readouterr().err

@@ -11,7 +11,9 @@ from lpv_design.lft import Block, LFTSystem
 from lpv_design.synthesis.lmi import LMIProgram, bmat
 from lpv_design.synthesis.lpv_hinf import PlantData
 from lpv_design.synthesis.plant import plant_from_matrices
-from lpv_design.synthesis.rate_analysis import (fixed_lyapunov_gamma, frozen_matrices,
+from lpv_design.synthesis.plant import closed_loop, open_uncertainty
+from lpv_design.synthesis.rate_analysis import (REFINE_TOL, certify, fixed_lyapunov_gamma,
+                                                frozen_matrices, held_out_points,
                                                 rate_bounded_gain, simulate_gain)
 from lpv_design.synthesis.rate_basis import (LyapunovBasis, parse_rate_bounds, rate_vertices,
                                              unit_grid)
@@ -282,8 +284,44 @@ def test_certify_reports_all_checks():
                                  frozen_bound=False)
     cert = certify_controller(plant, design.controller, rates, design_grid=3, basis_degree=1,
                               t_end=4.0, n_random=1)
-    assert cert["dense_grid_points"] == 5 and cert["between_points"] == 4
+    # held out: the 4 other nodes and the 8 cell centres of the 9-point grid
+    assert cert["dense_grid_points"] == 5 and cert["between_points"] == 12
     assert cert["gamma"] == max(cert["gamma_dense_vertices"], cert["gamma_between"])
+    assert len(cert["rounds"]) == 1
+
+
+def test_held_out_points_are_the_finer_grid_without_the_sdp_points():
+    pts = unit_grid(2, 3)
+    held = held_out_points(pts, 3)
+    assert len(held) == 5 * 5 - 9 + 4 * 4
+    assert not {tuple(p) for p in np.round(held, 9)} & {tuple(p) for p in np.round(pts, 9)}
+    assert np.all(np.abs(held) <= 1.0)
+
+
+def test_refinement_moves_the_failing_held_out_points_into_the_sdp():
+    """On a coarse grid a degree-2 P(θ) fails between its points (held-out γ 2.5 x the
+    grid's); one refinement round fits it there. The certified γ stays above the frozen
+    H∞ norm (python-control independent of the SDP) at every point it checked."""
+    import control
+
+    pd = one_parameter_plant(4)
+    plant = plant_from_matrices(pd)
+    rates = parse_rate_bounds({"p": 0.5}, plant.scheduling_blocks)
+    design = rate_bounded_design(plant, rates, grid=3, basis_degree=1, verify=False,
+                                 frozen_bound=False)
+    cl = open_uncertainty(closed_loop(plant, design.controller))
+    plain = certify(cl, rates, design_grid=2, basis_degree=2, t_end=2.0, n_random=0)
+    refined = certify(cl, rates, design_grid=2, basis_degree=2, t_end=2.0, n_random=0,
+                      refine=3)
+    first, last = refined["rounds"][0], refined["rounds"][-1]
+    assert first["gamma_held_out"] > 2.0 * first["gamma_points"]      # P fails between
+    assert plain["gamma"] == max(first["gamma_points"], first["gamma_held_out"])
+    assert last["points"] > first["points"]
+    assert last["gamma_held_out"] <= (1.0 + REFINE_TOL) * last["gamma_points"]
+    assert refined["gamma"] < 0.5 * plain["gamma"]
+    frozen = max(control.norm(control.ss(*frozen_matrices(cl, [th])), p="inf")
+                 for th in np.linspace(-1.0, 1.0, 9))
+    assert refined["gamma"] >= frozen * (1 - 1e-6)
 
 
 # ------------------------------------------------------------------ CLI
@@ -366,10 +404,11 @@ def test_cli_analyze_certifies_with_the_meta_rate_bounds(tmp_path, capsys):
                  "--no-verify", "--out", str(k)]) in (0, None)
     capsys.readouterr()
     assert main(["analyze", "--controller", str(k), "--problem", "f16-paper",
-                 "--json"]) in (0, None)
+                 "--certify-refine", "2", "--json"]) in (0, None)
     res = json.loads(capsys.readouterr().out)
     cert = res["certified_rate_bounded"]
     meta = read_lft(k).meta
     assert cert["rate_bounds"] == meta["rate_bounds"]
-    assert cert["dense_grid_points"] == 81
+    assert cert["rounds"][0]["points"] == 81 and len(cert["rounds"]) <= 3
+    assert cert["dense_grid_points"] + cert["between_points"] == 81 + 464
     assert cert["sim_gain_max"] <= cert["gamma"] <= 1.05 * meta["gamma"], cert

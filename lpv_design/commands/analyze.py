@@ -76,6 +76,10 @@ def configure(parser):
     parser.add_argument("--certify-grid", type=int, default=5,
                         help="with rate bounds: design-grid size n (the SDP uses 2(n-1)+1 points "
                              "per parameter; default 5)")
+    parser.add_argument("--certify-refine", type=int, default=0, metavar="N",
+                        help="with rate bounds: up to N refinement rounds, each moving the "
+                             "held-out points where the certificate fails into its SDP and "
+                             "solving again (one SDP each; default 0)")
     add_executor_options(parser, "rate the grid points (one task per point)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
@@ -90,6 +94,7 @@ def check_options(args):
         raise LPVError(f"--t-end={args.t_end!r}: need {lo:g} <= --t-end <= {hi:g} s")
     at_least("--omega-points", args.omega_points, 8)
     at_least("--certify-grid", args.certify_grid, 2)
+    at_least("--certify-refine", args.certify_refine, 0)
     if args.check_grid not in (None, 0):
         at_least("--check-grid", args.check_grid, 2)
     if args.workers is not None:
@@ -159,7 +164,8 @@ def run(args):
                                 f"{prob.name} (the hq grid)", omegas, src.weights.source)
     certified = None if args.no_certify else _rate_certificate(
         plant, src.rate_bounds, K, args.certify_grid,
-        recorded_scalings(cf.meta, args.controller, [b.name for b in plant.uncertainty_blocks]))
+        recorded_scalings(cf.meta, args.controller, [b.name for b in plant.uncertainty_blocks]),
+        refine=args.certify_refine)
     figures = _step_grid_figure(args.figures, pts)
     return {"hq": hq, "envelope_fraction": src.envelope_fraction,
             "certified_rate_bounded": certified,

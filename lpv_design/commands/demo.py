@@ -48,8 +48,9 @@ HEADLINE = ["--problem", "f16-envelope", "--fit-order", "1", "--no-certify"]
 HEADLINE_REDUCTION = ["--method", "residualize", "--residualize-above", "50"]
 HEADLINE_ORDER = 6
 #: grid of the headline's rate-bounded certificate in `analyze` (the SDP has 2(n-1)+1 points
-#: per parameter)
-HEADLINE_CERTIFY_GRID = 3
+#: per parameter) and its refinement rounds (docs/synthesis.md, "Certificate of the shipped
+#: file")
+HEADLINE_CERTIFY = ["--certify-grid", "3", "--certify-refine", "2"]
 #: --quick: the smaller half-envelope design (arbitrarily fast parameters, docs/dkd.md)
 F16_WEIGHTS = "params/f16_weights_dkd.yaml"
 
@@ -184,7 +185,7 @@ def _run_f16(args, out, stages):
         weights = Path(args.weights or find_problem("f16-envelope").weights_file)
         design = [*HEADLINE, "--weights", weights]
         reduction = HEADLINE_REDUCTION
-        certify = ["--certify-grid", HEADLINE_CERTIFY_GRID] if args.certify else ["--no-certify"]
+        certify = HEADLINE_CERTIFY if args.certify else ["--no-certify"]
         order = args.order or HEADLINE_ORDER
         s.update(design="full envelope, rate-bounded (f16-envelope problem)",
                  envelope_fraction=1.0)

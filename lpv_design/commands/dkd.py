@@ -95,6 +95,7 @@ def run(args):
             certified = certify_controller(scale_plant(plant, best.fits), K, rates,
                                            design_grid=args.certify_grid,
                                            basis_degree=args.basis_degree,
+                                           refine=args.certify_refine,
                                            progress=lambda m: say("dkd", m))
         meta["certified"] = certified
     ktrim = controller_trim(trim, K)

@@ -72,8 +72,12 @@ def add_rate_bound_arguments(parser):
                          "1 = the LTI limit)")
     rb.add_argument("--certify-grid", type=int, default=5,
                     help="grid size n of the rate-bounded certificate of the result (its SDP "
-                         "uses 2(n-1)+1 points per parameter and is re-checked at the cell "
-                         "centres; default 5)")
+                         "uses 2(n-1)+1 points per parameter and is re-checked at held-out "
+                         "points between them; default 5)")
+    rb.add_argument("--certify-refine", type=int, default=0, metavar="N",
+                    help="up to N refinement rounds of the certificate, each moving the "
+                         "held-out points where it fails into its SDP (one SDP each; "
+                         "default 0)")
     rb.add_argument("--fit-degree", type=int, default=8,
                     help="largest total degree of the polynomial fit of the controller's "
                          "numerator (the denominator is realised exactly; the lowest degree "
@@ -85,7 +89,7 @@ def check_rate_bound_arguments(args):
     the default ``--design-grid`` of the chosen ``--rate-synthesis``."""
     if args.design_grid is None:
         args.design_grid = DEFAULT_DESIGN_GRID[args.rate_synthesis]
-    for name in ("basis_degree", "design_grid", "certify_grid", "fit_degree"):
+    for name in ("basis_degree", "design_grid", "certify_grid", "certify_refine", "fit_degree"):
         v = getattr(args, name)
         lo = 1 if name in ("design_grid", "certify_grid") else 0
         if v < lo:
@@ -192,7 +196,7 @@ def _run_rate_bounded(args, plant, source, name, t0):
                                  basis_degree=args.basis_degree, delta=args.delta,
                                  fit_degree=args.fit_degree, verify=not args.no_verify,
                                  method=args.rate_synthesis, certify_grid=args.certify_grid,
-                                 progress=_say)
+                                 refine=args.certify_refine, progress=_say)
     res, cert = design.synthesis, design.certificate
     K = design.controller
     poles = [abs(p) for th in res.thetas for p in np.linalg.eigvals(
@@ -213,6 +217,7 @@ def _run_rate_bounded(args, plant, source, name, t0):
         "gamma": cert["gamma"], "grid_points": int(len(res.thetas)),
         "dense_grid_points": cert["dense_grid_points"], "between_points": cert["between_points"],
         "gamma_dense_grid": cert["gamma_dense_grid"], "gamma_between": cert["gamma_between"],
+        "rounds": cert["rounds"],
         "sim_gain_max": cert["sim_gain_max"], "ratio_to_gamma": cert["gamma"] / res.gamma,
         "time_s": cert["time_s"]}
     out = {"gamma": res.gamma, "gamma_opt": res.gamma_opt, "rate_bounds": rates.as_dict(),

@@ -12,11 +12,14 @@ i.e. V = xᵀ P(θ) x, dV/dt + zᵀz/γ − γ wᵀw < 0 along every θ(t) with 
 minimised in one SDP; as implemented, a slack ``Z_k >= Σ_i v_i ∂P/∂θ_i`` (every vertex v)
 replaces the rate term in one LMI per point (sufficient). A grid certificate holds at its
 points only, so :func:`certify` solves it on a grid twice as dense as the design grid,
-re-checks that P(θ) with the original vertex LMIs at those points and at the cell centres
-of that grid (pointwise exact smallest γ for the fixed P, by eigenvalues: the certified
-γ is the larger of the two, whatever the solver's accuracy), and simulates the
-time-varying closed loop along rate-limited θ(t): the simulated energy gain must stay
-below the certified γ.
+re-checks that P(θ) with the original vertex LMIs at those points and at held-out points
+(the nodes and cell centres of a grid twice as dense again, pointwise exact smallest γ for
+the fixed P, by eigenvalues: the certified γ is the largest of them, whatever the solver's
+accuracy), and simulates the time-varying closed loop along rate-limited θ(t): the
+simulated energy gain must stay below the certified γ. Where the held-out γ exceeds the
+grid's, refinement rounds move the worst held-out points into the SDP and solve again
+(adaptive gridding): P(θ) is then fitted where it failed, and the points left out still
+check it.
 """
 
 from __future__ import annotations
@@ -35,9 +38,11 @@ from lpv_design.synthesis.rate_basis import (LyapunovBasis, RateBounds, midpoint
 #: the SDP asks dV/dt <= -2 α V (α = this fraction of the slowest frozen closed-loop decay
 #: rate) besides the gain condition, so that P(θ) keeps a margin between grid points
 DECAY_MARGIN = 0.02
+#: refinement stops once the held-out γ is within this fraction of the SDP points' γ
+REFINE_TOL = 1e-2
 
 __all__ = ["frozen_matrices", "rate_bounded_gain", "fixed_lyapunov_gamma", "simulate_gain",
-           "certify"]
+           "held_out_points", "certify", "REFINE_TOL"]
 
 
 def frozen_matrices(cl: LFTSystem, theta):
@@ -248,8 +253,18 @@ def simulate_gain(cl: LFTSystem, paths, w, t):
     return float(np.sqrt(ez / ew))
 
 
+def held_out_points(points, n):
+    """Nodes and cell centres of the grid of ``2 (n − 1) + 1`` points per parameter, without
+    ``points`` (the check points of :func:`certify` for an ``n``-point SDP grid)."""
+    k = points.shape[1]
+    n2 = 2 * (int(n) - 1) + 1
+    cand = np.vstack([unit_grid(k, n2), midpoints(k, n2)])
+    taken = {tuple(np.round(p, 9)) for p in points}
+    return np.array([c for c in cand if tuple(np.round(c, 9)) not in taken]).reshape(-1, k)
+
+
 def certify(cl: LFTSystem, rates: RateBounds, design_grid=5, basis_degree=2, t_end=10.0,
-            dt=2e-3, n_random=2, seed=0, progress=None):
+            dt=2e-3, n_random=2, seed=0, refine=0, progress=None):
     """Rate-bounded certificate of a closed loop, checked off the grid and by simulation.
 
     Parameters
@@ -259,35 +274,55 @@ def certify(cl: LFTSystem, rates: RateBounds, design_grid=5, basis_degree=2, t_e
     rates : RateBounds
     design_grid : int
         Points per parameter of the design grid; the SDP is solved on
-        ``2 (design_grid − 1) + 1`` points per parameter (spacing halved; at least 3).
+        ``n = 2 (design_grid − 1) + 1`` points per parameter (spacing halved; at least 3), and
+        P(θ) is checked at the held-out points of :func:`held_out_points` (spacing halved
+        again).
     basis_degree : int
     t_end, dt : float
         Simulation horizon and step (s).
     n_random : int
         Random rate-limited θ paths besides the triangle waves.
+    refine : int
+        At most this many refinement rounds: while the held-out γ exceeds the SDP points'
+        by more than :data:`REFINE_TOL`, the worst quarter of the held-out points above it
+        (at least 4) join the SDP, which is solved again. Each round costs one SDP.
 
     Returns
     -------
     dict
-        ``gamma`` (the certified level: the larger of the fixed-P vertex γ on the dense grid
-        and at its cell centres, both from eigenvalues), ``gamma_dense_grid`` (the SDP's
-        value),
-        ``gamma_dense_vertices``, ``gamma_between``, ``dense_grid_points``,
-        ``between_points``, ``sim_gain_max``, ``sim_paths``, ``basis_degree``, ``time_s``.
+        ``gamma`` (the certified level: the largest fixed-P vertex γ at the SDP points and
+        the held-out points, all from eigenvalues), ``gamma_dense_grid`` (the SDP's value),
+        ``gamma_dense_vertices`` (fixed-P γ at the SDP points), ``gamma_between`` (at the
+        held-out points), ``dense_grid_points`` and ``between_points`` (their numbers),
+        ``rounds`` (per SDP solved: points, SDP γ, γ at its points and held out),
+        ``sim_gain_max``, ``sim_paths``, ``basis_degree``, ``time_s``.
     """
     say = progress or (lambda m: None)
     t0 = time.perf_counter()
     k = len(cl.scheduling_blocks)
     nd = max(3, 2 * (int(design_grid) - 1) + 1)
-    dense = unit_grid(k, nd)
-    say(f"rate-bounded analysis on {len(dense)} points (degree {basis_degree})")
-    gamma_dense, cert = rate_bounded_gain(cl, rates, dense, basis_degree)
-    mids = midpoints(k, nd)
-    at_points = max(fixed_lyapunov_gamma(cl, rates, cert, th) for th in dense)
-    between = max((fixed_lyapunov_gamma(cl, rates, cert, th) for th in mids), default=0.0)
+    points = unit_grid(k, nd)
+    held = held_out_points(points, nd)
+    rounds = []
+    for r in range(int(refine) + 1):
+        say(f"rate-bounded analysis on {len(points)} points (degree {basis_degree})")
+        gamma_dense, cert = rate_bounded_gain(cl, rates, points, basis_degree)
+        g_points = [fixed_lyapunov_gamma(cl, rates, cert, th) for th in points]
+        g_held = np.array([fixed_lyapunov_gamma(cl, rates, cert, th) for th in held])
+        at_points = max(g_points)
+        between = float(g_held.max()) if len(g_held) else 0.0
+        rounds.append({"points": int(len(points)), "gamma_sdp": float(gamma_dense),
+                       "gamma_points": float(at_points), "gamma_held_out": between})
+        say(f"SDP on {len(points)} points {gamma_dense:.5g}, vertex LMIs with that P there "
+            f"{at_points:.5g}, {len(held)} held-out points {between:.5g}")
+        bad = np.flatnonzero(g_held > (1.0 + REFINE_TOL) * at_points)
+        if r == int(refine) or not len(bad):
+            break
+        worst = bad[np.argsort(g_held[bad])[::-1][:max(4, len(bad) // 4)]]
+        points = np.vstack([points, held[worst]])
+        held = np.delete(held, worst, axis=0)
     gamma = max(at_points, between)         # both exact for this P (eigenvalues)
-    say(f"certified gamma {gamma:.5g} (SDP on {len(dense)} points {gamma_dense:.5g}, vertex "
-        f"LMIs with that P there {at_points:.5g}, {len(mids)} points between {between:.5g})")
+    say(f"certified gamma {gamma:.5g}")
     t = np.arange(0.0, t_end + 0.5 * dt, dt)
     rng = np.random.default_rng(seed)
     nu = [v if np.isfinite(v) else 0.0 for v in rates.normalised]
@@ -305,8 +340,8 @@ def certify(cl: LFTSystem, rates: RateBounds, design_grid=5, basis_degree=2, t_e
     say(f"simulated energy gain along {len(paths)} rate-limited paths: max {sim:.4g}")
     return {"gamma": float(gamma), "gamma_dense_grid": float(gamma_dense),
             "gamma_dense_vertices": float(at_points),
-            "gamma_between": float(between), "dense_grid_points": int(len(dense)),
-            "between_points": int(len(mids)), "sim_gain_max": float(sim),
+            "gamma_between": float(between), "dense_grid_points": int(len(points)),
+            "between_points": int(len(held)), "rounds": rounds, "sim_gain_max": float(sim),
             "sim_paths": len(paths), "basis_degree": int(basis_degree),
             "lmis": cert["lmis"], "lmi_dim": cert["lmi_dim"],
             "time_s": time.perf_counter() - t0}
