@@ -8,8 +8,9 @@ import pytest
 from lpv_design.errors import LPVError, SynthesisError
 from lpv_design.lft import Block, LFTSystem
 from lpv_design.synthesis.dfit import fit_scaling
-from lpv_design.synthesis.dkd import (common_dscales, dkd, mu_on_grid, performance_block,
-                                      scale_plant, theta_grid)
+from lpv_design.io import write_lft
+from lpv_design.synthesis.dkd import (common_dscales, default_omegas, dkd, fit_dscales,
+                                      mu_on_grid, performance_block, scale_plant, theta_grid)
 from lpv_design.synthesis.dkd_io import recorded_scalings
 from lpv_design.synthesis.mu import frequency_response, mu_sweep
 from lpv_design.synthesis.plant import GeneralizedPlant, open_uncertainty
@@ -180,6 +181,27 @@ def test_cli_dkd_and_reduce_on_plant_file(tmp_path, capsys):
     assert r["order"] == 1 and read_lft(rf).lft.nstates == 1
     assert r["mu_peak_before"] == pytest.approx(k.meta["mu_peak"], rel=1e-6)
     assert np.isfinite(r["mu_peak_after"]) or not r["stable_after"]
+    assert not r["d_scalings_refitted"] and read_lft(rf).meta["d_scalings"] == k.meta["d_scalings"]
+    # --refit-scalings: the D-step on the reduced controller's own μ, at the recorded order
+    rf2 = tmp_path / "kr2.yaml"
+    assert main(["reduce", "--controller", str(kf), "--order", "1", "--out", str(rf2),
+                 "--plant", str(pf), "--omega-points", "30", "--refit-scalings",
+                 "--json"]) in (0, None)
+    assert json.loads(capsys.readouterr().out)["d_scalings_refitted"]
+    kr2 = read_lft(rf2)
+    gmu = mu_on_grid(tiny_plant(), kr2.lft, default_omegas(30))
+    order = max(best_fits.values())
+    want, _, _ = fit_dscales(gmu, tiny_plant(), order=order, max_order=order)
+    got = recorded_scalings(kr2.meta, str(rf2), ["unc"])
+    w = np.logspace(-2, 4, 50)
+    for b in want:
+        assert np.allclose(got[b](w), want[b](w), rtol=1e-9)
+    # a controller without recorded scalings is refused by name
+    kf0 = tmp_path / "k0.yaml"
+    write_lft(kf0, kr2.lft, kind="controller", name="plain", meta={})
+    assert main(["reduce", "--controller", str(kf0), "--order", "1", "--out",
+                 str(tmp_path / "x.yaml"), "--plant", str(pf), "--refit-scalings"]) == 2
+    assert "--refit-scalings" in capsys.readouterr().err
 
 
 @pytest.mark.slow

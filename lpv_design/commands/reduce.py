@@ -49,6 +49,10 @@ def configure(parser):
     add_source_options(parser, "the controller's recorded")
     add_envelope_options(parser, "μ grid and model over (default: the recorded envelope) ")
     add_override_option(parser)
+    parser.add_argument("--refit-scalings", action="store_true",
+                        help="record D-scalings fitted for the reduced controller (a D-step on "
+                             "its μ, same fit order as the recorded ones) instead of the full "
+                             "controller's, for the rate-bounded certificate of `analyze`")
     parser.add_argument("--grid", type=int, default=3, help="frozen points per parameter for μ")
     parser.add_argument("--omega-points", type=int, default=73, help="frequencies for μ")
     add_goal_option(parser)
@@ -69,6 +73,21 @@ def _closed_loop_stats(plant, K, omegas, n_grid, bar):
             break
         gmax = max(gmax, hinf_norm(f.A, f.B, f.C, f.D))
     return g, gmax
+
+
+def _refitted_scalings(cf, path, plant, gmu):
+    """``meta.d_scalings`` fitted to the reduced controller's μ (``gmu``), at the order of the
+    recorded ones; LPVError when the file records none."""
+    from lpv_design.synthesis.dkd import fit_dscales
+    from lpv_design.synthesis.dkd_io import recorded_scalings
+
+    old = recorded_scalings(cf.meta, path, [b.name for b in plant.uncertainty_blocks])
+    if not old:
+        raise LPVError(f"--refit-scalings: {path} records no D-scalings (meta.d_scalings, "
+                       f"written by `lpv-design dkd`)")
+    order = max(f.order for f in old.values())
+    fits, _, _ = fit_dscales(gmu, plant, order=order, max_order=order)
+    return {name: fit.as_dict() for name, fit in fits.items()}
 
 
 def run(args):
@@ -103,6 +122,8 @@ def run(args):
     finally:
         bar.close()
     meta = dict(cf.meta or {})
+    if args.refit_scalings:
+        meta["d_scalings"] = _refitted_scalings(cf, args.controller, plant, after)
     meta.update({"created_by": "lpv-design " + " ".join(sys.argv[1:]),
                  "reduced_from": {"file": args.controller, "order": K.nstates,
                                   "mu_peak": before.peak_upper},
@@ -124,7 +145,7 @@ def run(args):
            "n_unstable_kept": rep.n_unstable, "method": args.method,
            "residualize_above_rad_s": rep.residualize_above,
            "n_fast_residualized": rep.n_fast_residualized,
-           "trim_kept": cf.trim is not None,
+           "trim_kept": cf.trim is not None, "d_scalings_refitted": bool(args.refit_scalings),
            "mu_evaluation": mu_evaluation(len(after.points), frozen_grid(args.grid), w,
                                           source.get("weights")),
            "sources": source, "files": {"controller": str(args.out)},

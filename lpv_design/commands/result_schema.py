@@ -275,6 +275,7 @@ method  str  -  residualize, truncate or modal
 residualize_above_rad_s  float|null  rad/s  --residualize-above (null: not given)
 n_fast_residualized  int  -  stable modes faster than that, residualised before --method
 trim_kept  bool  -  trim schedule kept
+d_scalings_refitted  bool  -  --refit-scalings: meta.d_scalings fitted to the reduced controller
 robust_performance  bool  -  μ peak after < 1
 total_time_s  float  s  wall time
 """ + _MU_EVAL + """
