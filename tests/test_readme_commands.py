@@ -182,6 +182,7 @@ def _reduce(res, cwd):
                        r"μ ([\d.]+)")
     assert not check_result("reduce", res) and res["order"] == int(order)
     assert res["method"] == "residualize" and agrees(res["mu_peak_after"], mu)
+    assert res["d_scalings_refitted"]
 
 
 def _analyze(res, cwd):
@@ -192,8 +193,12 @@ def _analyze(res, cwd):
     assert res["check_grid"]["level_counts"]["1"] == int(c1) and len(res["check_grid"]["hq"]) == int(c)
     cert = res["certified_rate_bounded"]
     assert cert["scaled_plant"]                                   # on the recorded D-scaled plant
-    g, g_grid = quoted(r"certified γ ([\d.]+) \(([\d.]+) on the 81 analysis points")
-    assert agrees(cert["gamma"], g) and agrees(cert["gamma_dense_grid"], g_grid)
+    g, g_grid, g_held = quoted(r"certified γ ([\d.]+)\*\* \(SDP on the 81 analysis points "
+                               r"([\d.]+), ([\d.]+) at the 464 held-out points")
+    first = cert["rounds"][0]
+    assert agrees(cert["gamma"], g) and cert["gamma"] < 1.0
+    assert agrees(first["gamma_sdp"], g_grid) and agrees(first["gamma_held_out"], g_held)
+    assert cert["sim_gain_max"] <= cert["gamma"]
     assert (cwd / "figs" / "step_grid.png").exists()
 
 
@@ -228,8 +233,9 @@ RUNS = {
     "lpv-design bank --problem f16-paper --weights params/f16_weights_dkd.yaml --patches 2x2 "
     "--hq-tune --workers 2 --out bank --json": ("slow", _bank),
     "lpv-design reduce --controller k.yaml --order 7 --method residualize --residualize-above 50 "
-    "--out k7.yaml --json": ("slow", _reduce),
-    "lpv-design analyze --controller k7.yaml --figures figs --json": ("slow", _analyze),
+    "--refit-scalings --out k7.yaml --json": ("slow", _reduce),
+    "lpv-design analyze --controller k7.yaml --certify-refine 2 --figures figs --json":
+        ("slow", _analyze),
     "lpv-design montecarlo --controller k7.yaml --runs 200 --seed 1 --workers 2 --json":
         ("slow", _montecarlo),
     "lpv-design validate --model build/demo/validation_model.yaml --bag build/demo/flight_bag "

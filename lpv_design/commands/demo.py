@@ -44,8 +44,9 @@ NAME = "demo"
 HEADLINE = ["--problem", "f16-envelope", "--fit-order", "1", "--no-certify"]
 #: its reduction: the modes beyond 50 rad/s (2.5 x the actuator's 20.2 rad/s) residualised,
 #: then balanced residualisation (docs/dkd.md, "Controller reduction"); the design on the
-#: nonlinear-fit model has 6 modes below 50 rad/s, so its default order is 6
-HEADLINE_REDUCTION = ["--method", "residualize", "--residualize-above", "50"]
+#: nonlinear-fit model has 6 modes below 50 rad/s, so its default order is 6; the reduced
+#: file records D-scalings fitted to itself, for the certificate
+HEADLINE_REDUCTION = ["--method", "residualize", "--residualize-above", "50", "--refit-scalings"]
 HEADLINE_ORDER = 6
 #: grid of the headline's rate-bounded certificate in `analyze` (the SDP has 2(n-1)+1 points
 #: per parameter) and its refinement rounds (docs/synthesis.md, "Certificate of the shipped
