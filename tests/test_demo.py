@@ -144,3 +144,15 @@ def test_rate_text_reads_the_dkd_rate_bounds():
     assert _rate_text({"rate_bounds": rb}) == (", rate bounds |dmach/dt| <= 0.1 1/s, "
                                                "|daltitude/dt| <= 250 m/s")
     assert _rate_text({}) == ", parameters arbitrarily fast"
+
+
+def test_certificate_text_gives_the_verdict_from_gamma():
+    from lpv_design.commands.demo import _certificate_text
+
+    c = {"gamma": 0.9237, "scaled_plant": True, "dense_grid_points": 87,
+         "gamma_dense_grid": 0.923, "between_points": 458, "gamma_between": 0.9237,
+         "rounds": [{}, {}, {}], "sim_gain_max": 0.5885}
+    text = _certificate_text(c)
+    assert "γ 0.9237 (certified" in text and "D-scaled plant" in text and "3 SDP(s)" in text
+    assert "not certified (γ >= 1)" in _certificate_text({**c, "gamma": 1.0154})
+    assert _certificate_text(None) == ""
