@@ -189,6 +189,7 @@ def test_cli_dkd_and_reduce_on_plant_file(tmp_path, capsys):
                  "--json"]) in (0, None)
     assert json.loads(capsys.readouterr().out)["d_scalings_refitted"]
     kr2 = read_lft(rf2)
+    assert kr2.meta["reduction"]["d_scalings_refitted"]
     gmu = mu_on_grid(tiny_plant(), kr2.lft, default_omegas(30))
     order = max(best_fits.values())
     want, _, _ = fit_dscales(gmu, tiny_plant(), order=order, max_order=order)

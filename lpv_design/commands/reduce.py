@@ -130,7 +130,8 @@ def run(args):
                  "reduction": {"method": args.method, "hsv": rep.hsv.tolist(),
                                "residualize_above_rad_s": rep.residualize_above,
                                "n_fast_residualized": rep.n_fast_residualized,
-                               "error_bound": rep.error_bound, "n_unstable_kept": rep.n_unstable},
+                               "error_bound": rep.error_bound, "n_unstable_kept": rep.n_unstable,
+                               "d_scalings_refitted": bool(args.refit_scalings)},
                  "mu_peak": after.peak_upper, "mu_grid_points": int(len(after.points)),
                  "mu_sources": source})
     write_lft(args.out, rep.controller, kind="controller", name=f"{cf.name}_r{rep.order_after}",
