@@ -14,13 +14,10 @@ import argparse
 import contextlib
 import io
 import json
-import sys
 import tempfile
 import time
 from pathlib import Path
 
-# this folder's distributed.py (the network-fault bench) would shadow Dask's `distributed`
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 
 
 def cli(argv):

@@ -31,8 +31,6 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "bank_results.md"
 KEPT = ROOT / "build" / "bank_results"
-# this folder's distributed.py (the network-fault bench) would shadow Dask's `distributed`
-sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != Path(__file__).resolve().parent]
 W = ["--weights", "params/f16_weights_dkd.yaml"]
 COMMON = ["--overlap", "0.1", "--iterations", "3"]
 

@@ -16,8 +16,7 @@ import importlib.util
 import sys
 from pathlib import Path
 
-# bench/analyze_sweep.py runs the CLI in-process and keeps this folder's distributed.py (the
-# network-fault bench) from shadowing Dask's `distributed`
+# bench/analyze_sweep.py runs the CLI in-process (loaded from its file: bench/ is no package)
 _spec = importlib.util.spec_from_file_location(
     "bench_analyze_sweep", Path(__file__).resolve().parent / "analyze_sweep.py")
 _sweep = importlib.util.module_from_spec(_spec)

@@ -7,8 +7,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-# loaded from its file: bench/ on sys.path would shadow Dask's `distributed` with
-# bench/distributed.py for every test module collected after this one (test_sweep)
+# loaded from its file: bench/ is no package
 _spec = importlib.util.spec_from_file_location("dkd_results", ROOT / "bench" / "dkd_results.py")
 dkd_results = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(dkd_results)

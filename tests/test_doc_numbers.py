@@ -766,7 +766,7 @@ def test_nodes_bank_step_cost_table_is_bench_output():
 
 
 def test_nodes_dds_table_and_the_text_about_it():
-    """docs/nodes.md "Measured (`python bench/distributed.py` ...)": the figures the text
+    """docs/nodes.md "Measured (`python bench/network_faults.py` ...)": the figures the text
     derives from the table are its cells (the table itself is a dated realtime measurement)."""
     text = re.sub(r"[ \t]+", " ", (DOCS / "nodes.md").read_text())
     rows = re.findall(r"^\| (\d+)(?: ± \d+ ms)? \| (\d+) % \| (\d+) \| ([\d.]+) ms \| ([\d.]+) ms "

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
-# loaded from its file: bench/ on sys.path would shadow Dask's `distributed`
+# loaded from its file: bench/ is no package
 _spec = importlib.util.spec_from_file_location("rate_sweep", ROOT / "bench" / "rate_sweep.py")
 rate_sweep = importlib.util.module_from_spec(_spec)
 _spec.loader.exec_module(rate_sweep)

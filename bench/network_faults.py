@@ -193,7 +193,7 @@ def main(argv=None):
     args = ap.parse_args(argv)
     reason = hosts.unavailable()
     if reason:
-        print(f"bench/distributed.py: {reason}", file=sys.stderr)
+        print(f"bench/network_faults.py: {reason}", file=sys.stderr)
         return 2
     if args.soak:
         print(json.dumps(soak(args.controller, args.soak_seconds, workdir=args.workdir),
