@@ -473,3 +473,14 @@ def test_narrow_envelope_box_synthesises_and_verifies():
     rep = verify_controller(gp, K, res.gamma, n_grid=3, simulate=False)
     assert rep.passed, rep.as_dict()
     assert rep.max_frozen_gain <= res.gamma * (1 + 1e-3)
+
+
+def test_hinf_norm_refuses_a_pole_on_the_axis_to_working_precision():
+    """Damping 1e-12: the Hamiltonian test sees imaginary-axis eigenvalues at every γ, so the
+    norm is refused with the pole named (it used to double γ to inf and fail in LAPACK); with
+    a real part of 1e-3 the peak is the analytic 1/(2 · 1e-3) = 500 (to 1e-6)."""
+    B, C, D = np.array([[1.0], [0.0]]), np.array([[1.0, 0.0]]), np.zeros((1, 1))
+    with pytest.raises(SynthesisError, match=r"pole -1e-12\+1j lies within"):
+        hinf_norm(np.array([[-1e-12, 1.0], [-1.0, -1e-12]]), B, C, D)
+    assert hinf_norm(np.array([[-1e-3, 1.0], [-1.0, -1e-3]]), B, C, D) == \
+        pytest.approx(500.0, rel=1e-5)

@@ -111,7 +111,10 @@ def _design(plant, point, d):
         return np.inf, None      # the solver's controller overflowed at this scaling
     if loop[0].size and np.linalg.eigvals(loop[0]).real.max() >= 0:
         return np.inf, None
-    return float(hinf_norm(*loop)), kmats
+    try:
+        return float(hinf_norm(*loop)), kmats
+    except SynthesisError:       # a loop pole on the imaginary axis to working precision
+        return np.inf, None
 
 
 def best_pointwise_design(plant: GeneralizedPlant, point, log10_d=np.linspace(-2.0, 3.0, 11)):

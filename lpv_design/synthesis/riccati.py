@@ -20,6 +20,11 @@ from lpv_design.errors import SynthesisError
 __all__ = ["hinf_norm", "riccati_gamma_opt", "riccati_feasible", "normalize_regular"]
 
 
+#: γ doubling stops (SynthesisError) beyond this multiple of the frequency-grid lower bound
+#: (the grid bound is within a few × of the peak for any resolvable system)
+_GAMMA_LIMIT = 1e12
+
+
 def _hamiltonian_has_jw(A, B, C, D, gamma, tol=1e-8):
     nin = B.shape[1]
     Rm = gamma ** 2 * np.eye(nin) - D.T @ D
@@ -66,9 +71,16 @@ def hinf_norm(A, B, C, D, rtol=1e-7, w_grid=None):
         lo = max(lo, np.linalg.svd(G, compute_uv=False)[0])
     if lo == 0.0:
         return 0.0
-    hi = 2.0 * lo
+    hi, limit = 2.0 * lo, _GAMMA_LIMIT * lo
     while _hamiltonian_has_jw(A, B, C, D, hi)[0]:
         lo, hi = hi, 2 * hi
+        if hi > limit:
+            lam = np.linalg.eigvals(A)
+            worst = lam[np.argmin(np.abs(lam.real) / np.maximum(np.abs(lam), 1e-300))]
+            raise SynthesisError(f"hinf_norm: the Hamiltonian keeps imaginary-axis eigenvalues "
+                                 f"up to γ = {hi:.3g}: the pole {worst:.6g} lies within the "
+                                 f"test's relative tolerance of the imaginary axis, so the "
+                                 f"norm is not resolved numerically")
     while hi - lo > rtol * hi:
         mid = 0.5 * (lo + hi)
         jw, ev = _hamiltonian_has_jw(A, B, C, D, mid)
