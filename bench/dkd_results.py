@@ -7,7 +7,7 @@ which takes minutes), in this process, and writes one row of docs/dkd_results.md
 history, the reduced controller's μ, the handling-quality level counts, the steady-state gain
 range and the wall times. ``python bench/dkd_results.py`` runs the quick cases (minutes);
 ``--rate-bounded`` adds the full-envelope rate-bounded D-K-D and the arbitrarily fast one on
-the same weights, with the ratio of their D-K-D times (about 20 minutes on 2 idle cores).
+the same weights, with the ratio of their D-K-D times (about 8 minutes on 2 idle cores).
 docs/dkd.md quotes no D-K-D result that this file does not hold.
 """
 
@@ -118,7 +118,7 @@ def main(argv=None):
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rate-bounded", action="store_true",
                     help="also the full-envelope rate-bounded D-K-D and the arbitrarily fast one "
-                         "on the same weights (about 15 and 5 minutes)")
+                         "on the same weights (about 7 minutes and 30 s on 2 idle cores)")
     ap.add_argument("--out", default=str(DOC), help="markdown file to write")
     args = ap.parse_args(argv)
     rows = []

@@ -5,7 +5,7 @@ arbitrarily fast parameters (the Apkarian–Gahinet K-step), each case runs
 ``lpv-design dkd`` on the tracking weights of the f16-envelope problem (2 iterations, first-order
 D-scale fits), then ``analyze --no-certify`` of the full-order controller (5 × 5 grid, 9 × 9
 check grid), in this process. It writes docs/rate_sweep.md and docs/figures/rate_sweep.png
-(``python bench/rate_sweep.py``; about 10 minutes on 2 idle cores). The reduced controllers'
+(``python bench/rate_sweep.py``; about 9 minutes on 2 idle cores). The reduced controllers'
 figures are in docs/dkd_results.md.
 """
 

@@ -79,8 +79,8 @@ def run_case(label, wp, wn, work, workers=None):
         "total_time_s", "points")}}
 
 
-def write_doc(rows, path=DOC, notes=()):
-    """docs/weights_screen.md from the measured rows (``notes``: extra lines at the end)."""
+def write_doc(rows, path=DOC):
+    """docs/weights_screen.md from the measured rows."""
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=ROOT, text=True,
                             capture_output=True).stdout.strip() or "unknown"
     lines = ["# Pointwise screening of full-envelope weights (generated)", "",
@@ -97,16 +97,15 @@ def write_doc(rows, path=DOC, notes=()):
         lines.append(f"| {r['label']} | {r['weights']} | {r['gamma_max']:.3f} ({where}) | "
                      f"{r['gamma_min']:.3f} | {c['1']} / {c['2']} / {c['3']} | "
                      f"{100 * r['steady_error_max']:.2f} % | {r['total_time_s']:.0f} |")
-    if any(r.get("points") for r in rows):
-        lines += ["", "Per point (M, h m: γ, Level, t1 s, Δq2/Δq1, Δt s):", ""]
-    for r in (r for r in rows if r.get("points")):
+    lines += ["", "Per point (M, h m: γ, Level, t1 s, Δq2/Δq1, Δt s):", ""]
+    for r in rows:
         lines.append(f"* **{r['label']}**: " + "; ".join(
             f"{p['mach']:g}/{p['altitude_m']:.0f}: {p['gamma']:.3f} L{p['level']} "
             f"{p['t1_s']:.3f} {p['dq2_dq1']:.2f} {p['delta_t_s']:.2f}"
             if p.get("level") else f"{p['mach']:g}/{p['altitude_m']:.0f}: {p['gamma']:.3f} "
             f"not rated" for p in r["points"]))
-    lines += ["", *notes, "", "The machine: 2 cores, shared with other jobs while measuring; "
-              "times are wall-clock."]
+    lines += ["", "The machine: 2 cores, shared with other jobs while measuring; times are "
+              "wall-clock."]
     Path(path).write_text("\n".join(lines) + "\n")
     return path
 
